@@ -1,0 +1,128 @@
+"""Schema ``btf``: a measured or generated bidirectional texture function.
+
+``reflectance(light, view, channel, y, x)`` holds one image per
+(light, view) pair. The paper's BTF matrix B (rows = light x view x channel,
+columns = texels) is a *view* of it: rows stack ``(light, view, channel)`` in
+C order, columns stack ``(y, x)``. Row ``r`` is light ``r // (nv*nc)``,
+view ``(r // nc) % nv``, channel ``r % nc``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ._build import build_dataset
+from ._spec import STRING, Attr, Dim, Schema, Var
+
+#: Accepted values of the ``color_space`` attribute.
+COLOR_SPACES = ("linear_rgb", "yuv_log", "yuv", "ycocg", "spectral")
+
+_ANGLES = dict(dtypes=("float64", "float32"), units="rad", coord=True)
+
+SCHEMA = Schema(
+    kind="btf",
+    version=1,
+    description=(
+        "A bidirectional texture function: one HDR image per (light, view) direction pair. "
+        "Rows of the BTF matrix stack (light, view, channel); columns stack (y, x)."
+    ),
+    dims=(
+        Dim("light", description="light direction"),
+        Dim("view", description="view direction"),
+        Dim("channel", description="colour channel (R, G, B, or a range-reduced channel)"),
+        Dim("y", description="texel row"),
+        Dim("x", description="texel column"),
+    ),
+    variables=(
+        Var(
+            "reflectance",
+            ("light", "view", "channel", "y", "x"),
+            dtypes=("float32", "float16"),
+            units="1",
+            description="apparent BRDF value per texel (HDR, not clamped)",
+        ),
+        Var("light_theta", ("light",), description="light polar angle", **_ANGLES),
+        Var("light_phi", ("light",), description="light azimuth", **_ANGLES),
+        Var("view_theta", ("view",), description="view polar angle", **_ANGLES),
+        Var("view_phi", ("view",), description="view azimuth", **_ANGLES),
+        Var("channel", ("channel",), dtypes=(STRING,), coord=True, description="channel name"),
+    ),
+    attrs=(
+        Attr("color_space", choices=COLOR_SPACES, description="space of the stored values"),
+        Attr("sampling", description="name of the direction sampling, e.g. 'Dome I (151)'"),
+        Attr("color_model", "json", required=False, description="range-reduction coder config"),
+        Attr("device", required=False, description="acquisition device"),
+        Attr(
+            "sample_size_m",
+            "floats",
+            required=False,
+            units="m",
+            description="physical (height, width) of the sample",
+        ),
+        Attr(
+            "image_origin",
+            required=False,
+            choices=("top-left", "bottom-left"),
+            description="where texel (y=0, x=0) lies in the image",
+        ),
+        Attr("source_file", required=False, description="file the data was read from"),
+        Attr("reader", required=False, description="reader that produced the dataset"),
+    ),
+    chunks={"light": 1, "view": 1, "y": 128, "x": 128},
+)
+
+
+def from_numpy(
+    reflectance: Any,
+    light_theta: Any,
+    light_phi: Any,
+    view_theta: Any,
+    view_phi: Any,
+    *,
+    channel: tuple[str, ...] | list[str] = ("R", "G", "B"),
+    color_space: str = "linear_rgb",
+    sampling: str = "custom",
+    **attrs: Any,
+) -> Any:
+    """Build a validated ``btf`` dataset.
+
+    Parameters
+    ----------
+    reflectance
+        Array (numpy or dask) of shape (light, view, channel, y, x).
+    light_theta, light_phi, view_theta, view_phi
+        Directions in radians, shapes (light,) and (view,).
+    channel
+        Channel names.
+    color_space
+        One of :data:`COLOR_SPACES`.
+    sampling
+        Name of the direction sampling.
+    **attrs
+        Further attributes of the schema (``device``, ``sample_size_m``, ...).
+
+    Returns
+    -------
+    xarray.Dataset
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> ds = from_numpy(np.ones((2, 3, 3, 4, 5), np.float32), [0, 1], [0, 0], [0, .5, 1], [0] * 3)
+    >>> dict(ds.sizes)
+    {'light': 2, 'view': 3, 'channel': 3, 'y': 4, 'x': 5}
+    """
+    return build_dataset(
+        SCHEMA,
+        {
+            "reflectance": reflectance,
+            "light_theta": np.asarray(light_theta, dtype=np.float64),
+            "light_phi": np.asarray(light_phi, dtype=np.float64),
+            "view_theta": np.asarray(view_theta, dtype=np.float64),
+            "view_phi": np.asarray(view_phi, dtype=np.float64),
+            "channel": list(channel),
+        },
+        {"color_space": color_space, "sampling": sampling, **attrs},
+    )

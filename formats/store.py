@@ -1,0 +1,504 @@
+"""The cgstore store: netCDF-4/HDF5 files holding one validated dataset per group.
+
+Every axis of every variable is a netCDF dimension scale (written through
+h5netcdf), so ``ncdump``, netCDF4-python, ``xarray.open_dataset(...,
+engine="h5netcdf")`` and our own ``engine="cgstore"`` open the files unchanged.
+
+Writes are atomic: :func:`create` writes to a temporary file beside the target
+and renames it into place only when everything is written; :func:`update`
+does the same on a copy of an existing store. An exception (or a kill) half
+way leaves the previous file byte-identical. :func:`append` is the one
+in-place mode, for simulations that stream frames into a store: each append
+is flushed, so a killed run loses at most the frame being written.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import uuid
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .compression import DEFAULT_COMPRESSION, Compression, chunk_shape
+from .errors import SchemaError, StoreError, where
+from .schemas import KIND_ATTR, VERSION_ATTR, schema_of, validate
+
+#: Version of the store layout itself (root attribute ``cgstore_version``).
+STORE_VERSION = 1
+HDF5_MAGIC = b"\x89HDF\r\n\x1a\n"
+
+
+# --------------------------------------------------------------------------- opening
+
+
+def is_hdf5(path: str | os.PathLike) -> bool:
+    """Whether ``path`` starts with the HDF5 signature (at 0 or a user block 512 * 2**k)."""
+    try:
+        with open(path, "rb") as fh:
+            offset = 0
+            while True:
+                fh.seek(offset)
+                if fh.read(8) == HDF5_MAGIC:
+                    return True
+                offset = 512 if offset == 0 else offset * 2
+                if offset > os.fstat(fh.fileno()).st_size:
+                    return False
+    except OSError:
+        return False
+
+
+def open_h5(path: str | os.PathLike, mode: str = "r") -> Any:
+    """Open ``path`` with h5py, turning every failure into a :class:`StoreError`."""
+    import h5py
+
+    path = Path(path)
+    if not path.exists():
+        raise StoreError(f"{path}: no such file")
+    if path.is_dir():
+        raise StoreError(f"{path}: is a directory, expected an HDF5 store file")
+    if not is_hdf5(path):
+        raise StoreError(
+            f"{path}: not an HDF5 file (no HDF5 signature); is it a foreign format? "
+            "try `cgstore convert` with --from"
+        )
+    try:
+        return h5py.File(path, mode)
+    except OSError as exc:
+        raise StoreError(
+            f"{path}: cannot be opened as HDF5, the file is truncated or damaged ({exc})"
+        ) from None
+
+
+@dataclass(frozen=True)
+class DatasetInfo:
+    """A dataset group found in a store."""
+
+    group: str
+    kind: str
+    version: int
+
+
+def list_datasets(path: str | os.PathLike) -> list[DatasetInfo]:
+    """Every group of ``path`` that carries a ``cgstore_kind`` attribute, in file order."""
+    found: list[DatasetInfo] = []
+    with open_h5(path) as f:
+
+        def visit(name: str, obj: Any) -> None:
+            if hasattr(obj, "keys") and KIND_ATTR in obj.attrs:
+                kind = obj.attrs[KIND_ATTR]
+                kind = kind.decode() if isinstance(kind, bytes) else str(kind)
+                try:
+                    version = int(np.asarray(obj.attrs.get(VERSION_ATTR, 0)).item())
+                except (TypeError, ValueError):
+                    version = 0
+                found.append(DatasetInfo("/" + name, kind, version))
+
+        try:
+            f.visititems(visit)
+        except (OSError, RuntimeError, KeyError) as exc:
+            raise StoreError(
+                f"{path}: the group tree cannot be read, the file is damaged ({exc})"
+            ) from None
+    return found
+
+
+def resolve_group(path: str | os.PathLike, group: str | None) -> str:
+    """Normalise ``group``; with ``None``, the store's only dataset or an error listing them."""
+    infos = list_datasets(path)
+    names = [i.group for i in infos]
+    if group is None:
+        if len(infos) == 1:
+            return infos[0].group
+        if not infos:
+            raise StoreError(f"{path}: holds no cgstore dataset (no group with {KIND_ATTR})")
+        raise StoreError(
+            f"{path}: holds {len(infos)} datasets; choose one with group=... ({', '.join(names)})"
+        )
+    group = "/" + group.strip("/")
+    if group not in names:
+        raise StoreError(
+            f"{path}: no dataset group {group!r}; the store has {', '.join(names) or 'none'}"
+        )
+    return group
+
+
+def open_dataset(path: str | os.PathLike, group: str | None = None, **kwargs: Any) -> Any:
+    """Open one dataset lazily through the ``cgstore`` xarray backend.
+
+    Keyword arguments go to :func:`xarray.open_dataset` (e.g. ``chunks={}``
+    for dask arrays aligned with the storage chunks).
+    """
+    import xarray as xr
+
+    return xr.open_dataset(path, group=group, engine="cgstore", **kwargs)
+
+
+# --------------------------------------------------------------------------- writing
+
+
+def _check_target(path: Path, *, overwrite: bool) -> None:
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.exists():
+        raise StoreError(f"{path}: cannot write, directory {parent} does not exist")
+    if not parent.is_dir():
+        raise StoreError(f"{path}: cannot write, {parent} is not a directory")
+    if not os.access(parent, os.W_OK):
+        raise StoreError(f"{path}: cannot write, directory {parent} is not writable")
+    if path.is_dir():
+        raise StoreError(f"{path}: is a directory, expected a file name")
+    if path.exists() and not overwrite:
+        raise StoreError(f"{path}: already exists; pass --force (overwrite=True) to replace it")
+
+
+@contextlib.contextmanager
+def atomic_file(
+    path: str | os.PathLike, *, overwrite: bool = False, copy_existing: bool = False
+) -> Iterator[Path]:
+    """Yield a temporary path that replaces ``path`` only if the block succeeds.
+
+    Parameters
+    ----------
+    path
+        Final file name.
+    overwrite
+        Allow replacing an existing file.
+    copy_existing
+        Start from a copy of the existing file (for in-place-looking updates).
+    """
+    path = Path(path)
+    _check_target(path, overwrite=overwrite or copy_existing)
+    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
+    try:
+        if copy_existing and path.exists():
+            shutil.copy2(path, tmp)
+        yield tmp
+        with open(tmp, "rb+") as fh:
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+
+
+def _h5_dtype(dtype: np.dtype) -> Any:
+    import h5py
+
+    if np.dtype(dtype).kind in "USO":
+        return h5py.string_dtype()
+    return np.dtype(dtype)
+
+
+def _coordinates_attrs(ds: Any) -> tuple[dict[str, str], str]:
+    """CF ``coordinates`` attributes: per data variable, and the group-level remainder."""
+    aux = [str(n) for n in ds.coords if n not in ds.dims]
+    per_var: dict[str, str] = {}
+    used: set[str] = set()
+    for name, var in ds.data_vars.items():
+        names = [c for c in aux if set(ds[c].dims) <= set(var.dims)]
+        if names:
+            per_var[str(name)] = " ".join(names)
+            used.update(names)
+    return per_var, " ".join(c for c in aux if c not in used)
+
+
+def _write_array(target: Any, data: Any, chunks: tuple[int, ...], progress: Any) -> None:
+    """Write ``data`` (numpy, dask or lazy xarray data) into ``target`` in bounded memory."""
+    from dask.array import Array as DaskArray
+
+    if isinstance(data, np.ndarray):
+        if data.size:
+            target[...] = data
+        return
+    if not isinstance(data, DaskArray):
+        import dask.array as da
+
+        data = da.from_array(data, chunks=chunks, asarray=True, lock=True)
+    aligned = []
+    for axis, (c, n) in enumerate(zip(chunks, data.shape, strict=True)):
+        # keep dask blocks whole multiples of the storage chunks (no partial-chunk rewrites)
+        block = max(c, (max(data.chunks[axis]) // c) * c) if data.chunks[axis] else c
+        aligned.append(min(block, max(n, 1)))
+    data = data.rechunk(tuple(aligned))
+    import itertools
+
+    starts = [np.cumsum((0,) + c[:-1]) for c in data.chunks]
+    for idx in itertools.product(*(range(n) for n in data.numblocks)):
+        block = np.asarray(data.blocks[idx].compute())
+        sl = tuple(
+            slice(int(s[i]), int(s[i]) + block.shape[a])
+            for a, (s, i) in enumerate(zip(starts, idx, strict=True))
+        )
+        if block.dtype.kind in "U":
+            block = block.astype(object)
+        target[sl] = block
+        if progress is not None:
+            progress.update(block.nbytes)
+
+
+class StoreWriter:
+    """Writes validated datasets into an open store file (see :func:`create`)."""
+
+    def __init__(self, h5nc: Any, path: Path, work_path: Path | None = None) -> None:
+        self._file = h5nc
+        self.path = path
+        self._work_path = work_path or path
+
+    def _delete_group(self, group: str) -> None:
+        import h5netcdf
+        import h5py
+
+        self._file.close()
+        with h5py.File(self._work_path, "a") as f:
+            del f[group]
+        self._file = h5netcdf.File(self._work_path, "a")
+
+    def _group(self, group: str, *, replace: bool) -> Any:
+        parts = [p for p in group.strip("/").split("/") if p]
+        if not parts:
+            raise StoreError(
+                f"{self.path}: datasets live in groups, not at the root; "
+                "give a group such as 'btf/leather01'"
+            )
+        try:
+            self._file[group]
+        except KeyError:
+            pass
+        else:
+            if not replace:
+                raise StoreError(
+                    f"{where(self.path, group)}: group already exists; "
+                    "pass replace=True (--force) to replace it"
+                )
+            self._delete_group(group)
+        node = self._file
+        for part in parts:
+            node = node.groups[part] if part in node.groups else node.create_group(part)
+        return node
+
+    def write_dataset(
+        self,
+        group: str,
+        ds: Any,
+        *,
+        chunks: Mapping[str, int] | None = None,
+        compression: Compression | str | None = None,
+        replace: bool = False,
+        progress: bool = False,
+    ) -> None:
+        """Validate ``ds`` against its schema and write it as ``group``.
+
+        Parameters
+        ----------
+        group
+            Group path, e.g. ``"btf/leather01"``.
+        ds
+            A dataset built by a kind's ``from_numpy`` (or read by a reader).
+            Numpy, dask and lazily-opened data are all written block by block.
+        chunks
+            Chunk length per dimension, overriding the schema defaults.
+        compression
+            A :class:`Compression` or its text form; default gzip:4 + shuffle.
+        replace
+            Replace an existing group of that name.
+        progress
+            Show a progress bar (stderr, only on a terminal).
+        """
+        from .progress import progress_bar
+
+        group = "/" + group.strip("/")
+        schema = schema_of(ds, file=self.path, group=group)
+        validate(ds, schema, file=self.path, group=group)
+        if isinstance(compression, str):
+            compression = Compression.parse(compression)
+        compression = compression or DEFAULT_COMPRESSION
+        g = self._group(group, replace=replace)
+        dims: dict[str, int | None] = {}
+        for dim, size in ds.sizes.items():
+            decl = schema.dim(str(dim))
+            dims[str(dim)] = None if decl is not None and decl.unlimited else int(size)
+        g.dimensions = dims
+        unlimited = {d for d, s in dims.items() if s is None}
+        if unlimited:
+            for d in unlimited:
+                g.resize_dimension(d, int(ds.sizes[d]))
+        defaults = {str(d): schema.chunk_length(str(d)) for d in ds.dims}
+        per_var_coords, group_coords = _coordinates_attrs(ds)
+        total = sum(int(v.nbytes) for v in ds.variables.values())
+        with progress_bar(total, f"write {group}", enabled=progress, unit="B") as bar:
+            names = [str(n) for n in ds.coords] + [str(n) for n in ds.data_vars]
+            for name in names:
+                var = ds.variables[name]
+                vdims = tuple(map(str, var.dims))
+                cshape = chunk_shape(vdims, var.shape, defaults, chunks)
+                cshape = tuple(
+                    (chunks or {}).get(d) or defaults.get(d) or c if d in unlimited else c
+                    for d, c in zip(vdims, cshape, strict=True)
+                )
+                is_string = np.dtype(var.dtype).kind in "USO"
+                opts: dict[str, Any] = {}
+                if not is_string and var.ndim:
+                    opts = compression.h5py_options()
+                h5var = g.create_variable(
+                    name,
+                    vdims,
+                    dtype=_h5_dtype(var.dtype),
+                    chunks=cshape if var.ndim else None,
+                    **opts,
+                )
+                attrs = dict(var.attrs)
+                if name in per_var_coords:
+                    attrs["coordinates"] = per_var_coords[name]
+                for key, value in attrs.items():
+                    h5var.attrs[key] = value
+                data = var.data
+                if is_string and isinstance(data, np.ndarray):
+                    data = data.astype(object)
+                if var.ndim == 0:
+                    h5var[...] = np.asarray(data)
+                else:
+                    _write_array(h5var, data, cshape, bar)
+            for key, value in ds.attrs.items():
+                g.attrs[key] = value
+            if group_coords:
+                g.attrs["coordinates"] = group_coords
+
+    def append(self, group: str, dim: str, arrays: Mapping[str, Any]) -> int:
+        """Append along unlimited ``dim`` of ``group``; returns the new length.
+
+        Every variable that has ``dim`` must be given, with matching trailing
+        shapes; the file is flushed afterwards.
+        """
+        group = "/" + group.strip("/")
+        try:
+            g = self._file[group]
+        except KeyError:
+            raise StoreError(f"{where(self.path, group)}: no such group to append to") from None
+        if dim not in g.dimensions or not g.dimensions[dim].isunlimited():
+            raise SchemaError(f"{where(self.path, group)}: {dim!r} is not an unlimited dimension")
+        n_old = g.dimensions[dim].size
+        needed = sorted(n for n, v in g.variables.items() if dim in v.dimensions)
+        missing = sorted(set(needed) - set(arrays))
+        if missing:
+            raise SchemaError(
+                f"{where(self.path, group)}: append along {dim!r} needs values for "
+                f"{', '.join(missing)}"
+            )
+        unknown = sorted(set(arrays) - set(needed))
+        if unknown:
+            raise SchemaError(
+                f"{where(self.path, group)}: cannot append {', '.join(unknown)} "
+                f"along {dim!r} (they do not have that dimension)"
+            )
+        counts = set()
+        prepared = {}
+        for name in needed:
+            var = g.variables[name]
+            arr = np.asarray(arrays[name])
+            axis = var.dimensions.index(dim)
+            expected = tuple(s for i, s in enumerate(var.shape) if i != axis)
+            found = tuple(s for i, s in enumerate(arr.shape) if i != axis)
+            if arr.ndim != var.ndim or found != expected:
+                raise SchemaError(
+                    f"{where(self.path, group, name)}: appended block has shape {arr.shape}, "
+                    f"expected {dim!r} x {expected}"
+                )
+            counts.add(arr.shape[axis])
+            prepared[name] = (axis, arr)
+        if len(counts) != 1:
+            raise SchemaError(
+                f"{where(self.path, group)}: appended blocks disagree on the "
+                f"length along {dim!r}: {sorted(counts)}"
+            )
+        n_new = n_old + counts.pop()
+        g.resize_dimension(dim, n_new)
+        for name, (axis, arr) in prepared.items():
+            sl = [slice(None)] * arr.ndim
+            sl[axis] = slice(n_old, n_new)
+            g.variables[name][tuple(sl)] = arr
+        self._file.flush()
+        return n_new
+
+
+def _open_h5netcdf(path: Path, mode: str) -> Any:
+    import h5netcdf
+
+    f = h5netcdf.File(path, mode)
+    if mode == "w":
+        f.attrs[VERSION_ATTR] = STORE_VERSION
+        f.attrs["Conventions"] = "CF-1.10"
+        f.attrs["history"] = "written by cgstore"
+    return f
+
+
+@contextlib.contextmanager
+def create(path: str | os.PathLike, *, overwrite: bool = False) -> Iterator[StoreWriter]:
+    """Create a new store atomically.
+
+    Examples
+    --------
+    >>> import numpy as np, tempfile, os
+    >>> from formats.schemas import btf
+    >>> ds = btf.from_numpy(np.ones((2, 2, 3, 4, 4), np.float32), [0, 1], [0, 0], [0, 1], [0, 0])
+    >>> path = os.path.join(tempfile.mkdtemp(), "s.h5")
+    >>> with create(path) as st:
+    ...     st.write_dataset("btf/ones", ds)
+    >>> [d.group for d in list_datasets(path)]
+    ['/btf/ones']
+    """
+    with atomic_file(path, overwrite=overwrite) as tmp:
+        writer = StoreWriter(_open_h5netcdf(tmp, "w"), Path(path), tmp)
+        try:
+            yield writer
+        finally:
+            writer._file.close()
+
+
+@contextlib.contextmanager
+def update(path: str | os.PathLike) -> Iterator[StoreWriter]:
+    """Add or replace datasets of an existing store atomically (works on a copy)."""
+    path = Path(path)
+    if path.exists():
+        open_h5(path).close()  # refuse a damaged or foreign file before copying it
+    with atomic_file(path, copy_existing=True) as tmp:
+        writer = StoreWriter(_open_h5netcdf(tmp, "a" if path.exists() else "w"), path, tmp)
+        try:
+            yield writer
+        finally:
+            writer._file.close()
+
+
+@contextlib.contextmanager
+def append(path: str | os.PathLike) -> Iterator[StoreWriter]:
+    """Open an existing store in place for streaming appends (see :meth:`StoreWriter.append`)."""
+    import h5netcdf
+
+    path = Path(path)
+    open_h5(path).close()
+    writer = StoreWriter(h5netcdf.File(path, "a"), path)
+    try:
+        yield writer
+    finally:
+        writer._file.close()
+
+
+def write_datasets(
+    path: str | os.PathLike,
+    datasets: Mapping[str, Any],
+    *,
+    overwrite: bool = False,
+    chunks: Mapping[str, int] | None = None,
+    compression: Compression | str | None = None,
+    progress: bool = False,
+) -> None:
+    """Write ``{group: dataset}`` into a new store atomically (the cgstore writer)."""
+    with create(path, overwrite=overwrite) as st:
+        for group, ds in datasets.items():
+            st.write_dataset(group, ds, chunks=chunks, compression=compression, progress=progress)
