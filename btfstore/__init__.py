@@ -1,1 +1,1 @@
-"""btfstore."""
+"""BTF algorithms: compression, linear models, sparse sampling and reconstruction, enlargement."""

@@ -1,1 +1,1 @@
-"""retrieval."""
+"""Cross-domain image retrieval with visual attention: saliency, descriptors, index, search."""

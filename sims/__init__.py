@@ -1,1 +1,1 @@
-"""sims."""
+"""The SPH solver and the visuomotor gaze model."""

@@ -1,1 +1,1 @@
-"""tools."""
+"""The cgstore command line (thin: parsing, progress, printing)."""

@@ -1,0 +1,49 @@
+"""cgstore's own store files (netCDF-4/HDF5 with ``cgstore_kind`` groups)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from ..registry import FileFormat, register
+from ..store import HDF5_MAGIC, list_datasets, open_dataset, write_datasets
+
+
+def _sniff(path: Path, head: bytes) -> bool:
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        return "cgstore_version" in f.attrs
+
+
+def read_store(path: Path, *, groups: list[str] | None = None, **_: Any) -> dict[str, Any]:
+    """Every dataset (or the listed ``groups``) of a store, lazily, as dask arrays."""
+    wanted = [i.group for i in list_datasets(path)]
+    if groups:
+        from ..store import resolve_group
+
+        wanted = [resolve_group(path, g) for g in groups]
+    return {g: open_dataset(path, g, chunks={}) for g in wanted}
+
+
+def write_store(
+    path: Path, datasets: Mapping[str, Any], *, overwrite: bool = False, **options: Any
+) -> None:
+    """Write datasets into a new store atomically (chunks/compression options accepted)."""
+    write_datasets(path, datasets, overwrite=overwrite, **options)
+
+
+FORMAT = register(
+    FileFormat(
+        name="cgstore",
+        description="cgstore store (netCDF-4/HDF5, one validated dataset per group)",
+        extensions=(".h5", ".hdf5", ".nc", ".cgs"),
+        magic=(HDF5_MAGIC,),
+        read=read_store,
+        write=write_store,
+        sniff=_sniff,
+        priority=10,
+        options=("chunks", "compression", "progress"),
+    )
+)

@@ -1,0 +1,1 @@
+"""SPH ice melting with a particle air model (Domaradzki & Martyn 2014)."""
