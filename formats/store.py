@@ -32,6 +32,8 @@ from .schemas import KIND_ATTR, VERSION_ATTR, schema_of, validate
 #: Version of the store layout itself (root attribute ``cgstore_version``).
 STORE_VERSION = 1
 HDF5_MAGIC = b"\x89HDF\r\n\x1a\n"
+#: Variables up to this size (and not along an unlimited dim) are stored as one chunk.
+SMALL_VARIABLE_BYTES = 2**20
 
 
 # --------------------------------------------------------------------------- opening
@@ -337,7 +339,8 @@ class StoreWriter:
             for name in names:
                 var = ds.variables[name]
                 vdims = tuple(map(str, var.dims))
-                cshape = chunk_shape(vdims, var.shape, defaults, chunks)
+                small = var.nbytes <= SMALL_VARIABLE_BYTES and not set(vdims) & unlimited
+                cshape = chunk_shape(vdims, var.shape, {} if small else defaults, chunks)
                 cshape = tuple(
                     (chunks or {}).get(d) or defaults.get(d) or c if d in unlimited else c
                     for d, c in zip(vdims, cshape, strict=True)

@@ -1,0 +1,93 @@
+"""Conversion between any two registered formats (the library side of ``cgstore convert``)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+from . import registry
+from .compression import Compression, parse_chunks
+from .errors import FormatError, StoreError
+
+
+def _select(datasets: dict[str, Any], groups: list[str], source: Path) -> dict[str, Any]:
+    if not groups:
+        return datasets
+    chosen: dict[str, Any] = {}
+    for g in groups:
+        key = "/" + g.strip("/")
+        matches = {k: v for k, v in datasets.items() if k == key or k.startswith(key + "/")}
+        if not matches:
+            raise StoreError(
+                f"{source}: no dataset group {key!r}; it has {', '.join(datasets) or 'none'}"
+            )
+        chosen.update(matches)
+    return chosen
+
+
+def convert(
+    source: str | os.PathLike,
+    target: str | os.PathLike,
+    *,
+    from_format: str | None = None,
+    to_format: str | None = None,
+    groups: list[str] | None = None,
+    chunks: str | dict[str, int] | None = None,
+    compression: str | Compression | None = None,
+    overwrite: bool = False,
+    read_options: dict[str, Any] | None = None,
+    write_options: dict[str, Any] | None = None,
+    progress: bool = False,
+) -> dict[str, Any]:
+    """Read ``source`` with its format and write the (selected) datasets to ``target``.
+
+    Parameters
+    ----------
+    source, target
+        Paths. ``target`` may equal ``source`` with ``overwrite`` (rewrite in place, atomic).
+    from_format, to_format
+        Registered format names; default: detected by content / chosen by extension.
+    groups
+        Keep only these dataset groups (and groups below them).
+    chunks, compression
+        Storage settings for cgstore targets (``"y=64,x=64"``, ``"gzip:6"``).
+    overwrite
+        Replace an existing ``target``.
+    read_options, write_options
+        Extra keyword options of the reader and writer.
+
+    Returns
+    -------
+    dict
+        ``{"format": name, "groups": [...]}`` of what was written.
+    """
+    source, target = Path(source), Path(target)
+    if target.exists() and not overwrite:
+        raise StoreError(f"{target}: already exists; pass --force to replace it")
+    datasets = registry.read(source, from_format, **(read_options or {}))
+    datasets = _select(datasets, list(groups or []), source)
+    if not datasets:
+        raise FormatError(f"{source}: nothing to convert (no datasets)")
+    out_fmt = registry.get(to_format) if to_format else registry.detect(target, for_writing=True)
+    options = dict(write_options or {})
+    storage = {
+        "chunks": parse_chunks(chunks) if isinstance(chunks, str) else chunks,
+        "compression": compression,
+    }
+    for key, value in storage.items():
+        if value is None:
+            continue
+        if key not in out_fmt.options:
+            raise FormatError(f"format {out_fmt.name!r} does not take --{key}")
+        options[key] = value
+    if "progress" in out_fmt.options:
+        options["progress"] = progress
+    try:
+        registry.write(target, datasets, out_fmt.name, overwrite=overwrite, **options)
+    finally:
+        for ds in datasets.values():
+            close = getattr(ds, "close", None)
+            if close is not None:
+                close()
+    return {"format": out_fmt.name, "groups": list(datasets)}

@@ -1,0 +1,16 @@
+"""``cgstore validate``: check every dataset of a store against its schema."""
+
+from __future__ import annotations
+
+import click
+
+
+@click.command("validate")
+@click.argument("file", type=click.Path(dir_okay=False))
+def command(file: str) -> None:
+    """Check every dataset of FILE against the schema of its kind (exit 1 on a violation)."""
+    from formats.inspect import validate_store
+
+    report = validate_store(file)
+    for g in report["groups"]:
+        click.echo(f"{g['path']}: {g['kind']} v{g['version']} ok")
