@@ -235,8 +235,9 @@ def validate_store(path: str | os.PathLike) -> dict[str, Any]:
     report = describe_store(path)
     if not report["groups"]:
         raise CgstoreError(f"{path}: holds no cgstore dataset")
+    from .schemas import summarize
+
     problems = [p for g in report["groups"] for p in g["problems"]]
     if problems:
-        more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
-        raise SchemaError(problems[0] + more)
+        raise SchemaError(summarize(problems))
     return report

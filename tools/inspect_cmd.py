@@ -20,6 +20,7 @@ def command(file: str, group: str | None, as_json: bool, stats: bool) -> None:
 
     from formats.errors import SchemaError
     from formats.inspect import describe_store, format_report
+    from formats.schemas import summarize
 
     report = describe_store(file, group, stats=stats, progress=True)
     if as_json:
@@ -27,5 +28,5 @@ def command(file: str, group: str | None, as_json: bool, stats: bool) -> None:
     else:
         click.echo(format_report(report))
     if not report["valid"]:
-        first = next(p for g in report["groups"] for p in g["problems"])
-        raise SchemaError(f"schema violations found; first: {first}")
+        problems = [p for g in report["groups"] for p in g["problems"]]
+        raise SchemaError(summarize(problems))

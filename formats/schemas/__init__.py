@@ -10,7 +10,15 @@ from __future__ import annotations
 from ..errors import SchemaError
 from . import btf, btf_basis, btf_factors, descriptors, gaze, particles
 from ._spec import STRING, Attr, Dim, Schema, Var
-from ._validate import KIND_ATTR, VERSION_ATTR, check, dataset_version, dtype_name, validate
+from ._validate import (
+    KIND_ATTR,
+    VERSION_ATTR,
+    check,
+    dataset_version,
+    dtype_name,
+    summarize,
+    validate,
+)
 
 #: Every kind, by its ``cgstore_kind`` value.
 SCHEMAS: dict[str, Schema] = {
@@ -53,5 +61,6 @@ __all__ = [
     "dtype_name",
     "get_schema",
     "schema_of",
+    "summarize",
     "validate",
 ]

@@ -161,16 +161,17 @@ def check(
     return problems
 
 
+def summarize(problems: list[str]) -> str:
+    """One line for a list of problems: the first, then the rest after it."""
+    if len(problems) == 1:
+        return problems[0]
+    return f"{problems[0]} (and {len(problems) - 1} more problems: " + "; ".join(problems[1:]) + ")"
+
+
 def validate(
     ds: xr.Dataset, schema: Schema, *, file: object = None, group: str | None = None
 ) -> None:
     """Raise :class:`SchemaError` listing every violation of ``schema`` by ``ds``."""
     problems = check(ds, schema, file=file, group=group)
     if problems:
-        if len(problems) == 1:
-            raise SchemaError(problems[0])
-        raise SchemaError(
-            f"{problems[0]} (and {len(problems) - 1} more problems: "
-            + "; ".join(problems[1:])
-            + ")"
-        )
+        raise SchemaError(summarize(problems))
