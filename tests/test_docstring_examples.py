@@ -19,6 +19,7 @@ MODULES = [
     "formats.schemas.particles",
     "formats.schemas.gaze",
     "formats.schemas.descriptors",
+    "formats.schemas._docs",
 ]
 
 

@@ -137,3 +137,16 @@ def test_import_and_help_stay_light():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == ""
+
+
+def test_schemas_docs_come_from_the_declarations(capsys):
+    from formats.schemas import SCHEMAS
+
+    assert main(["schemas"]) == 0
+    out = capsys.readouterr().out
+    for schema in SCHEMAS.values():
+        assert f"## `{schema.kind}` (version {schema.version})" in out
+        for var in schema.variables:
+            assert f"| `{var.name}`" in out
+    assert main(["schemas", "teapot"]) == 1
+    assert "unknown cgstore_kind 'teapot'" in capsys.readouterr().err
