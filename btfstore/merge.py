@@ -1,0 +1,217 @@
+"""Eigenspace merging (Hall, Marshall and Martin 2000): fit blocks, merge models pairwise in a tree.
+
+An :class:`EigenModel` summarises ``N`` columns by an orthonormal basis ``U``
+(n x k), singular values ``S`` and, for the centred form, their mean. Two
+models merge without their data:
+
+- **uncentred** (the SVD form): the merged model is the truncated SVD of
+  ``[U1 S1, U2 S2]``, whose left singular structure is that of ``[B1, B2]``;
+- **centred** (with means): ``mean = (N1 m1 + N2 m2) / N`` and the scatter
+  gains the term ``N1 N2 / N (m1 - m2)(m1 - m2)^T``, i.e. one extra column
+  ``sqrt(N1 N2 / N) (m1 - m2)``.
+
+Both reduce to a small SVD: with ``A`` the columns to add, ``G = U1^T A``,
+``Q R = qr(A - U1 G)`` (orthogonalised twice), ``[U1 Q] svd([[S1, G], [0, R]])``.
+The result is re-orthonormalised (QR + a k x k SVD) after every merge, so
+``||U^T U - I||_F`` stays at rounding level over thousands of merges. Each
+model also tracks the squared Frobenius norm of its data (``energy``), so the
+relative error of the final truncation is known without another pass.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .empca import SVDResult, reorthonormalise, v_pass
+from .matrix import BTFMatrix
+
+
+@dataclass
+class EigenModel:
+    """An eigenspace model of ``count`` columns.
+
+    Attributes
+    ----------
+    U
+        (n, k) orthonormal basis, float64.
+    S
+        (k,) singular values (of the centred data when ``mean`` is set).
+    count
+        Number of columns summarised.
+    energy
+        Squared Frobenius norm of the (centred) data.
+    mean
+        (n,) mean column for the centred form, ``None`` for the uncentred form.
+    """
+
+    U: np.ndarray
+    S: np.ndarray
+    count: int
+    energy: float
+    mean: np.ndarray | None = None
+
+    @property
+    def centred(self) -> bool:
+        return self.mean is not None
+
+
+def orthonormality_error(U: np.ndarray) -> float:
+    """``||U^T U - I||_F``."""
+    return float(np.linalg.norm(U.T @ U - np.eye(U.shape[1])))
+
+
+def fit_model(B: np.ndarray, k: int, *, centred: bool = False) -> EigenModel:
+    """Eigenspace model of the columns of ``B`` (n, w), at most ``k`` components.
+
+    Examples
+    --------
+    >>> B = np.arange(12.0).reshape(4, 3)
+    >>> fit_model(B, 2).S.round(6).tolist() == np.linalg.svd(B)[1][:2].round(6).tolist()
+    True
+    """
+    B = np.asarray(B, dtype=np.float64)
+    mean = None
+    if centred:
+        mean = B.mean(axis=1) if B.shape[1] else np.zeros(B.shape[0])
+        B = B - mean[:, None]
+    U, S, _ = np.linalg.svd(B, full_matrices=False)
+    k = min(k, S.size)
+    return EigenModel(U[:, :k], S[:k], int(B.shape[1]), float(np.einsum("ij,ij->", B, B)), mean)
+
+
+def _add_columns(U1: np.ndarray, S1: np.ndarray, A: np.ndarray, k: int):
+    """Left singular structure of ``[U1 diag(S1), A]``, truncated to ``k``."""
+    G = U1.T @ A
+    H = A - U1 @ G
+    G2 = U1.T @ H  # orthogonalise twice ("twice is enough")
+    H -= U1 @ G2
+    G += G2
+    Q, R = np.linalg.qr(H)
+    k1 = S1.size
+    top = np.hstack([np.diag(S1), G])
+    bottom = np.hstack([np.zeros((R.shape[0], k1)), R])
+    W, S, _ = np.linalg.svd(np.vstack([top, bottom]), full_matrices=False)
+    k = min(k, S.size)
+    U = np.hstack([U1, Q]) @ W[:, :k]
+    return reorthonormalise(U, S[:k])
+
+
+def merge(a: EigenModel, b: EigenModel, k: int | None = None) -> EigenModel:
+    """Merge two eigenspace models (both centred or both uncentred), keeping ``k`` components.
+
+    Parameters
+    ----------
+    a, b
+        Models over the same rows.
+    k
+        Components kept (default: the larger of the two).
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> B = rng.standard_normal((6, 10))
+    >>> m = merge(fit_model(B[:, :4], 6), fit_model(B[:, 4:], 6))
+    >>> bool(np.allclose(m.S, np.linalg.svd(B, compute_uv=False)))
+    True
+    """
+    if a.centred != b.centred:
+        raise ValueError("cannot merge a centred with an uncentred eigenspace model")
+    if a.U.shape[0] != b.U.shape[0]:
+        raise ValueError(f"models have {a.U.shape[0]} and {b.U.shape[0]} rows")
+    k = int(k if k is not None else max(a.S.size, b.S.size))
+    if b.count == 0:
+        return a
+    if a.count == 0:
+        return b
+    count = a.count + b.count
+    if not a.centred:
+        U, S = _add_columns(a.U, a.S, b.U * b.S[None, :], k)
+        return EigenModel(U, S, count, a.energy + b.energy)
+    diff = a.mean - b.mean
+    weight = a.count * b.count / count
+    A = np.hstack([b.U * b.S[None, :], np.sqrt(weight) * diff[:, None]])
+    U, S = _add_columns(a.U, a.S, A, k)
+    mean = (a.count * a.mean + b.count * b.mean) / count
+    energy = a.energy + b.energy + weight * float(diff @ diff)
+    return EigenModel(U, S, count, energy, mean)
+
+
+def merge_tree(models: Iterable[EigenModel], k: int | None = None) -> EigenModel:
+    """Merge models pairwise in a balanced tree (O(log n) models alive at once)."""
+    from .distributed import _tree
+
+    return _tree(models, lambda a, b: merge(a, b, k))
+
+
+def fit_block(matrix: BTFMatrix, y0: int, y1: int, k: int, centred: bool) -> EigenModel:
+    """Eigenspace model of one column block (the leaf of :func:`merged_svd`)."""
+    return fit_model(matrix.read(y0, y1), k, centred=centred)
+
+
+class _Merger:
+    """Picklable ``merge`` with a fixed ``k`` (for Dask tasks)."""
+
+    def __init__(self, k: int) -> None:
+        self.k = k
+
+    def __call__(self, a: EigenModel, b: EigenModel) -> EigenModel:
+        return merge(a, b, self.k)
+
+
+def merged_svd(
+    matrix: BTFMatrix,
+    k: int,
+    *,
+    oversample: int = 10,
+    center: bool = False,
+    compute_v: bool = False,
+    scheduler: Any = None,
+) -> SVDResult:
+    """Rank-``k`` SVD of a stored BTF matrix by fitting column blocks and merging them in a tree.
+
+    One pass over the data (two with ``compute_v``). Intermediate models keep
+    ``k + oversample`` components, which brings the result close to the
+    optimum; the block width is ``matrix.rows_per_block`` texel rows.
+
+    Examples
+    --------
+    >>> import numpy as np, tempfile, os
+    >>> from formats import store
+    >>> from formats.schemas import btf
+    >>> refl = np.random.default_rng(1).random((2, 2, 1, 8, 3)).astype(np.float32)
+    >>> p = os.path.join(tempfile.mkdtemp(), "b.h5")
+    >>> with store.create(p) as st:
+    ...     st.write_dataset("btf/r", btf.from_numpy(refl, [0, 1], [0, 0], [0, 1], [0, 0],
+    ...                      channel=["Y"]))
+    >>> res = merged_svd(BTFMatrix(p, "btf/r", rows_per_block=1), 4)
+    >>> bool(np.allclose(res.S, np.linalg.svd(refl.reshape(4, 24), compute_uv=False)))
+    True
+    """
+    from .distributed import get_runner
+
+    runner = get_runner(scheduler)
+    n, m = matrix.shape
+    k = int(min(k, n, m))
+    q = int(min(k + max(oversample, 0), n, m))
+    model = runner.map_tree(fit_block, _Merger(q), matrix, matrix.block_ranges(), q, center)
+    U, S = reorthonormalise(model.U[:, :k], model.S[:k])
+    err2 = max(model.energy - float(np.sum(S**2)), 0.0)
+    rel = float(np.sqrt(err2 / model.energy)) if model.energy > 0 else 0.0
+    result = SVDResult(
+        U=U,
+        S=S,
+        mean=model.mean,
+        relative_error=rel,
+        passes=1,
+        history=[rel],
+        squared_norm=model.energy,
+    )
+    if compute_v:
+        vm = matrix.with_(center=True, row_mean=model.mean) if center else matrix
+        result.V = v_pass(vm, U, S, runner)
+        result.passes += 1
+    return result

@@ -1,0 +1,91 @@
+"""EM-PCA and eigenspace merging on stored BTFs against numpy's SVD (the Eckart-Young optimum)."""
+
+import numpy as np
+import pytest
+from btfstore_fixtures import decaying_matrix, optimum, relative_error, store_matrix
+
+from btfstore.empca import empca
+from btfstore.merge import (
+    EigenModel,
+    fit_model,
+    merge,
+    merge_tree,
+    merged_svd,
+    orthonormality_error,
+)
+
+SHAPE = (4, 5, 3, 8, 6)  # 60 rows x 48 texels
+
+
+@pytest.fixture()
+def stored(tmp_path):
+    B = decaying_matrix(60, 48, decay=0.8, seed=1)
+    return store_matrix(tmp_path / "m.h5", B, SHAPE, rows_per_block=2)
+
+
+def test_empca_reaches_the_optimum(stored):
+    matrix, B = stored
+    k = 8
+    res = empca(matrix, k, tol=1e-10, max_iter=200, compute_v=True)
+    assert res.converged and res.passes == res.iterations + 1
+    assert relative_error(B, res.U) <= optimum(B, k) * (1 + 1e-6)
+    assert res.relative_error == pytest.approx(optimum(B, k), rel=1e-6)
+    np.testing.assert_allclose(res.S, np.linalg.svd(B, compute_uv=False)[:k], rtol=1e-6)
+    assert orthonormality_error(res.U) < 1e-12
+    np.testing.assert_allclose(np.linalg.norm(res.V, axis=1), 1.0, rtol=1e-6)
+    # the errors in the history only go down (subspace iteration is monotone)
+    assert all(a >= b - 1e-12 for a, b in zip(res.history, res.history[1:], strict=False))
+
+
+def test_empca_stops_on_tolerance_and_iteration_limit(stored):
+    matrix, B = stored
+    loose = empca(matrix, 8, tol=1e-2, max_iter=200)
+    tight = empca(matrix, 8, tol=1e-10, max_iter=200)
+    assert loose.converged and loose.iterations < tight.iterations
+    capped = empca(matrix, 8, tol=0.0, max_iter=2, oversample=0)
+    assert not capped.converged and capped.iterations == 2
+    assert relative_error(B, capped.U) > optimum(B, 8)
+
+
+@pytest.mark.parametrize("center", [False, True])
+def test_merged_svd_vs_numpy(stored, center):
+    matrix, B = stored
+    k = 8
+    res = merged_svd(matrix, k, compute_v=True, center=center, oversample=10)
+    X = B - B.mean(axis=1, keepdims=True) if center else B
+    s = np.linalg.svd(X, compute_uv=False)
+    assert relative_error(X, res.U) <= optimum(X, k) * 1.02
+    np.testing.assert_allclose(res.S, s[:k], rtol=1e-3)
+    assert res.passes == 2
+    recon = res.U @ np.diag(res.S) @ res.V + (res.mean[:, None] if center else 0.0)
+    assert np.linalg.norm(B - recon) <= np.linalg.norm(B) * optimum(X, k) * 1.03 + 1e-12
+    if center:
+        np.testing.assert_allclose(res.mean, B.mean(axis=1), rtol=1e-12, atol=1e-15)
+
+
+def test_merge_is_exact_when_nothing_is_truncated():
+    rng = np.random.default_rng(3)
+    B = rng.standard_normal((20, 30))
+    parts = [fit_model(B[:, i : i + 5], 20) for i in range(0, 30, 5)]
+    full = merge_tree(parts, 20)
+    np.testing.assert_allclose(full.S, np.linalg.svd(B, compute_uv=False), rtol=1e-10)
+    assert full.count == 30 and full.energy == pytest.approx(float(np.sum(B**2)))
+    cparts = [fit_model(B[:, i : i + 7], 20, centred=True) for i in range(0, 30, 7)]
+    cfull = merge_tree(cparts, 20)
+    Bc = B - B.mean(axis=1, keepdims=True)
+    np.testing.assert_allclose(cfull.S, np.linalg.svd(Bc, compute_uv=False)[:20], rtol=1e-10)
+    np.testing.assert_allclose(cfull.mean, B.mean(axis=1), rtol=1e-12)
+    with pytest.raises(ValueError, match="centred with an uncentred"):
+        merge(parts[0], cparts[0])
+
+
+def test_thousand_merges_stay_orthonormal():
+    rng = np.random.default_rng(7)
+    n, k = 40, 6
+    model = fit_model(rng.standard_normal((n, 3)), k)
+    for _ in range(1000):
+        block = rng.standard_normal((n, 3)) * rng.uniform(1e-3, 1e3)
+        model = merge(model, fit_model(block, k), k)
+    assert isinstance(model, EigenModel) and model.count == 3003
+    assert orthonormality_error(model.U) < 1e-5
+    assert orthonormality_error(model.U) < 1e-12  # in fact at rounding level
