@@ -124,6 +124,7 @@ def compress_btf(
     overwrite: bool = False,
     factor_dtype: str = "float32",
     progress: Any = None,
+    on_pass: Any = None,
     **options: Any,
 ) -> CompressionReport:
     """Compress a stored ``btf`` into a ``btf_factors`` dataset.
@@ -158,7 +159,10 @@ def compress_btf(
     factor_dtype
         dtype of the stored U and V.
     progress
-        Optional callable ``progress(message)``.
+        Optional callable ``progress(message)``, called after each group.
+    on_pass
+        Optional callable ``on_pass(group_label, pass_index, relative_error)``
+        called after every EM-PCA pass (for progress bars).
     **options
         Passed to the fitting method (``tol``, ``max_iter``, ``oversample``, ``seed``).
 
@@ -222,8 +226,12 @@ def compress_btf(
             rows_per_block=rows_per_block,
         )
         t0 = time.perf_counter()
-        res = fit_group(matrix, rank, method, scheduler=scheduler, **options)
         label = [coded_names[c] for c in channels]
+        extra = dict(options)
+        if on_pass is not None and method == "empca":
+            name = "+".join(label)
+            extra["progress"] = lambda i, err, name=name: on_pass(name, i, err)
+        res = fit_group(matrix, rank, method, scheduler=scheduler, **extra)
         report.groups.append(
             GroupReport(
                 label,

@@ -1,0 +1,280 @@
+"""``cgstore btf``: generate, compress, decode and preview BTFs."""
+
+from __future__ import annotations
+
+import click
+
+command = click.Group(
+    "btf",
+    help="Generate, compress (EM-PCA / eigenspace merging), decode "
+    "and preview bidirectional texture functions.",
+)
+
+
+def _indices(text: str | None) -> list[int] | slice | None:
+    """``"0,5,9"`` -> list, ``"2:10"`` -> slice, ``None``/``"all"`` -> None."""
+    from formats.errors import CgstoreError
+
+    if text is None or text == "all":
+        return None
+    try:
+        if ":" in text:
+            parts = [int(p) if p else None for p in text.split(":")]
+            return slice(*parts)
+        return [int(t) for t in text.split(",") if t.strip()]
+    except ValueError:
+        raise CgstoreError(f"bad index list {text!r}; use e.g. 0,5,9 or 2:10 or all") from None
+
+
+def _region(text: str | None) -> tuple[int, int, int, int] | None:
+    from formats.errors import CgstoreError
+
+    if text is None:
+        return None
+    try:
+        ys, xs = text.split(",")
+        y0, y1 = (int(v) for v in ys.split(":"))
+        x0, x1 = (int(v) for v in xs.split(":"))
+    except ValueError:
+        raise CgstoreError(f"bad region {text!r}; use Y0:Y1,X0:X1 (half-open)") from None
+    return (y0, y1, x0, x1)
+
+
+@command.command("generate")
+@click.argument("material_class", metavar="CLASS")
+@click.argument("out", type=click.Path(dir_okay=False))
+@click.option("--size", default=128, show_default=True, help="Texels per side.")
+@click.option("--seed", default=0, show_default=True, help="Seed of the material's noise.")
+@click.option(
+    "--sampling",
+    "sampling_name",
+    type=click.Choice(["dome1", "ubo2003"]),
+    default="dome1",
+    show_default=True,
+    help="Direction sampling (lights and views).",
+)
+@click.option("--group", default=None, help="Group name (default btf/<CLASS><SEED>).")
+@click.option("--force", is_flag=True, help="Overwrite OUT.")
+def generate(
+    material_class: str,
+    out: str,
+    size: int,
+    seed: int,
+    sampling_name: str,
+    group: str | None,
+    force: bool,
+) -> None:
+    """Render a procedural material CLASS (wood, fabric/carpet, stone, leather, metal) as a
+    BTF into the new store OUT, block by block."""
+    from btfstore import generator, sampling
+    from formats.errors import CgstoreError
+
+    dirs = sampling.dome1() if sampling_name == "dome1" else sampling.ubo2003()
+    group = group or f"btf/{material_class}{seed:02d}"
+    try:
+        generator.write_generated(
+            out,
+            group,
+            material_class,
+            dirs,
+            dirs,
+            size=size,
+            seed=seed,
+            overwrite=force,
+            progress=True,
+        )
+    except ValueError as exc:
+        raise CgstoreError(str(exc)) from None
+    click.echo(f"wrote {out}:{group} ({len(dirs)} x {len(dirs)} directions, {size} x {size})")
+
+
+@command.command("compress")
+@click.argument("inp", metavar="IN", type=click.Path(dir_okay=False))
+@click.argument("out", type=click.Path(dir_okay=False))
+@click.option("--group", default=None, help="btf group of IN (default: its only dataset).")
+@click.option("--out-group", default=None, help="Group in OUT (default btf_factors/<name>).")
+@click.option(
+    "--ranks",
+    default="200,100,100",
+    show_default=True,
+    help="Rank per channel group (one value: all groups).",
+)
+@click.option("--method", type=click.Choice(["empca", "merge"]), default="empca", show_default=True)
+@click.option(
+    "--layout",
+    type=click.Choice(["dfmf", "fmf"]),
+    default="dfmf",
+    show_default=True,
+    help="One factorisation per channel (dfmf) or one for all (fmf).",
+)
+@click.option(
+    "--color-model",
+    default="yuv_log",
+    show_default=True,
+    help="Range reduction before fitting (rgb: none).",
+)
+@click.option(
+    "--scheduler",
+    default=None,
+    metavar="ADDR",
+    help="Dask scheduler address (tcp://HOST:8786); default in-process.",
+)
+@click.option(
+    "--connect-timeout", default=10.0, show_default=True, help="Seconds to wait for the scheduler."
+)
+@click.option("--tol", default=1e-4, show_default=True, help="EM-PCA stopping tolerance.")
+@click.option("--max-iter", default=30, show_default=True, help="Most EM-PCA passes.")
+@click.option("--rows-per-block", default=None, type=int, help="Texel rows per column block.")
+@click.option("--force", is_flag=True, help="Replace OUT-GROUP if it exists.")
+@click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
+def compress(
+    inp: str,
+    out: str,
+    group: str | None,
+    out_group: str | None,
+    ranks: str,
+    method: str,
+    layout: str,
+    color_model: str,
+    scheduler: str | None,
+    connect_timeout: float,
+    tol: float,
+    max_iter: int,
+    rows_per_block: int | None,
+    force: bool,
+    as_json: bool,
+) -> None:
+    """Compress the BTF in IN into truncated SVD factors (btf_factors) in OUT."""
+    import json
+    import sys
+
+    from btfstore.compress import compress_btf
+    from btfstore.distributed import connect
+
+    options = {"tol": tol, "max_iter": max_iter} if method == "empca" else {}
+
+    def on_pass(name: str, index: int, err: float) -> None:
+        if sys.stderr.isatty():
+            click.echo(f"\r{name}: pass {index}, rel. error {err:.4e}   ", err=True, nl=False)
+
+    with connect(scheduler, timeout_s=connect_timeout) as runner:
+        report = compress_btf(
+            inp,
+            group,
+            out,
+            out_group,
+            ranks=ranks,
+            method=method,
+            layout=layout,
+            color_model=None if color_model == "rgb" else color_model,
+            scheduler=runner,
+            rows_per_block=rows_per_block,
+            overwrite=force,
+            on_pass=on_pass,
+            **options,
+        )
+    if sys.stderr.isatty():
+        click.echo("", err=True)
+    if as_json:
+        click.echo(json.dumps(report.as_dict(), indent=2))
+        return
+    click.echo(f"wrote {report.output}:{report.group} ({method}, {layout})")
+    click.echo("| channels | rank | rel. projection error | passes | converged | s |")
+    click.echo("|---|---|---|---|---|---|")
+    for g in report.groups:
+        click.echo(
+            f"| {'+'.join(g.channels)} | {g.rank} | {g.relative_error:.4e} | {g.passes} | "
+            f"{g.converged} | {g.seconds:.1f} |"
+        )
+
+
+@command.command("decode")
+@click.argument("inp", metavar="IN", type=click.Path(dir_okay=False))
+@click.argument("out", type=click.Path(dir_okay=False))
+@click.option("--group", default=None, help="btf_factors group of IN.")
+@click.option("--out-group", default=None, help="btf group in OUT (default btf/<name>).")
+@click.option("--lights", default=None, help="Light indices: 0,5,9 or 2:10 (default all).")
+@click.option("--views", default=None, help="View indices (default all).")
+@click.option("--region", default=None, help="Texels Y0:Y1,X0:X1 (default all).")
+@click.option("--components", default=None, type=int, help="Use the first K components.")
+@click.option("--force", is_flag=True, help="Overwrite OUT.")
+def decode(
+    inp: str,
+    out: str,
+    group: str | None,
+    out_group: str | None,
+    lights: str | None,
+    views: str | None,
+    region: str | None,
+    components: int | None,
+    force: bool,
+) -> None:
+    """Decode (a subset of) compressed factors in IN into a btf dataset in the new store OUT.
+    Only the rows, tiles and components the request touches are read."""
+    import numpy as np
+
+    from formats import store
+    from formats.btf_decode import decode_factors
+    from formats.schemas import btf
+
+    group = store.resolve_group(inp, group)
+    li, vi, reg = _indices(lights), _indices(views), _region(region)
+    values = decode_factors(inp, group, li, vi, reg, components)
+    src = store.open_dataset(inp, group)
+    lsel = slice(None) if li is None else li
+    vsel = slice(None) if vi is None else vi
+    lt, lp = src["light_theta"].values[lsel], src["light_phi"].values[lsel]
+    vt, vp = src["view_theta"].values[vsel], src["view_phi"].values[vsel]
+    n_ch = values.shape[2]
+    names = ["R", "G", "B"] if n_ch == 3 else [f"band{i}" for i in range(n_ch)]
+    ds = btf.from_numpy(
+        values.astype(np.float32),
+        lt,
+        lp,
+        vt,
+        vp,
+        channel=names,
+        color_space="linear_rgb" if n_ch <= 3 else "spectral",
+        sampling=str(src.attrs.get("sampling", "custom")),
+        source_file=f"{inp}:{group}",
+        reader="cgstore btf decode",
+    )
+    src.close()
+    out_group = out_group or "btf/" + group.rsplit("/", 1)[-1]
+    with store.create(out, overwrite=force) as st:
+        st.write_dataset(out_group, ds)
+    click.echo(f"wrote {out}:{out_group} {tuple(values.shape)}")
+
+
+@command.command("preview")
+@click.argument("inp", metavar="IN", type=click.Path(dir_okay=False))
+@click.argument("png", type=click.Path(dir_okay=False))
+@click.option("--group", default=None, help="btf or btf_factors group of IN.")
+@click.option("--pairs", default=None, help="(light,view) pairs: 0-0,0-50,10-75.")
+@click.option("--texel", default="0,0", show_default=True, help="Texel Y,X of the ABRDF image.")
+@click.option("--exposure", default=1.0, show_default=True)
+@click.option("--force", is_flag=True, help="Overwrite PNG.")
+def preview(
+    inp: str,
+    png: str,
+    group: str | None,
+    pairs: str | None,
+    texel: str,
+    exposure: float,
+    force: bool,
+) -> None:
+    """Write PNG: images for chosen (light, view) pairs and one texel's ABRDF (light x view)."""
+    from btfstore.preview import write_preview
+    from formats.errors import CgstoreError
+
+    try:
+        pair_list = (
+            [tuple(int(v) for v in p.split("-")) for p in pairs.split(",")] if pairs else None
+        )
+        ty, tx = (int(v) for v in texel.split(","))
+    except ValueError:
+        raise CgstoreError("use --pairs L-V,L-V and --texel Y,X with integers") from None
+    write_preview(
+        inp, group, png, pairs=pair_list, texel=(ty, tx), exposure=exposure, overwrite=force
+    )
+    click.echo(f"wrote {png}")
