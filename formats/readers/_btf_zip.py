@@ -1,0 +1,115 @@
+"""Zip archives of angle-named BTF images (UBO2003 JPEGs, ATRIUM Radiance HDR).
+
+Each dask task reopens the archive by path (so workers never share a handle)
+and decodes the images of one view.
+"""
+
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import FormatError
+from ._btf_images import (
+    Linearize,
+    build_grid,
+    check_linearize,
+    check_shape,
+    decode_image,
+    encode_image,
+    grid_dataset,
+    iter_images,
+    single_dataset,
+)
+
+ZIP_MAGIC = b"PK\x03\x04"
+
+
+def _open(path: Path) -> zipfile.ZipFile:
+    try:
+        return zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise FormatError(f"{path}: not a readable zip archive ({exc})") from None
+
+
+def _load_view(
+    path: str, members: tuple[str, ...], linearize: Linearize, shape: tuple[int, ...]
+) -> np.ndarray:
+    out = np.empty((len(members), *shape), np.float32)
+    with _open(Path(path)) as z:
+        for i, name in enumerate(members):
+            try:
+                data = z.read(name)
+            except (zipfile.BadZipFile, OSError, KeyError) as exc:
+                raise FormatError(f"{path}: member {name!r} cannot be read ({exc})") from None
+            img = decode_image(data, name, path, linearize)
+            check_shape(img, shape, name, path)
+            out[i] = img
+    return out
+
+
+def read_zip(
+    path: Path,
+    extensions: tuple[str, ...],
+    *,
+    linearize: Linearize,
+    reader: str,
+    sampling: str,
+    group: str | None,
+) -> dict[str, Any]:
+    """A zip of angle-named images as ``{group: btf dataset}`` (lazy)."""
+    linearize = check_linearize(linearize)
+    with _open(path) as z:
+        grid = build_grid(z.namelist(), path, extensions)
+        first_name = grid.members[0][0]
+        first = decode_image(z.read(first_name), first_name, path, linearize)
+
+    def load(members: tuple[str, ...]) -> np.ndarray:
+        return _load_view(str(path), members, linearize, first.shape)
+
+    attrs = {"sampling": sampling, "source_file": str(path), "reader": reader}
+    if linearize is not None:
+        attrs["linearized_from"] = str(linearize)
+    ds = grid_dataset(grid, load, first, attrs)
+    return {group or f"btf/{path.stem}": ds}
+
+
+def write_zip(
+    path: Path,
+    datasets: Any,
+    *,
+    overwrite: bool,
+    pattern: str,
+    ext: str,
+    linearize: Linearize,
+    quality: int = 95,
+) -> None:
+    """Write one ``btf`` dataset as a zip of angle-named images, atomically."""
+    from ..store import atomic_file
+
+    ds = single_dataset(datasets, path)
+    linearize = check_linearize(linearize)
+    with (
+        atomic_file(path, overwrite=overwrite) as tmp,
+        zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_STORED) as z,
+    ):
+        for name, img in iter_images(ds, pattern):
+            z.writestr(name, encode_image(img, ext, linearize, quality=quality))
+
+
+def sniff_zip(path: Path, extensions: tuple[str, ...]) -> bool:
+    """Whether a zip holds angle-named images with one of ``extensions``."""
+    from ._btf_images import parse_angles
+
+    with zipfile.ZipFile(path) as z:
+        for name in z.namelist()[:200]:
+            if name.lower().endswith(extensions):
+                try:
+                    if parse_angles(name, path) is not None:
+                        return True
+                except FormatError:
+                    continue
+    return False
