@@ -118,7 +118,7 @@ def read_ubo2014(
         elif kind == "pvf":
             ds = read_pvf(r, sig, image_origin)
         else:
-            ds = read_bdi(r, image_origin, fill)
+            ds = read_bdi(r, image_origin, float(fill))
     return {group or f"btf/{path.stem}": ds}
 
 

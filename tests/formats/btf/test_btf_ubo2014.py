@@ -378,3 +378,62 @@ def test_writer_errors(tmp_path):
         bad["reflectance"][0, 0, 0, 0, 0] = np.nan
         write_ubo2014(tmp_path / "y.bdi", {"a": bad})
     assert not (tmp_path / "y.bdi").exists()  # atomic: nothing left behind
+
+
+def test_cli_convert_dfmf_to_a_store_and_back(tmp_path, capsys):
+    from tools.cli import main
+
+    src = tmp_path / "mat.btf"
+    write_ubo2014(src, {"x": factors_dataset()})
+    assert main(["convert", str(src), str(tmp_path / "s.h5")]) == 0
+    stored = open_dataset(tmp_path / "s.h5", "btf/mat", decode=False)
+    assert stored.attrs["cgstore_kind"] == "btf_factors"
+    assert main(["convert", str(tmp_path / "s.h5"), str(tmp_path / "back.btf")]) == 0
+    assert (tmp_path / "back.btf").read_bytes() == src.read_bytes()
+    bdi = tmp_path / "b.bdi"
+    write_ubo2014(bdi, {"x": btf_dataset()})
+    args = ["convert", str(bdi), str(tmp_path / "b.h5"), "--option", "image_origin=bottom-left"]
+    assert main(args) == 0
+    flipped = open_dataset(tmp_path / "b.h5", "btf/b")
+    np.testing.assert_array_equal(
+        flipped.reflectance.values, btf_dataset().reflectance.values[..., ::-1, :]
+    )
+    capsys.readouterr()
+
+
+@settings(
+    max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(position=st.integers(0, 400), byte=st.integers(0, 255), cut=st.integers(0, 420))
+def test_damaged_bdi_files_never_crash(tmp_path, position, byte, cut):
+    data = bytearray(minimal_bdi()[0])
+    data[min(position, len(data) - 1)] = byte
+    path = write(tmp_path / "fuzz.bdi", bytes(data[:cut] if cut < 300 else data))
+    try:
+        ds = read_ubo2014(path)["btf/fuzz"]
+        ds.reflectance.values  # noqa: B018
+    except CgstoreError:
+        return
+
+
+@settings(
+    max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    n_lights=st.integers(1, 5),
+    n_views=st.integers(1, 5),
+    height=st.integers(1, 4),
+    width=st.integers(1, 4),
+    data=st.data(),
+)
+def test_dfmf_round_trip_property(tmp_path, n_lights, n_views, height, width, data):
+    limit = min(n_lights * n_views, height * width)
+    ranks = tuple(data.draw(st.integers(1, limit)) for _ in range(3))
+    ds = factors_dataset(n_lights, n_views, height, width, ranks, seed=n_lights + 7 * width)
+    path = tmp_path / "p.btf"
+    write_ubo2014(path, {"x": ds}, overwrite=True)
+    back = read_ubo2014(path)["btf/p"]
+    np.testing.assert_array_equal(back.U.values, ds.U.values)
+    np.testing.assert_array_equal(back["rank"].values, ranks)
+    write_ubo2014(tmp_path / "q.btf", {"x": back}, overwrite=True)
+    assert (tmp_path / "q.btf").read_bytes() == path.read_bytes()
