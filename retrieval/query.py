@@ -1,0 +1,192 @@
+"""Querying an index with a new image, and contact sheets of the results (HTML or PNG)."""
+
+from __future__ import annotations
+
+import base64
+import html
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from formats.errors import StoreError
+
+from .describe import METRIC_OF, describe_image, query_weights, va_sp_sift
+from .imageio import read_image
+from .index import DEFAULT_GROUP
+from .search import search_store
+
+
+@dataclass
+class QueryResult:
+    """A ranked list: scores, indices, labels, domains and source paths, best first."""
+
+    query_path: str
+    query_image: np.ndarray
+    saliency: np.ndarray
+    metric: str
+    scores: np.ndarray
+    indices: np.ndarray
+    labels: list[str]
+    domains: list[str]
+    sources: list[str]
+
+
+def query_image(
+    store_path: str | os.PathLike,
+    image_path: str | os.PathLike,
+    *,
+    descriptor: str = "nhog",
+    va: bool = False,
+    k: int = 10,
+    threshold: float | None = None,
+    group: str = DEFAULT_GROUP,
+) -> QueryResult:
+    """Describe ``image_path`` with the index's parameters and search the index.
+
+    The search streams the stored descriptor block by block
+    (:func:`retrieval.search.search_store`).
+    """
+    import h5py
+
+    from formats import store
+
+    from .describe import Parameters
+
+    grp = "/" + group.strip("/")
+    with store.open_h5(store_path) as f:
+        if grp not in f:
+            raise StoreError(f"{store_path}: no index group {grp!r}")
+        g = f[grp]
+        params = Parameters.from_json(g.attrs["parameters"])
+        if descriptor not in g:
+            raise StoreError(
+                f"{store_path}:{grp}: holds no {descriptor!r} descriptor; it has "
+                f"{', '.join(d for d in params.descriptors)}"
+            )
+        vocab = g["vocabulary"][...] if "vocabulary" in g else None
+
+        def strings(name: str) -> np.ndarray:
+            return np.asarray(
+                g[name].asstr()[...] if h5py.check_string_dtype(g[name].dtype) else g[name][...]
+            )
+
+        labels, domains, sources = strings("label"), strings("domain"), strings("source")
+    img = read_image(image_path)
+    d = describe_image(img, params, vocab)
+    weights = None
+    if descriptor == "spsift":
+        q = va_sp_sift(img, d["weights"], params, vocab) if va else d["spsift"]
+    else:
+        q = np.asarray(d[descriptor], dtype=np.float32)
+        if descriptor == "gist":
+            q = q.reshape(q.shape[0], -1)
+        if va:
+            weights = query_weights(d["weights"], descriptor, params, threshold)[None]
+    res = search_store(
+        store_path, grp, descriptor, q[None], metric=METRIC_OF[descriptor], k=k, weights=weights
+    )
+    idx = res.indices[0]
+    ok = idx >= 0
+    idx = idx[ok]
+    return QueryResult(
+        str(image_path),
+        img,
+        d["saliency"],
+        res.metric,
+        res.scores[0][ok],
+        idx,
+        [str(labels[i]) for i in idx],
+        [str(domains[i]) for i in idx],
+        [str(sources[i]) for i in idx],
+    )
+
+
+def _png_bytes(rgb: np.ndarray, side: int = 160) -> bytes:
+    import cv2
+
+    img = np.asarray(rgb)
+    if img.dtype != np.uint8:
+        img = np.clip(img * 255.0, 0, 255).astype(np.uint8)
+    if img.ndim == 2:
+        img = cv2.applyColorMap(img, cv2.COLORMAP_INFERNO)[:, :, ::-1]
+    scale = side / max(img.shape[:2])
+    img = cv2.resize(
+        img, (max(1, round(img.shape[1] * scale)), max(1, round(img.shape[0] * scale)))
+    )
+    ok, buf = cv2.imencode(".png", np.ascontiguousarray(img[:, :, ::-1]))
+    return buf.tobytes()
+
+
+def _result_images(result: QueryResult) -> list[np.ndarray | None]:
+    out = []
+    for src in result.sources:
+        try:
+            out.append(read_image(src))
+        except Exception:  # noqa: BLE001 - a moved result file shows as a blank tile
+            out.append(None)
+    return out
+
+
+def contact_sheet_html(result: QueryResult, path: str | os.PathLike) -> None:
+    """Write a self-contained HTML page: query, its saliency map, then the ranked results."""
+    from formats.store import atomic_file
+
+    def tile(png: bytes | None, caption: str) -> str:
+        img = (
+            f'<img src="data:image/png;base64,{base64.b64encode(png).decode()}">'
+            if png is not None
+            else '<div style="width:160px;height:160px;background:#ccc"></div>'
+        )
+        cap = html.escape(caption)
+        return (
+            f'<figure style="display:inline-block;margin:4px">{img}'
+            f"<figcaption>{cap}</figcaption></figure>"
+        )
+
+    tiles = [
+        tile(_png_bytes(result.query_image), "query"),
+        tile(_png_bytes(result.saliency), "saliency"),
+    ]
+    for r, (img, s, lab, dom) in enumerate(
+        zip(_result_images(result), result.scores, result.labels, result.domains, strict=True), 1
+    ):
+        tiles.append(tile(None if img is None else _png_bytes(img), f"{r}. {lab}/{dom} {s:.4g}"))
+    body = (
+        f"<!doctype html><html><head><meta charset='utf-8'><title>cgstore query</title></head>"
+        f"<body><h3>{html.escape(Path(result.query_path).name)} ({result.metric})</h3>"
+        + "".join(tiles)
+        + "</body></html>"
+    )
+    with atomic_file(path, overwrite=True) as tmp:
+        Path(tmp).write_text(body, encoding="utf-8")
+
+
+def contact_sheet_png(result: QueryResult, path: str | os.PathLike) -> None:
+    """Write a PNG contact sheet (matplotlib): query, saliency, ranked results."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from formats.store import atomic_file
+
+    imgs = [result.query_image, result.saliency, *_result_images(result)]
+    caps = ["query", "saliency"] + [
+        f"{r}. {lab}/{dom}"
+        for r, (lab, dom) in enumerate(zip(result.labels, result.domains, strict=True), 1)
+    ]
+    cols = min(6, len(imgs))
+    rows = -(-len(imgs) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(2 * cols, 2.2 * rows), squeeze=False)
+    for ax in axes.ravel():
+        ax.axis("off")
+    for ax, img, cap in zip(axes.ravel(), imgs, caps, strict=False):
+        if img is not None:
+            ax.imshow(img, cmap="inferno" if np.ndim(img) == 2 else None)
+        ax.set_title(cap, fontsize=7)
+    fig.tight_layout()
+    with atomic_file(path, overwrite=True) as tmp:
+        fig.savefig(tmp, format="png", dpi=80)
+    plt.close(fig)

@@ -1,0 +1,453 @@
+"""Exact top-k search over descriptor indexes: in memory, streamed from a store, or sharded on Dask.
+
+Metrics (all per-query weights over cells, see :mod:`retrieval.similarity`):
+
+* ``"canberra"``: weighted Canberra distance ``sum_c w_c sum_i |q-x|/(|q|+|x|)``
+  (0/0 -> 0), ascending; ranking by it equals ranking by Eq. 2 descending.
+* ``"sqeuclidean"``: weighted squared Euclidean ``sum_c w_c ||q_c - x_c||^2``,
+  ascending; equals Eq. 1 descending. Batched queries go through BLAS as one
+  inner product over ``[x, |x_c|^2 per cell]`` (``-2 w_c q`` and ``w_c``).
+* ``"intersection"``: histogram intersection, *descending* (returned as is;
+  internally ranked by its negative).
+
+Cells with zero weight are skipped by the numba kernels (VA with a threshold
+reads only the salient cells). Ties are broken by the smaller image index, so
+results are deterministic and equal to a brute-force ``numpy`` ranking.
+Memory is bounded by one block of images; float16 storage is converted to
+float32 block by block.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit, prange
+
+_TINY = np.float32(np.finfo(np.float32).tiny)
+
+
+@dataclass(frozen=True)
+class TopK:
+    """Result of a search: ``(queries, k)`` scores and image indices, best first.
+
+    ``scores`` are distances for ``canberra``/``sqeuclidean`` (ascending) and
+    intersections for ``intersection`` (descending). Missing entries (fewer
+    than k images) have index -1.
+    """
+
+    scores: np.ndarray
+    indices: np.ndarray
+    metric: str
+
+
+# --------------------------------------------------------------------------- numba kernels
+
+
+#: Features per accumulation chunk of the kernels (float32 partial sums, float64 total).
+CHUNK_FEATURES = 1024
+
+
+@njit(parallel=True, fastmath=True, cache=True)
+def canberra_kernel(x, q, wf, active, chunk, out):  # pragma: no cover - compiled
+    """out[j, b] = sum_f wf[j, f] |q[j, f] - x[b, f]| / (|q| + |x|), 0/0 -> 0.
+
+    ``x`` (images, F) and ``q`` (queries, F) float32 rows, ``wf`` (queries, F)
+    float32 per-feature weights, ``active`` (queries, chunks) whether a chunk of
+    ``chunk`` features has any non-zero weight (chunks without are skipped).
+    """
+    n = x.shape[1]
+    for b in prange(x.shape[0]):
+        xb = x[b]
+        for j in range(q.shape[0]):
+            qj = q[j]
+            wj = wf[j]
+            acc = 0.0
+            for ci in range(active.shape[1]):
+                if not active[j, ci]:
+                    continue
+                s0 = ci * chunk
+                s1 = min(s0 + chunk, n)
+                s = np.float32(0.0)
+                for i in range(s0, s1):
+                    a = qj[i]
+                    v = xb[i]
+                    s += wj[i] * (abs(a - v) / max(abs(a) + abs(v), _TINY))
+                acc += s
+            out[j, b] = acc
+
+
+@njit(parallel=True, fastmath=True, cache=True)
+def sqeuclidean_kernel(x, q, wf, active, chunk, out):  # pragma: no cover - compiled
+    """out[j, b] = sum_f wf[j, f] (q[j, f] - x[b, f])^2 (same layout as :func:`canberra_kernel`)."""
+    n = x.shape[1]
+    for b in prange(x.shape[0]):
+        xb = x[b]
+        for j in range(q.shape[0]):
+            qj = q[j]
+            wj = wf[j]
+            acc = 0.0
+            for ci in range(active.shape[1]):
+                if not active[j, ci]:
+                    continue
+                s0 = ci * chunk
+                s1 = min(s0 + chunk, n)
+                s = np.float32(0.0)
+                for i in range(s0, s1):
+                    d = qj[i] - xb[i]
+                    s += wj[i] * (d * d)
+                acc += s
+            out[j, b] = acc
+
+
+def _feature_weights(weights: np.ndarray, n_features: int) -> tuple[np.ndarray, np.ndarray, int]:
+    """Per-feature float32 weights and the per-chunk activity mask of the kernels."""
+    nq, nc = weights.shape
+    wf = np.ascontiguousarray(np.repeat(weights.astype(np.float32), n_features, axis=1))
+    total = nc * n_features
+    chunk = max(n_features, (CHUNK_FEATURES // n_features) * n_features)
+    n_chunks = -(-total // chunk)
+    padded = np.zeros((nq, n_chunks * chunk), dtype=bool)
+    padded[:, :total] = wf != 0
+    return wf, np.ascontiguousarray(padded.reshape(nq, n_chunks, chunk).any(axis=2)), chunk
+
+
+@njit(parallel=True, fastmath=True, cache=True)
+def intersection_kernel(x, q, out):  # pragma: no cover - compiled
+    """out[j, b] = -sum_i min(q[j, i], x[b, i]) (negated: smaller = closer)."""
+    nb, nd = x.shape
+    nq = q.shape[0]
+    for b in prange(nb):
+        for j in range(nq):
+            s = 0.0
+            for i in range(nd):
+                s += min(q[j, i], x[b, i])
+            out[j, b] = -s
+
+
+# --------------------------------------------------------------------------- block scoring
+
+
+def _as3d(a: np.ndarray, n_cells: int | None) -> np.ndarray:
+    if a.ndim == 2 and n_cells is not None:
+        return a.reshape(a.shape[0], n_cells, -1)
+    if a.ndim == 2:
+        return a[:, None, :]
+    return a.reshape(a.shape[0], a.shape[1], -1)
+
+
+def block_scores(
+    block: np.ndarray,
+    queries: np.ndarray,
+    weights: np.ndarray,
+    metric: str,
+    *,
+    method: str = "auto",
+) -> np.ndarray:
+    """Scores (queries, images) of one block, oriented so that smaller = closer.
+
+    Parameters
+    ----------
+    block
+        (images, cells, features) descriptors (float32 or float16).
+    queries
+        (queries, cells, features) float32.
+    weights
+        (queries, cells) float64 per-query cell weights.
+    metric
+        ``"canberra"``, ``"sqeuclidean"`` or ``"intersection"``.
+    method
+        ``"numba"``, ``"blas"`` (sqeuclidean only) or ``"auto"`` (BLAS from 4 queries on).
+    """
+    x = np.ascontiguousarray(block, dtype=np.float32)
+    out = np.empty((queries.shape[0], x.shape[0]))
+    if metric == "intersection":
+        intersection_kernel(x.reshape(x.shape[0], -1), queries.reshape(queries.shape[0], -1), out)
+        return out
+    if metric == "canberra":
+        wf, active, chunk = _feature_weights(weights, x.shape[2])
+        canberra_kernel(
+            x.reshape(x.shape[0], -1), queries.reshape(queries.shape[0], -1), wf, active, chunk, out
+        )
+        return out
+    if metric == "sqeuclidean":
+        use_blas = method == "blas" or (method == "auto" and queries.shape[0] >= 4)
+        if not use_blas:
+            wf, active, chunk = _feature_weights(weights, x.shape[2])
+            sqeuclidean_kernel(
+                x.reshape(x.shape[0], -1),
+                queries.reshape(queries.shape[0], -1),
+                wf,
+                active,
+                chunk,
+                out,
+            )
+            return out
+        x64 = x.astype(np.float64)
+        q64 = queries.astype(np.float64)
+        cell_norms = np.einsum("bcf,bcf->bc", x64, x64)
+        qw = (q64 * weights[:, :, None]).reshape(q64.shape[0], -1)
+        const = np.einsum("jcf,jcf,jc->j", q64, q64, weights)
+        out = cell_norms @ weights.T - 2.0 * (x64.reshape(x64.shape[0], -1) @ qw.T)
+        return np.maximum(out.T + const[:, None], 0.0)
+    raise ValueError(f"unknown metric {metric!r}; expected canberra, sqeuclidean or intersection")
+
+
+def select_topk(scores: np.ndarray, indices: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The k smallest scores of each row (ties: smaller index first), sorted.
+
+    Parameters
+    ----------
+    scores
+        (queries, m) float64, smaller = better; ``inf`` marks excluded entries.
+    indices
+        (queries, m) or (m,) int64 image indices of the columns.
+    """
+    q, m = scores.shape
+    idx = np.broadcast_to(indices, scores.shape)
+    if m > 4 * k:
+        kth = np.partition(scores, k - 1, axis=1)[:, k - 1 : k]
+        keep = scores <= kth
+        out_s = np.full((q, k), np.inf)
+        out_i = np.full((q, k), -1, dtype=np.int64)
+        for j in range(q):
+            s, i = scores[j, keep[j]], idx[j, keep[j]]
+            order = np.lexsort((i, s))[:k]
+            out_s[j, : order.size], out_i[j, : order.size] = s[order], i[order]
+        return out_s, out_i
+    order = np.lexsort((idx, scores), axis=1)[:, :k]
+    out_s = np.take_along_axis(scores, order, 1)
+    out_i = np.take_along_axis(idx, order, 1).astype(np.int64)
+    if out_s.shape[1] < k:
+        pad = k - out_s.shape[1]
+        out_s = np.pad(out_s, ((0, 0), (0, pad)), constant_values=np.inf)
+        out_i = np.pad(out_i, ((0, 0), (0, pad)), constant_values=-1)
+    return out_s, out_i
+
+
+def merge_topk(
+    parts: Iterable[tuple[np.ndarray, np.ndarray]], k: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Merge partial (scores, indices) top-k lists into the global top-k (same tie rule)."""
+    parts = list(parts)
+    s = np.concatenate([p[0] for p in parts], axis=1)
+    i = np.concatenate([p[1] for p in parts], axis=1)
+    s = np.where(i < 0, np.inf, s)
+    return select_topk(s, i, k)
+
+
+def _prepare(
+    queries: np.ndarray, weights: np.ndarray | None, n_cells: int | None
+) -> tuple[np.ndarray, np.ndarray]:
+    q = np.asarray(queries, dtype=np.float32)
+    if n_cells is not None and q.ndim >= 1 and q.shape[0] == n_cells and q.ndim in (1, 2):
+        q = q[None]
+    q = np.ascontiguousarray(_as3d(q, n_cells))
+    if weights is None:
+        w = np.ones(q.shape[:2])
+    else:
+        w = np.asarray(weights, dtype=np.float64).reshape(q.shape[0], -1)
+        if w.shape[1] != q.shape[1]:
+            raise ValueError(f"weights: expected {q.shape[1]} cells per query, got {w.shape[1]}")
+    return q, np.ascontiguousarray(w)
+
+
+def _finish(s: np.ndarray, i: np.ndarray, metric: str) -> TopK:
+    if metric == "intersection":
+        s = -s
+    return TopK(s, i, metric)
+
+
+def _search_blocks(
+    blocks: Iterable[tuple[int, np.ndarray]],
+    q: np.ndarray,
+    w: np.ndarray,
+    metric: str,
+    k: int,
+    exclude: np.ndarray | None,
+    method: str,
+) -> tuple[np.ndarray, np.ndarray]:
+    best_s = np.full((q.shape[0], k), np.inf)
+    best_i = np.full((q.shape[0], k), -1, dtype=np.int64)
+    for start, data in blocks:
+        x = _as3d(np.asarray(data), q.shape[1]) if metric != "intersection" else data
+        x = x.reshape(x.shape[0], q.shape[1], -1) if metric != "intersection" else x
+        sc = block_scores(x, q, w, metric, method=method)
+        idx = np.arange(start, start + sc.shape[1], dtype=np.int64)
+        if exclude is not None:
+            sc[np.asarray(exclude)[:, None] == idx[None, :]] = np.inf
+        best_s, best_i = merge_topk([(best_s, best_i), select_topk(sc, idx, k)], k)
+    return best_s, best_i
+
+
+def search(
+    queries: np.ndarray,
+    database: np.ndarray,
+    *,
+    metric: str,
+    k: int = 10,
+    weights: np.ndarray | None = None,
+    exclude: np.ndarray | None = None,
+    block_images: int = 2048,
+    method: str = "auto",
+) -> TopK:
+    """Exact top-k of in-memory descriptors, processed ``block_images`` rows at a time.
+
+    Parameters
+    ----------
+    queries
+        (queries, cells, features) or one (cells, features) query; for
+        ``intersection`` (queries, bins).
+    database
+        (images, cells, features) (or (images, bins)); float32 or float16,
+        any array supporting slicing (e.g. an ``h5py`` dataset).
+    metric
+        ``"canberra"``, ``"sqeuclidean"`` or ``"intersection"``.
+    k
+        Number of results.
+    weights
+        (queries, cells) weights of each query (``None``: unweighted).
+    exclude
+        (queries,) image index to leave out per query (the query itself), or ``None``.
+    block_images
+        Images per block (bounds memory).
+    method
+        Kernel choice for ``sqeuclidean`` (see :func:`block_scores`).
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> db = rng.random((50, 4, 3), dtype=np.float32)
+    >>> search(db[7], db, metric="canberra", k=3).indices[0, 0]
+    np.int64(7)
+    """
+    n = database.shape[0]
+    n_cells = None if metric == "intersection" else database.shape[1]
+    if metric == "intersection":
+        q = np.ascontiguousarray(
+            np.asarray(queries, dtype=np.float32).reshape(-1, database.shape[1])
+        )
+        w = np.ones((q.shape[0], 1))
+    else:
+        q, w = _prepare(queries, weights, n_cells)
+    ex = None if exclude is None else np.asarray(exclude, dtype=np.int64).reshape(-1)
+    blocks = ((s, database[s : s + block_images]) for s in range(0, n, block_images))
+    s, i = _search_blocks(blocks, q, w, metric, k, ex, method)
+    return _finish(s, i, metric)
+
+
+def search_store(
+    path: str | os.PathLike,
+    group: str,
+    variable: str,
+    queries: np.ndarray,
+    *,
+    metric: str,
+    k: int = 10,
+    weights: np.ndarray | None = None,
+    exclude: np.ndarray | None = None,
+    start: int = 0,
+    stop: int | None = None,
+    max_bytes: int = 64 * 2**20,
+    method: str = "auto",
+) -> TopK:
+    """Exact top-k streamed from ``group/variable`` of a store, one chunk-aligned block at a time.
+
+    Indices are global image indices; ``start``/``stop`` restrict the range
+    (what a shard of :func:`search_sharded` does). Memory: one block
+    (``max_bytes``) plus the results.
+    """
+    from formats.blocks import iter_blocks, variable_info
+
+    info = variable_info(path, group, variable)
+    shape = info["shape"]
+    n_cells = None if metric == "intersection" else shape[1]
+    if metric == "intersection":
+        q = np.ascontiguousarray(np.asarray(queries, dtype=np.float32).reshape(-1, shape[1]))
+        w = np.ones((q.shape[0], 1))
+    else:
+        q, w = _prepare(queries, weights, n_cells)
+    ex = None if exclude is None else np.asarray(exclude, dtype=np.int64).reshape(-1)
+    blocks = (
+        (b.start, b.data)
+        for b in iter_blocks(
+            path, group, variable, "image", max_bytes=max_bytes, start=start, stop=stop
+        )
+    )
+    s, i = _search_blocks(blocks, q, w, metric, k, ex, method)
+    return _finish(s, i, metric)
+
+
+def _shard_job(args: tuple) -> tuple[np.ndarray, np.ndarray]:
+    path, group, variable, queries, metric, k, weights, exclude, start, stop, max_bytes = args
+    r = search_store(
+        path,
+        group,
+        variable,
+        queries,
+        metric=metric,
+        k=k,
+        weights=weights,
+        exclude=exclude,
+        start=start,
+        stop=stop,
+        max_bytes=max_bytes,
+    )
+    s = -r.scores if metric == "intersection" else r.scores
+    return s, r.indices
+
+
+def search_sharded(
+    path: str | os.PathLike,
+    group: str,
+    variable: str,
+    queries: np.ndarray,
+    *,
+    metric: str,
+    k: int = 10,
+    weights: np.ndarray | None = None,
+    exclude: np.ndarray | None = None,
+    n_shards: int = 4,
+    client: object | None = None,
+    max_bytes: int = 64 * 2**20,
+) -> TopK:
+    """Exact top-k with the image range split in ``n_shards`` shards run on Dask.
+
+    Each shard task reopens the store by path (nothing but the queries and
+    the small top-k lists travel); partial lists are merged with the same
+    tie rule, so the result equals :func:`search_store`. With a
+    ``distributed.Client`` the shards run on its workers, otherwise on the
+    local Dask scheduler.
+    """
+    from formats.blocks import variable_info
+
+    n = variable_info(path, group, variable)["shape"][0]
+    edges = np.linspace(0, n, max(1, min(n_shards, n)) + 1).round().astype(int)
+    jobs = [
+        (
+            str(path),
+            group,
+            variable,
+            np.asarray(queries),
+            metric,
+            k,
+            weights,
+            exclude,
+            int(a),
+            int(b),
+            max_bytes,
+        )
+        for a, b in zip(edges[:-1], edges[1:], strict=True)
+        if b > a
+    ]
+    if client is not None:
+        futures = client.map(_shard_job, jobs, pure=False)
+        parts = client.gather(futures)
+    else:
+        import dask
+
+        parts = dask.compute(*[dask.delayed(_shard_job)(j) for j in jobs])
+    s, i = merge_topk(parts, k)
+    return _finish(s, i, metric)

@@ -1,0 +1,101 @@
+"""P@k and AP@k against pytrec_eval (trec_eval), and the paper's protocol on a tiny index."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import pytrec_eval
+
+from formats.errors import StoreError
+from retrieval.describe import query_weights
+from retrieval.evaluate import (
+    average_precision_at_k,
+    evaluate_index,
+    format_table,
+    precision_at_k,
+)
+from retrieval.index import read_index
+from retrieval.similarity import weighted_canberra, weighted_sq_euclidean
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_precision_and_ap_match_trec_eval(seed):
+    rng = np.random.default_rng(seed)
+    n_q, n_docs, depth = 6, 80, 40
+    qrels, run, rel_rows, n_rel = {}, {}, [], []
+    for q in range(n_q):
+        relevant = set(rng.choice(n_docs, rng.integers(0, 25), replace=False).tolist())
+        ranking = rng.permutation(n_docs)[:depth]
+        qrels[f"q{q}"] = {f"d{d}": int(d in relevant) for d in range(n_docs)}
+        run[f"q{q}"] = {f"d{d}": float(depth - r) for r, d in enumerate(ranking)}
+        rel_rows.append([d in relevant for d in ranking])
+        n_rel.append(len(relevant))
+    rel = np.array(rel_rows)
+    ev = pytrec_eval.RelevanceEvaluator(qrels, {"P.10,30", "map_cut.10,30"})
+    ref = ev.evaluate(run)
+    for k in (10, 30):
+        p = precision_at_k(rel, k)
+        ap = average_precision_at_k(rel, np.array(n_rel), k)
+        for q in range(n_q):
+            assert p[q] == pytest.approx(ref[f"q{q}"][f"P_{k}"], abs=1e-12)
+            assert ap[q] == pytest.approx(ref[f"q{q}"][f"map_cut_{k}"], abs=1e-12)
+
+
+def _brute_precision(a, params, desc, va, domain, k):
+    """Independent path: rank with the reference similarity functions, no search code."""
+    labels, domains = a["label"], a["domain"]
+    db = a[desc].astype(np.float64)
+    db = db.reshape(len(db), db.shape[1], -1)
+    dist = weighted_canberra if desc == "nhog" else weighted_sq_euclidean
+    out = []
+    for i in np.flatnonzero(domains == domain):
+        w = query_weights(a["weights"][i], desc, params) if va else None
+        d = dist(db[i], db, w)
+        d[i] = np.inf
+        order = np.lexsort((np.arange(len(d)), d))[:k]
+        out.append(np.mean(labels[order] == labels[i]))
+    return float(np.mean(out))
+
+
+@pytest.mark.parametrize("method", ["nhog", "va-nhog", "gist", "va-gist"])
+def test_evaluate_index_equals_brute_force(tiny_index, method):
+    _, out = tiny_index
+    params, a = read_index(out)
+    rows = evaluate_index(out, query_domains=("sketch",), ks=(3, 5), methods=(method,))
+    assert len(rows) == 1 and rows[0].n_queries == 6
+    desc, va = method.removeprefix("va-"), method.startswith("va-")
+    for k in (3, 5):
+        assert rows[0].precision[k] == pytest.approx(
+            _brute_precision(a, params, desc, va, "sketch", k)
+        )
+
+
+def test_evaluate_every_method_and_table(tiny_index):
+    _, out = tiny_index
+    rows = evaluate_index(out, ks=(5,))
+    methods = {r.method for r in rows}
+    assert methods == {
+        "spsift",
+        "va-spsift",
+        "gist",
+        "va-gist",
+        "nhog",
+        "va-nhog",
+        "fhog",
+        "va-fhog",
+    }
+    assert {r.query_domain for r in rows} == {"photo", "sketch"}
+    for r in rows:
+        assert 0 <= r.precision[5] <= 1 and 0 <= r.average_precision[5] <= 1
+        # AP@5 <= P@5 * 5 / R with R = 5 relevant (6 images per class minus the query)
+        assert r.average_precision[5] <= r.precision[5] + 1e-12
+    table = format_table(rows, (5,))
+    assert "| VA-SP-SIFT |" in table and "Queries: sketch (6 images)" in table
+
+
+def test_evaluate_errors(tiny_index):
+    _, out = tiny_index
+    with pytest.raises(StoreError, match="no images of domain cartoon"):
+        evaluate_index(out, query_domains=("cartoon",))
+    with pytest.raises(StoreError, match="no descriptor for sift"):
+        evaluate_index(out, methods=("sift",))

@@ -1,0 +1,163 @@
+"""Exact top-k search == brute-force numpy: in memory, streamed from a store, float16, on Dask."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from retrieval.search import merge_topk, search, search_sharded, search_store, select_topk
+
+
+def brute(q, db, w, metric):
+    """Independent reference: float64 numpy over the whole database."""
+    q64, x = q.astype(np.float64), db.astype(np.float32).astype(np.float64)
+    if metric == "intersection":
+        s = -np.minimum(q64[:, None, :], x[None]).sum(-1)
+    elif metric == "canberra":
+        num = np.abs(q64[:, None] - x[None])
+        den = np.abs(q64[:, None]) + np.abs(x[None])
+        s = (np.divide(num, den, out=np.zeros_like(num), where=den > 0).sum(-1) * w[:, None]).sum(
+            -1
+        )
+    else:
+        s = (((q64[:, None] - x[None]) ** 2).sum(-1) * w[:, None]).sum(-1)
+    order = np.argsort(s, axis=1, kind="stable")
+    return np.take_along_axis(s, order, 1), order
+
+
+def data(seed, n=400, cells=12, feats=31, nq=5, dtype=np.float32):
+    rng = np.random.default_rng(seed)
+    db = rng.normal(size=(n, cells, feats)).astype(dtype)
+    db[rng.random(db.shape) < 0.1] = 0  # zeros: 0/0 terms in Canberra
+    q = rng.normal(size=(nq, cells, feats)).astype(np.float32)
+    q[rng.random(q.shape) < 0.1] = 0
+    w = rng.random((nq, cells))
+    w[w < 0.3] = 0
+    return q, db, w
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("metric", ["canberra", "sqeuclidean"])
+@pytest.mark.parametrize("method", ["numba", "blas"])
+def test_weighted_search_equals_brute_force(seed, metric, method):
+    # "blas" only changes the sqeuclidean path; canberra runs its numba kernel either way
+    q, db, w = data(seed)
+    res = search(q, db, metric=metric, k=7, weights=w, block_images=96, method=method)
+    ref_s, ref_i = brute(q, db, w, metric)
+    np.testing.assert_array_equal(res.indices, ref_i[:, :7])
+    np.testing.assert_allclose(res.scores, ref_s[:, :7], rtol=2e-5, atol=1e-4)
+
+
+def test_intersection_search_is_descending_and_exact():
+    rng = np.random.default_rng(4)
+    db = rng.random((300, 50)).astype(np.float32)
+    q = rng.random((3, 50)).astype(np.float32)
+    res = search(q, db, metric="intersection", k=5, block_images=64)
+    ref_s, ref_i = brute(q, db, None, "intersection")
+    np.testing.assert_array_equal(res.indices, ref_i[:, :5])
+    np.testing.assert_allclose(res.scores, -ref_s[:, :5], rtol=1e-5)
+    assert (np.diff(res.scores, axis=1) <= 0).all()
+
+
+def test_float16_database_and_exclusion():
+    q, db, w = data(5, dtype=np.float16)
+    q = db[[3, 10]].astype(np.float32)
+    res = search(q, db, metric="canberra", k=4, weights=w[:2], exclude=[3, 10])
+    ref_s, ref_i = brute(q, db, w[:2], "canberra")
+    assert 3 not in res.indices[0] and 10 not in res.indices[1]
+    np.testing.assert_array_equal(res.indices, ref_i[:, 1:5])  # rank 0 is the query itself
+
+
+def test_unweighted_and_k_larger_than_database():
+    q, db, _ = data(6, n=5)
+    res = search(q[0], db, metric="canberra", k=8)
+    ref_s, ref_i = brute(q[:1], db, np.ones((1, db.shape[1])), "canberra")
+    np.testing.assert_array_equal(res.indices[0, :5], ref_i[0])
+    assert (res.indices[0, 5:] == -1).all() and np.isinf(res.scores[0, 5:]).all()
+
+
+def test_ties_are_broken_by_index_and_merge_is_consistent():
+    s = np.array([[1.0, 0.5, 0.5, 2.0, 0.5]])
+    idx = np.array([10, 4, 7, 1, 2])
+    bs, bi = select_topk(s, idx, 3)
+    assert bi.tolist() == [[2, 4, 7]]
+    ms, mi = merge_topk([select_topk(s[:, :2], idx[:2], 3), select_topk(s[:, 2:], idx[2:], 3)], 3)
+    assert mi.tolist() == bi.tolist() and ms.tolist() == bs.tolist()
+
+
+@pytest.fixture(scope="module")
+def store_with_nhog(tmp_path_factory):
+    from formats import store
+    from formats.schemas import descriptors
+
+    q, db, w = data(7, n=700, cells=9, nq=3)
+    ds = descriptors.from_numpy(
+        ["c"] * len(db),
+        ["d"] * len(db),
+        [f"{i}.png" for i in range(len(db))],
+        ["0" * 64] * len(db),
+        parameters={"test": True},
+        nhog=db,
+    )
+    path = tmp_path_factory.mktemp("search") / "index.h5"
+    with store.create(path) as st:
+        st.write_dataset("descriptors", ds, chunks={"image": 64})
+    return path, q, db, w
+
+
+def test_store_streaming_equals_brute_force(store_with_nhog):
+    path, q, db, w = store_with_nhog
+    res = search_store(
+        path,
+        "descriptors",
+        "nhog",
+        q,
+        metric="canberra",
+        k=6,
+        weights=w,
+        max_bytes=64 * 9 * 31 * 4 * 2,
+    )
+    ref_s, ref_i = brute(q, db, w, "canberra")
+    np.testing.assert_array_equal(res.indices, ref_i[:, :6])
+    part = search_store(
+        path, "descriptors", "nhog", q, metric="canberra", k=6, weights=w, start=100, stop=300
+    )
+    assert ((part.indices >= 100) & (part.indices < 300)).all()
+
+
+def test_sharded_search_on_a_local_cluster(store_with_nhog):
+    from distributed import Client, LocalCluster
+
+    path, q, db, w = store_with_nhog
+    ref_s, ref_i = brute(q, db, w, "sqeuclidean")
+    with (
+        LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster,
+        Client(cluster) as client,
+    ):
+        res = search_sharded(
+            path,
+            "descriptors",
+            "nhog",
+            q,
+            metric="sqeuclidean",
+            k=6,
+            weights=w,
+            n_shards=5,
+            client=client,
+        )
+        assert len(client.scheduler_info()["workers"]) == 2
+    np.testing.assert_array_equal(res.indices, ref_i[:, :6])
+    local = search_sharded(
+        path, "descriptors", "nhog", q, metric="sqeuclidean", k=6, weights=w, n_shards=3
+    )
+    np.testing.assert_array_equal(local.indices, ref_i[:, :6])
+
+
+def test_bad_metric_and_weights():
+    q, db, w = data(8, n=10)
+    with pytest.raises(ValueError, match="unknown metric 'cosine'"):
+        search(q, db, metric="cosine")
+    with pytest.raises(ValueError, match="expected 12 cells per query, got 5"):
+        search(q, db, metric="canberra", weights=np.ones((5, 5)))
