@@ -145,3 +145,42 @@ def test_decode_errors(tmp_path):
         decode_factors(tmp_path / "e.h5", "btf/e", components=0)
     with pytest.raises(SchemaError, match="expects a 'btf_factors' dataset, got 'btf'"):
         decode_dataset(decode_dataset(ds))
+
+
+def test_generated_material_through_dfmf_matches_the_generator_to_half_precision(tmp_path):
+    """Generator ground truth -> paper's colour model -> full-rank SVD -> DFMF -> decode."""
+    from btfstore.generator import generated_btf
+    from btfstore.sampling import ubo2003
+
+    lights, views = ubo2003().subset(list(range(0, 81, 8))), ubo2003().subset([0, 7, 30, 60])
+    truth_ds = generated_btf("wood", lights, views, size=8, seed=1)
+    truth = truth_ds.reflectance.values.astype(np.float64)
+    assert truth.max() > 1.0  # highlights above 1: HDR
+    model = get_color_model("yuv_log")
+    coded = model.encode(truth, axis=2)
+    n_l, n_v = truth.shape[:2]
+    rank = min(n_l * n_v, 64)
+    U = np.zeros((3, n_l * n_v, rank))
+    S = np.zeros((3, rank))
+    V = np.zeros((3, rank, 8, 8))
+    for c in range(3):
+        u, s, vt = np.linalg.svd(coded[:, :, c].reshape(n_l * n_v, 64), full_matrices=False)
+        U[c], S[c], V[c] = u[:, :rank], s[:rank], vt[:rank].reshape(rank, 8, 8)
+    factors = btf_factors.from_numpy(
+        U.astype(np.float32),
+        S,
+        V.astype(np.float32),
+        truth_ds.light_theta.values,
+        truth_ds.light_phi.values,
+        truth_ds.view_theta.values,
+        truth_ds.view_phi.values,
+        color_space=model.color_space,
+        color_model=model.config(),
+        sampling=truth_ds.attrs["sampling"],
+    )
+    write_ubo2014(tmp_path / "wood.btf", {"x": factors})
+    decoded = decode_dataset(read_ubo2014(tmp_path / "wood.btf")["btf/wood"]).reflectance.values
+    # half precision: 11 significant bits per factor entry -> ~1e-3 relative in log Y
+    rel = np.abs(decoded - truth) / np.maximum(truth.max(axis=2, keepdims=True), 1e-3)
+    assert np.median(rel) < 2e-3, np.median(rel)
+    assert np.percentile(rel, 99) < 2e-2, np.percentile(rel, 99)
