@@ -141,10 +141,16 @@ def merge(a: EigenModel, b: EigenModel, k: int | None = None) -> EigenModel:
 
 
 def merge_tree(models: Iterable[EigenModel], k: int | None = None) -> EigenModel:
-    """Merge models pairwise in a balanced tree (O(log n) models alive at once)."""
+    """Merge models pairwise in a balanced tree (O(log n) models alive at once).
+
+    The result keeps at most ``k`` components (also when there is only one model).
+    """
     from .distributed import _tree
 
-    return _tree(models, lambda a, b: merge(a, b, k))
+    out = _tree(models, lambda a, b: merge(a, b, k))
+    if k is not None and out.S.size > k:
+        out = EigenModel(out.U[:, :k], out.S[:k], out.count, out.energy, out.mean)
+    return out
 
 
 def fit_block(matrix: BTFMatrix, y0: int, y1: int, k: int, centred: bool) -> EigenModel:

@@ -1,0 +1,323 @@
+"""Truncated SVD of a stored BTF matrix: cgstore EM-PCA and merging against the usual tools.
+
+On a generated BTF stored on disk (default: Dome I, 151 x 151 directions,
+128 x 128 texels, one luminance channel: 22801 rows x 16384 texels float32,
+~1.5 GB; ``--quick``: UBO2003 81 x 81 directions, 32 x 32 texels, 6561 x 1024),
+for each rank k it measures wall time, peak RSS, passes over the data and
+relative error ``||B - U U^T B||_F / ||B||_F`` divided by the Eckart-Young
+optimum (from numpy's full SVD, run in the same benchmark) of:
+
+- cgstore EM-PCA (fixed iteration counts, and the default tolerance),
+- cgstore eigenspace merging (several block widths),
+- ``sklearn.utils.extmath.randomized_svd`` and
+  ``sklearn.decomposition.IncrementalPCA`` (centred: its error includes the
+  mean, i.e. it is a rank k+1 model; fed column blocks with ``partial_fit``),
+- ``dask.array.linalg.svd_compressed`` with ``iterator="power"`` and ``"QR"``,
+- the I/O floor (one read of the dataset) and one GEMM pass (``C^T B`` and
+  ``B X^T`` for k columns, i.e. one EM-PCA pass).
+
+Every method runs in its own child process so that peak RSS is its own
+(``rss_delta_mb`` = peak minus the RSS after imports). In-memory methods
+(numpy, sklearn randomized) include loading the matrix in their time.
+Writes ``results/btf_compression.json``, ``.md`` and ``.png`` (time vs error).
+
+    python benchmarks/btf_compression.py --quick
+    python benchmarks/btf_compression.py            # ~1.5 GB file, long
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from _report import RESULTS, markdown_table, save  # noqa: E402
+
+GROUP = "btf/bench"
+
+
+def _rss_mb() -> float:
+    """Current resident set size [MB] (Linux /proc; falls back to the peak)."""
+    try:
+        with open("/proc/self/statm") as fh:
+            return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except OSError:
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+class _PeakRSS:
+    """Samples the current RSS every few milliseconds in a thread; ``peak`` in MB."""
+
+    def __init__(self, interval_s: float = 0.005) -> None:
+        import threading
+
+        self.peak = _rss_mb()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, args=(interval_s,), daemon=True)
+
+    def _run(self, interval_s: float) -> None:
+        while not self._stop.wait(interval_s):
+            self.peak = max(self.peak, _rss_mb())
+
+    def __enter__(self) -> _PeakRSS:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join()
+        self.peak = max(self.peak, _rss_mb())
+
+
+def make_data(path: Path, *, quick: bool, size: int | None, seed: int = 0) -> None:
+    """Generate the stored benchmark BTF (luminance of a procedural stone) if missing."""
+    from btfstore import generator, sampling
+    from formats import store
+    from formats.schemas import btf
+
+    dirs = sampling.ubo2003() if quick else sampling.dome1()
+    side = size or (32 if quick else 128)
+    ds = generator.generated_btf("stone", dirs, dirs, size=side, seed=seed, rows_per_block=2)
+    w = np.array([0.2126, 0.7152, 0.0722], np.float32)
+    refl = ds.reflectance.data
+    lum = (refl * w[None, None, :, None, None]).sum(axis=2, keepdims=True).astype(np.float32)
+    one = btf.from_numpy(
+        lum, dirs.theta, dirs.phi, dirs.theta, dirs.phi, channel=["Y"], sampling=dirs.name
+    )
+    chunks = generator.column_chunks(len(dirs), len(dirs), texels=min(16, side))
+    with store.create(path, overwrite=True) as st:
+        st.write_dataset(GROUP, one, chunks=chunks, compression="none")
+
+
+# ----------------------------------------------------------------------------- child side
+
+
+def _load(matrix: Any) -> np.ndarray:
+    out = np.empty(matrix.shape, np.float32)
+    for y0, y1 in matrix.block_ranges():
+        c0, c1 = matrix.column_range(y0, y1)
+        out[:, c0:c1] = matrix.read(y0, y1, dtype=np.float32)
+    return out
+
+
+def _error_centred(matrix: Any, P: np.ndarray, mean: np.ndarray) -> float:
+    r2 = b2 = 0.0
+    for y0, y1 in matrix.block_ranges():
+        B = matrix.read(y0, y1)
+        C = B - mean[:, None]
+        R = C - P @ (P.T @ C)
+        r2 += float(np.sum(R * R))
+        b2 += float(np.sum(B * B))
+    return float(np.sqrt(r2 / b2))
+
+
+def run_method(path: str, method: str, k: int, params: dict[str, Any]) -> dict[str, Any]:
+    """Run one method (in a child process) and return its measurements."""
+    from btfstore.empca import em_step, empca
+    from btfstore.errors import projection_error
+    from btfstore.matrix import BTFMatrix
+    from btfstore.merge import merged_svd
+
+    rows = params.get("rows_per_block")
+    matrix = BTFMatrix(path, GROUP, rows_per_block=rows)
+    import gc
+
+    gc.collect()
+    base = _rss_mb()
+    sampler = _PeakRSS().__enter__()
+    t0 = time.perf_counter()
+    U = None
+    passes: Any = 1
+    extra: dict[str, Any] = {}
+    if method == "io_floor":
+        total = 0.0
+        for y0, y1 in matrix.block_ranges():
+            total += float(matrix.read(y0, y1, dtype=np.float32)[0, 0])
+    elif method == "gemm_pass":
+        C = np.linalg.qr(np.random.default_rng(0).standard_normal((matrix.shape[0], k)))[0]
+        for y0, y1 in matrix.block_ranges():
+            em_step(matrix, y0, y1, C)
+    elif method == "numpy_svd":
+        B = _load(matrix).astype(np.float64)
+        _, S, _ = np.linalg.svd(B, full_matrices=False)
+        extra["singular_values"] = S.tolist()
+    elif method == "empca":
+        res = empca(matrix, k, **params.get("options", {}))
+        U, passes = res.U, res.passes
+        extra["iterations"] = res.iterations
+    elif method == "merge":
+        res = merged_svd(matrix, k)
+        U, passes = res.U, res.passes
+    elif method == "randomized_svd":
+        from sklearn.utils.extmath import randomized_svd
+
+        B = _load(matrix)
+        U, _, _ = randomized_svd(B, k, n_iter=params["n_iter"], random_state=0)
+        passes = "in memory"
+    elif method == "ipca":
+        from sklearn.decomposition import IncrementalPCA
+
+        ipca = IncrementalPCA(n_components=k)
+        passes = 1
+        for y0, y1 in matrix.block_ranges():
+            ipca.partial_fit(matrix.read(y0, y1, dtype=np.float32).T)
+        P = ipca.components_.T.astype(np.float64)
+        extra["dtype_out"] = str(ipca.components_.dtype)
+    elif method in ("dask_power", "dask_qr"):
+        import dask
+        import dask.array as da
+        import h5py
+
+        f = h5py.File(path, "r")
+        dset = f[GROUP]["reflectance"]
+        nl, nv, nc, ny, nx = dset.shape
+        A = da.from_array(dset, chunks=(nl, nv, nc, rows or 4, nx)).reshape(nl * nv * nc, ny * nx)
+        u, s, v = da.linalg.svd_compressed(
+            A,
+            k,
+            n_power_iter=params["n_power_iter"],
+            iterator="power" if method == "dask_power" else "QR",
+            seed=0,
+        )
+        (U,) = dask.compute(u, scheduler="threads")
+        U = np.asarray(U, dtype=np.float64)
+        f.close()
+        passes = 2 * params["n_power_iter"] + 2
+    else:
+        raise ValueError(method)
+    seconds = time.perf_counter() - t0
+    sampler.__exit__()
+    peak = sampler.peak
+    out = {"seconds": seconds, "rss_peak_mb": peak, "rss_delta_mb": peak - base, "passes": passes}
+    if U is not None:
+        Q = np.linalg.qr(U)[0]  # projection error needs an orthonormal basis
+        out["rel_error"] = projection_error(matrix, Q)
+    if method == "ipca":
+        out["rel_error"] = _error_centred(matrix, P, ipca.mean_.astype(np.float64))
+    out.update(extra)
+    return out
+
+
+# ----------------------------------------------------------------------------- parent side
+
+
+def _child(path: Path, method: str, k: int, params: dict[str, Any]) -> dict[str, Any]:
+    cmd = [sys.executable, __file__, "--child", json.dumps([str(path), method, k, params])]
+    env = dict(os.environ, OMP_NUM_THREADS=os.environ.get("OMP_NUM_THREADS", "2"))
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=6 * 3600)
+    if proc.returncode != 0:
+        return {"failed": proc.stderr.strip().splitlines()[-1] if proc.stderr else "?"}
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def _plan(ks: list[int], quick: bool, have_sklearn: bool) -> list[tuple[str, str, int, dict]]:
+    plan: list[tuple[str, str, int, dict]] = [("I/O floor (one read)", "io_floor", 0, {})]
+    for k in ks:
+        plan.append((f"GEMM pass k={k}", "gemm_pass", k, {}))
+        for it in (2, 4, 8):
+            plan.append(
+                (f"cgstore EM-PCA {it} it", "empca", k, {"options": {"max_iter": it, "tol": 0}})
+            )
+        plan.append(("cgstore EM-PCA tol 1e-4", "empca", k, {"options": {"tol": 1e-4}}))
+        for rows in (1, 4) if quick else (2, 8):
+            plan.append((f"cgstore merge {rows} rows/block", "merge", k, {"rows_per_block": rows}))
+        if have_sklearn:
+            plan.append(("sklearn randomized_svd n_iter=4", "randomized_svd", k, {"n_iter": 4}))
+            plan.append(("sklearn IncrementalPCA (centred)", "ipca", k, {}))
+        for q in (1, 4):
+            plan.append((f"dask svd_compressed power q={q}", "dask_power", k, {"n_power_iter": q}))
+            plan.append((f"dask svd_compressed QR q={q}", "dask_qr", k, {"n_power_iter": q}))
+    return plan
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="small size (6561 x 1024)")
+    parser.add_argument("--size", type=int, default=None, help="texels per side")
+    parser.add_argument("--ks", default=None, help="ranks, e.g. 16,64,128")
+    parser.add_argument("--data", default=None, help="stored BTF to use/create")
+    parser.add_argument("--child", default=None, help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.child:
+        path, method, k, params = json.loads(args.child)
+        print(json.dumps(run_method(path, method, k, params)))
+        return 0
+
+    ks = [int(v) for v in (args.ks or ("16,64" if args.quick else "16,64,128")).split(",")]
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    tag = "quick" if args.quick else "full"
+    path = Path(args.data or RESULTS / f"btf_compression_{tag}_{args.size or 'default'}.h5")
+    if not path.exists():
+        t0 = time.perf_counter()
+        make_data(path, quick=args.quick, size=args.size)
+        print(f"generated {path} in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    try:
+        import sklearn  # noqa: F401
+
+        have_sklearn = True
+    except ImportError:
+        have_sklearn = False
+    from btfstore.matrix import BTFMatrix
+
+    n, m = BTFMatrix(str(path), GROUP).shape
+    print(f"matrix {n} x {m} float32, {n * m * 4 / 1e6:.0f} MB on disk", file=sys.stderr)
+    full = _child(path, "numpy_svd", 0, {})
+    S = np.asarray(full.pop("singular_values"))
+    rows: list[dict[str, Any]] = []
+    rows.append({"method": "numpy full SVD (optimum)", "k": "all", **full})
+    for label, method, k, params in _plan(ks, args.quick, have_sklearn):
+        r = _child(path, method, k, params)
+        row = {"method": label, "k": k or "-", **r}
+        if "rel_error" in r and k:
+            opt = float(np.sqrt(np.sum(S[k:] ** 2) / np.sum(S**2)))
+            row["optimum"] = opt
+            row["error/optimum"] = r["rel_error"] / opt if opt > 0 else float("nan")
+        rows.append(row)
+        print(f"{label:40s} k={k:<4} {r}", file=sys.stderr)
+    columns = ["method", "k", "seconds", "passes", "rss_delta_mb", "rel_error", "error/optimum"]
+    table = markdown_table(rows, columns)
+    print(table)
+    payload = {"matrix": [n, m], "data": str(path), "ks": ks, "rows": rows}
+    json_path = save(f"btf_compression_{tag}", payload)
+    (RESULTS / f"btf_compression_{tag}.md").write_text(table + "\n")
+    _plot(rows, ks, RESULTS / f"btf_compression_{tag}.png")
+    print(f"wrote {json_path}", file=sys.stderr)
+    return 0
+
+
+def _plot(rows: list[dict[str, Any]], ks: list[int], png: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(ks), figsize=(6 * len(ks), 4.5), squeeze=False)
+    for ax, k in zip(axes[0], ks, strict=True):
+        for r in rows:
+            if r.get("k") == k and "error/optimum" in r:
+                family = r["method"].rsplit(" ", 2)[0]
+                ax.scatter(r["seconds"], r["error/optimum"], label=r["method"], s=25)
+                ax.annotate(family[:14], (r["seconds"], r["error/optimum"]), fontsize=6)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("wall time [s]")
+        ax.set_ylabel("relative error / Eckart-Young optimum")
+        ax.set_title(f"k = {k}")
+        ax.legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(png, dpi=100)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
