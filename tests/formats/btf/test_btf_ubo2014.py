@@ -437,3 +437,21 @@ def test_dfmf_round_trip_property(tmp_path, n_lights, n_views, height, width, da
     np.testing.assert_array_equal(back["rank"].values, ranks)
     write_ubo2014(tmp_path / "q.btf", {"x": back}, overwrite=True)
     assert (tmp_path / "q.btf").read_bytes() == path.read_bytes()
+
+
+def test_multispectral_dfmf_keeps_its_channel_names(tmp_path):
+    ds = factors_dataset(ranks=(2, 2, 1, 1, 1), model="rgb")
+    assert list(ds.channel.values) == ["L0", "L1", "L2", "L3", "L4"]
+    write_ubo2014(tmp_path / "ms.btf", {"x": ds})
+    back = read_ubo2014(tmp_path / "ms.btf")["btf/ms"]
+    assert list(back.channel.values) == ["L0", "L1", "L2", "L3", "L4"]
+    assert back.attrs["color_space"] == "spectral"  # more than 3 channels
+    np.testing.assert_array_equal(back.U.values, ds.U.values)
+    with pytest.raises(FormatError, match=r"model 11 \(yuv_log\) needs 3 channels, the file has 5"):
+        raw = bytearray((tmp_path / "ms.btf").read_bytes())
+        from formats.readers._bonn_io import common_header_bytes, header_from_dataset
+
+        at = len(common_header_bytes(header_from_dataset(ds, "!DFMF08FCR")))
+        assert raw[at : at + 8] == struct.pack("<Ii", 2, 0)  # max components, colour model 0
+        raw[at + 4 : at + 8] = struct.pack("<i", 11)
+        read_ubo2014(write(tmp_path / "bad.btf", bytes(raw)))
