@@ -1,0 +1,116 @@
+"""From a stored trial to a fitted one: head pitch, cycles, fit, results beside the streams."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from formats.errors import SchemaError
+
+from . import fit, gait, signals
+from .model import DEG
+
+
+def head_pitch(ds: Any, source: str = "auto") -> tuple[str, np.ndarray, str]:
+    """Head pitch of a trial: ``(clock dim, values rad, source used)``.
+
+    ``source``: ``"stored"`` (``head_pitch``), ``"markers"`` (front/back head
+    markers), ``"bvh"`` (``Head`` joint), ``"imu"`` (``imu_pitch``) or
+    ``"auto"`` (the first of these that the trial has).
+    """
+    order = ["stored", "markers", "bvh", "imu"] if source == "auto" else [source]
+    reasons = []
+    for s in order:
+        if s == "stored" and "head_pitch" in ds:
+            return "time_mocap", np.asarray(ds["head_pitch"].values, float), s
+        if s == "markers" and "marker_position" in ds:
+            try:
+                return "time_mocap", signals.head_pitch_from_markers(ds), s
+            except SchemaError as exc:
+                reasons.append(str(exc))
+        if s == "bvh" and "joint_rotation" in ds:
+            return "time_bvh", signals.head_pitch_from_bvh(ds), s
+        if s == "imu" and "imu_pitch" in ds:
+            return "time_imu", signals.head_pitch_from_imu(ds), s
+        if s not in ("stored", "markers", "bvh", "imu"):
+            raise SchemaError(
+                f"head-pitch source {s!r}: expected auto, stored, markers, bvh or imu"
+            )
+    raise SchemaError(
+        f"trial {ds.attrs.get('trial', '?')!r}: no head pitch from {', '.join(order)}"
+        + (f" ({'; '.join(reasons)})" if reasons else "")
+    )
+
+
+def obstacle_geometry(
+    ds: Any, cycles: Any, obstacle: Sequence[float], up: int | None = None
+) -> dict[str, np.ndarray]:
+    """``theta_G`` and horizontal distance to ``obstacle`` (m, mocap frame) at each mid-cycle."""
+    if up is None:
+        up = signals.vertical_axis(ds)
+    labels = {str(m) for m in ds["marker"].values}
+    heads = [m for m in ("LFHD", "RFHD", "LBHD", "RBHD") if m in labels]
+    if not heads:
+        raise SchemaError("obstacle geometry needs head markers (LFHD, RFHD, LBHD, RBHD)")
+    centre = np.nanmean(np.stack([signals._marker(ds, m) for m in heads]), axis=0)
+    t = np.asarray(ds["time_mocap"].values)
+    ob = np.asarray(obstacle, dtype=float)
+    g, dist = [], []
+    for t0, t1 in zip(cycles.start, cycles.end, strict=True):
+        i = int(np.argmin(np.abs(t - (t0 + t1) / 2)))
+        d = ob - centre[i]
+        horiz = np.hypot(*np.delete(d, up))
+        dist.append(horiz)
+        g.append(np.arctan2(-d[up], horiz))
+    return {"theta_g": np.asarray(g), "distance": np.asarray(dist)}
+
+
+def fit_dataset(
+    ds: Any,
+    *,
+    kind: str = "step",
+    cycle_source: str = "auto",
+    head_source: str = "auto",
+    foot: str = "right",
+    obstacle: Sequence[float] | None = None,
+    theta_vmax_deg: float = 20.0,
+    fix_mu: bool = False,
+) -> tuple[Any, fit.FitResult]:
+    """Fit a trial; returns the trial with the fit stored beside its streams, and the fit.
+
+    Examples
+    --------
+    >>> from pathlib import Path
+    >>> from formats.readers.c3d import read_c3d_trial
+    >>> p = Path(__file__).resolve().parents[3] / "shared/data/mocap/PiG_Motion-FlatFoot-Full.c3d"
+    >>> fitted, result = fit_dataset(read_c3d_trial(p))  # doctest: +SKIP
+    >>> bool(result.rmse_head_deg.max() < 1.0)  # doctest: +SKIP
+    True
+    """
+    dim, head, used_head = head_pitch(ds, head_source)
+    cycles, used_cycles = gait.trial_cycles(ds, kind=kind, source=cycle_source, foot=foot)
+    t_eye = ds["time_eye"].values if "eye_pitch" in ds else None
+    eye = ds["eye_pitch"].values.astype(float) if "eye_pitch" in ds else None
+    geometry = obstacle_geometry(ds, cycles, obstacle) if obstacle is not None else None
+    result = fit.fit_trial(
+        ds[dim].values,
+        head,
+        cycles,
+        t_eye=t_eye,
+        eye=eye,
+        fix_mu=fix_mu,
+        geometry=geometry,
+        theta_vmax_rad=theta_vmax_deg * DEG,
+    )
+    out = fit.to_dataset(
+        ds,
+        result,
+        head=None if used_head == "stored" else head,
+        head_dim=dim,
+        fit_head_source=used_head,
+        fit_cycle_source=used_cycles,
+        fit_method="scipy.optimize.least_squares (trf, bounds), per cycle",
+    )
+    return out, result

@@ -1,0 +1,118 @@
+"""The `cgstore gaze` commands and `cgstore convert --eye`, in-process, on the real files."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import xarray as xr
+from gaze_sim_helpers import PIG, PUPIL_GAZE
+
+from formats.readers.bvh import read_bvh_trial
+from sims.gaze import model
+from sims.gaze.model import Character, Obstacle
+from tools.cli import main
+
+GROUP = "/gaze/PiG_Motion-FlatFoot-Full"
+
+
+def test_convert_with_eye_then_fit_then_plot(tmp_path, capsys):
+    store = tmp_path / "trial.h5"
+    assert main(["convert", str(PIG), str(store), "--eye", str(PUPIL_GAZE)]) == 0
+    capsys.readouterr()
+    ds = xr.open_dataset(store, group=GROUP, engine="h5netcdf")
+    for dim, rate in (("time_mocap", 100.0), ("time_analog", 1000.0)):
+        assert ds[dim].attrs["rate_hz"] == rate
+    assert {"time_eye", "time_imu"} <= set(ds.dims)
+    assert ds.sizes["time_eye"] == 8567 and ds.sizes["time_mocap"] == 315
+    ds.close()
+
+    assert main(["gaze", "fit", str(store), "PiG_Motion-FlatFoot-Full", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["group"] == GROUP and len(report["cycles"]) == 6
+    assert all(c["rmse_head_deg"] < 1.0 for c in report["cycles"])
+    fitted = xr.open_dataset(store, group=GROUP, engine="cgstore")
+    assert fitted.fit_parameter.dims == ("cycle", "parameter")
+    np.testing.assert_allclose(
+        fitted.fit_rmse_head.values, [c["rmse_head_deg"] for c in report["cycles"]]
+    )
+    assert "model_head_pitch" in fitted and "model_eye_pitch" in fitted
+    assert fitted.sizes["time_eye"] == 8567  # the eye stream kept its own clock
+    fitted.close()
+
+    assert main(["gaze", "fit", str(store), GROUP, "--cycles", "stride"]) == 0
+    out = capsys.readouterr().out
+    assert "3 stride cycles" in out and "mean RMSE head" in out
+
+    png = tmp_path / "fit.png"
+    assert main(["gaze", "plot", str(store), "PiG_Motion-FlatFoot-Full", str(png)]) == 0
+    import matplotlib.image as mpimg
+
+    img = mpimg.imread(png)
+    assert img.ndim == 3 and img.shape[0] > 100 and img.shape[1] > 300
+
+
+def test_generate_bvh_reads_back_with_the_intended_rotations(tmp_path, capsys):
+    out = tmp_path / "walk.bvh"
+    args = ["gaze", "generate", "--scene", "walking", "--obstacle", "5", "--obstacle", "8,0.5,0,3"]
+    args += ["--fps", "50", "--alpha", "2", "--theta-b", "4", "--choice", "saliency", str(out)]
+    assert main(args) == 0
+    assert "walking" in capsys.readouterr().out
+    back = read_bvh_trial(out)
+    expected = model.generate_scene(
+        "walking",
+        [Obstacle((5.0, 0.0, 0.0)), Obstacle((8.0, 0.5, 0.0), saliency=3.0)],
+        Character(alpha=2.0, theta_b_rad=math.radians(4)),
+        fps=50.0,
+        attention=model.Attention("saliency"),
+    )
+    names = list(back.joint.values)
+    x = list(back.joint_rotation_order.values[names.index("Head")]).index("X")
+    np.testing.assert_allclose(
+        back.joint_rotation.values[:, names.index("Head"), x], expected.head_pitch, atol=1e-6
+    )
+    np.testing.assert_allclose(
+        back.joint_rotation.values[:, names.index("LeftEye"), x], expected.eye_pitch, atol=1e-6
+    )
+    np.testing.assert_allclose(back.time_bvh.attrs["rate_hz"], 50.0)
+    # the root walks along +Z (BVH forward) at the scene's speed
+    z = back.joint_position.values[:, names.index("Hips"), 2]
+    np.testing.assert_allclose(np.diff(z), model.SCENES["walking"].speed_m_s / 50.0, atol=1e-6)
+
+
+def test_generate_stairs_store(tmp_path, capsys):
+    out = tmp_path / "stairs.h5"
+    assert main(["gaze", "generate", "--scene", "stairs", "--fps", "30", str(out)]) == 0
+    capsys.readouterr()
+    ds = xr.open_dataset(out, group="/gaze/generated", engine="cgstore")
+    assert ds.attrs["scene"] == "stairs" and ds.sizes["obstacle"] == 8
+    assert ds.head_pitch.dims == ("time_mocap",) and ds.eye_pitch.dims == ("time_eye",)
+    assert float(ds.ground_height.max()) > 1.0
+
+
+def test_fit_a_generated_trial_on_its_stored_cycles(tmp_path, capsys):
+    store = tmp_path / "gen.h5"
+    assert main(["gaze", "generate", "--obstacle", "6", "--fps", "100", str(store)]) == 0
+    capsys.readouterr()
+    assert main(["gaze", "fit", str(store), "generated", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    attended = [c for c in report["cycles"] if c["theta_hmax_deg"] > 2]
+    assert len(attended) >= 5
+    # noise-free model curves: the model fits itself (up to the neighbours' tails)
+    assert all(c["rmse_head_deg"] < 0.05 for c in attended)
+    assert all(abs(c["alpha"] - 1.5) < 0.1 for c in attended)
+
+
+def test_cli_errors(tmp_path, capsys):
+    assert main(["gaze", "generate", "--scene", "walking", str(tmp_path / "x.bvh")]) == 1
+    assert "needs at least one --obstacle" in capsys.readouterr().err
+    assert main(["gaze", "generate", "--obstacle", "a,b", str(tmp_path / "x.bvh")]) == 1
+    assert "bad obstacle 'a,b'" in capsys.readouterr().err
+    store = tmp_path / "s.h5"
+    assert main(["gaze", "generate", "--obstacle", "4", str(store)]) == 0
+    capsys.readouterr()
+    assert main(["gaze", "fit", str(store), "nosuchtrial"]) == 1
+    assert "no dataset group" in capsys.readouterr().err
+    assert main(["gaze", "plot", str(store), "generated", str(tmp_path / "p.png")]) == 1
+    assert "run `cgstore gaze fit` first" in capsys.readouterr().err

@@ -1,0 +1,244 @@
+"""``cgstore gaze``: fit the visuomotor model to a trial, generate head/eye curves, plot fits."""
+
+from __future__ import annotations
+
+import click
+
+command = click.Group(
+    "gaze",
+    help="Visuomotor gaze model (Iwao et al.): fit head/eye pitch per gait cycle, "
+    "generate curves for walking, running and stairs (BVH or store), plot fits.",
+)
+
+
+def _group(store_path: str, trial: str) -> str:
+    from formats.store import resolve_group
+
+    trial = trial.strip("/")
+    candidates = [trial] if trial.startswith("gaze/") else [f"gaze/{trial}", trial]
+    last = None
+    for c in candidates:
+        try:
+            return resolve_group(store_path, c)
+        except Exception as exc:  # StoreError: try the next spelling
+            last = exc
+    raise last  # type: ignore[misc]
+
+
+def _obstacle(text: str) -> list[float]:
+    """``X`` (along the path), ``X,Y,Z`` or ``X,Y,Z,SALIENCY`` -> [x, y, z, saliency]."""
+    from formats.errors import CgstoreError
+
+    try:
+        vals = [float(v) for v in text.split(",")]
+    except ValueError:
+        vals = []
+    if len(vals) == 1:
+        vals = [vals[0], 0.0, 0.0]
+    if len(vals) not in (3, 4):
+        raise CgstoreError(f"bad obstacle {text!r}; expected X, X,Y,Z or X,Y,Z,SALIENCY (metres)")
+    return vals + [1.0] * (4 - len(vals))
+
+
+@command.command("fit")
+@click.argument("store", type=click.Path(exists=True, dir_okay=False))
+@click.argument("trial")
+@click.option(
+    "--cycles",
+    "kind",
+    type=click.Choice(["step", "stride"]),
+    default="step",
+    show_default=True,
+    help="Fit per step (one head peak) or per stride (two).",
+)
+@click.option(
+    "--events",
+    "cycle_source",
+    type=click.Choice(["auto", "events", "stored", "detect"]),
+    default="auto",
+    show_default=True,
+    help="Cycles from the file's events, the trial's stored cycles, or detected heel strikes.",
+)
+@click.option(
+    "--head",
+    "head_source",
+    type=click.Choice(["auto", "stored", "markers", "bvh", "imu"]),
+    default="auto",
+    show_default=True,
+    help="Where the head pitch comes from.",
+)
+@click.option("--foot", type=click.Choice(["left", "right"]), default="right", show_default=True)
+@click.option(
+    "--obstacle", default=None, help="Obstacle X,Y,Z (m, mocap frame): adds theta_G, beta."
+)
+@click.option("--fix-mu", is_flag=True, help="Keep the peak at mid-cycle (the paper's mu = T_F/2).")
+@click.option("--json", "as_json", is_flag=True, help="Print the per-cycle table as JSON.")
+def fit_command(
+    store: str,
+    trial: str,
+    kind: str,
+    cycle_source: str,
+    head_source: str,
+    foot: str,
+    obstacle: str | None,
+    fix_mu: bool,
+    as_json: bool,
+) -> None:
+    """Fit the model to TRIAL of STORE per cycle and store the fit in the trial's group."""
+    import json
+    import math
+
+    import numpy as np
+
+    from formats import store as st
+    from sims.gaze.pipeline import fit_dataset
+
+    group = _group(store, trial)
+    ds = st.open_dataset(store, group).load()
+    fitted, result = fit_dataset(
+        ds,
+        kind=kind,
+        cycle_source=cycle_source,
+        head_source=head_source,
+        foot=foot,
+        obstacle=_obstacle(obstacle)[:3] if obstacle else None,
+        fix_mu=fix_mu,
+    )
+    ds.close()
+    with st.update(store) as writer:
+        writer.write_dataset(group, fitted, replace=True)
+    rows = []
+    for k, f in enumerate(result.fits):
+        p = f.params
+        rows.append(
+            {
+                "cycle": k,
+                "start_s": float(result.cycles.start[k]),
+                "end_s": float(result.cycles.end[k]),
+                "theta_hmax_deg": math.degrees(p["theta_hmax"]),
+                "mu_s": p["mu"],
+                "sigma_h_s": p["sigma_h"],
+                "alpha": p.get("alpha", float("nan")),
+                "rmse_head_deg": f.rmse_head_deg,
+                "rmse_eye_deg": f.rmse_eye_deg,
+            }
+        )
+    if as_json:
+        click.echo(json.dumps({"group": group, "cycles": rows}, indent=2))
+        return
+    click.echo(
+        f"{group}: {len(rows)} {kind} cycles (heel strikes: {fitted.attrs['fit_cycle_source']}, "
+        f"head pitch: {fitted.attrs['fit_head_source']})"
+    )
+    click.echo(
+        "cycle  start_s  end_s  theta_Hmax_deg  sigma_H_s  alpha  rmse_head_deg  rmse_eye_deg"
+    )
+    for r in rows:
+        click.echo(
+            f"{r['cycle']:5d}  {r['start_s']:7.3f}  {r['end_s']:5.3f}  "
+            f"{r['theta_hmax_deg']:14.2f}  {r['sigma_h_s']:9.3f}  {r['alpha']:5.2f}  "
+            f"{r['rmse_head_deg']:13.3f}  {r['rmse_eye_deg']:12.3f}"
+        )
+    click.echo(f"mean RMSE head: {np.nanmean(result.rmse_head_deg):.3f} deg")
+
+
+@command.command("generate")
+@click.argument("out", type=click.Path(dir_okay=False))
+@click.option(
+    "--scene",
+    type=click.Choice(["walking", "running", "stairs"]),
+    default="walking",
+    show_default=True,
+)
+@click.option(
+    "--obstacle",
+    "obstacles",
+    multiple=True,
+    help="Obstacle along-path distance (m), or X,Y,Z[,SALIENCY]; repeatable.",
+)
+@click.option(
+    "--choice",
+    type=click.Choice(["nearest", "saliency"]),
+    default="nearest",
+    show_default=True,
+    help="Which of several obstacles a cycle attends to.",
+)
+@click.option("--fps", default=120.0, show_default=True, help="Output frame rate (Hz).")
+@click.option(
+    "--duration", default=None, type=float, help="Seconds (default: past the last obstacle)."
+)
+@click.option("--alpha", default=1.5, show_default=True, help="Head/eye ratio (carefulness).")
+@click.option("--sigma-h", default=0.08, show_default=True, help="Head Gaussian width (s).")
+@click.option("--sigma-e", default=0.06, show_default=True, help="Eye Gaussian width (s).")
+@click.option("--t-e", default=0.03, show_default=True, help="Eye lag (s).")
+@click.option("--eye-height", default=1.6, show_default=True, help="Eye height (m).")
+@click.option("--theta-b", default=0.0, show_default=True, help="Body pitch (deg).")
+@click.option("--theta-vmax", default=None, type=float, help="View angle (deg; scene default).")
+@click.option("--beta", default=20.0, show_default=True, help="View-angle distance scale (m/rad).")
+@click.option("--group", default="gaze/generated", show_default=True, help="Group (store output).")
+@click.option("--force", is_flag=True, help="Overwrite OUT.")
+def generate_command(
+    out: str,
+    scene: str,
+    obstacles: tuple[str, ...],
+    choice: str,
+    fps: float,
+    duration: float | None,
+    alpha: float,
+    sigma_h: float,
+    sigma_e: float,
+    t_e: float,
+    eye_height: float,
+    theta_b: float,
+    theta_vmax: float | None,
+    beta: float,
+    group: str,
+    force: bool,
+) -> None:
+    """Generate head/eye curves for a scene and write OUT (.bvh: skeleton; .h5: gaze store)."""
+    import math
+    from pathlib import Path
+
+    from formats import registry
+    from formats.errors import CgstoreError
+    from sims.gaze.generate import to_dataset
+    from sims.gaze.model import Attention, Character, Obstacle, generate_scene
+
+    obs = []
+    for text in obstacles:
+        vals = _obstacle(text)
+        obs.append(Obstacle((vals[0], vals[1], vals[2]), vals[3]))
+    if scene != "stairs" and not obs:
+        raise CgstoreError(f"scene {scene!r} needs at least one --obstacle (e.g. --obstacle 5)")
+    gen = generate_scene(
+        scene,
+        obs,
+        Character(alpha, sigma_h, sigma_e, t_e, eye_height, math.radians(theta_b), beta),
+        fps=fps,
+        duration_s=duration,
+        attention=Attention(choice),
+        theta_vmax_rad=math.radians(theta_vmax) if theta_vmax is not None else None,
+    )
+    ds = to_dataset(gen, trial=Path(out).stem)
+    key = "/" + group.strip("/")
+    spec = registry.write(out, {key: ds}, overwrite=force)
+    click.echo(
+        f"wrote {out} ({spec.name}): {scene}, {ds.sizes['time_bvh']} frames at {fps:g} Hz, "
+        f"{ds.sizes.get('cycle', 0)} cycles, {len(gen.obstacles)} obstacles"
+    )
+
+
+@command.command("plot")
+@click.argument("store", type=click.Path(exists=True, dir_okay=False))
+@click.argument("trial")
+@click.argument("out", type=click.Path(dir_okay=False))
+@click.option("--max-cycles", default=12, show_default=True)
+def plot_command(store: str, trial: str, out: str, max_cycles: int) -> None:
+    """Plot measured vs model head/eye pitch per cycle of a fitted TRIAL as a PNG."""
+    from formats import store as st
+    from sims.gaze.plots import plot_fit
+
+    group = _group(store, trial)
+    ds = st.open_dataset(store, group).load()
+    path = plot_fit(ds, out, max_cycles=max_cycles)
+    click.echo(f"wrote {path}")
