@@ -27,11 +27,17 @@ channel) order, ``V = (S*V) / S`` (a component whose stored S is 0 uses the
 norm of its S*V column instead) and ``V`` is reshaped to (component, y, x).
 A PVF becomes one factorisation whose components are the views' components
 side by side (U is block-structured and built lazily, per light).
+
+Memory: S and U are read (they are small: rows x k); S*V, the large part, is
+checked in one pass of 16 MiB blocks (size, NaN/Inf, column norms) and ``V``
+is a dask array that reads it again, a block of texel rows at a time, when
+it is computed or written to a store.
 """
 
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -74,10 +80,43 @@ def sampling_name(h: BonnHeader) -> str:
 # --------------------------------------------------------------------------- reading
 
 
-def _read_svd(
-    r: BinaryReader, label: str, *, scalar_first: bool = True
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One (S, U, S*V) record: u8 scalar size, u32 k, rows, cols, then the arrays."""
+@dataclass(frozen=True)
+class StoredSV:
+    """Where a checked ``S*V`` matrix (cols x k, row-major) lies in the file.
+
+    The reader checks every value for NaN/Inf and sums the column norms in
+    one bounded-memory pass; the values themselves are read again, block by
+    block, only when the dataset's ``V`` is computed.
+    """
+
+    path: str
+    offset: int
+    dtype: np.dtype
+    cols: int
+    k: int
+    col_norms: np.ndarray
+
+    def read(self, start: int = 0, stop: int | None = None) -> np.ndarray:
+        """Rows ``start:stop`` of S*V as (n, k) in the file's dtype."""
+        stop = self.cols if stop is None else stop
+        n = (stop - start) * self.k
+        with open(self.path, "rb") as fh:
+            fh.seek(self.offset + start * self.k * self.dtype.itemsize)
+            raw = np.fromfile(fh, dtype=self.dtype, count=n)
+        if raw.size != n:
+            raise FormatError(f"{self.path}: S*V ends early; the file changed after it was read")
+        return raw.reshape(stop - start, self.k)
+
+
+_CHECK_BYTES = 16 << 20
+
+
+def _read_svd(r: BinaryReader, label: str) -> tuple[np.ndarray, np.ndarray, StoredSV]:
+    """One (S, U, S*V) record: u8 scalar size, u32 k, rows, cols, then the arrays.
+
+    S and U are read; S*V is checked (size, NaN/Inf, column norms) in blocks of
+    at most 16 MiB and returned as a :class:`StoredSV`.
+    """
     size = r.u8(f"{label} scalar size")
     if size not in SCALAR_DTYPES:
         raise r.fail(f"{label} scalar size", f"is {size}, expected 2 (half), 4 or 8")
@@ -95,27 +134,71 @@ def _read_svd(
         )
     s = r.array(dtype, k, f"{label} S")
     u = r.array(dtype, rows * k, f"{label} U").reshape(rows, k)
-    sv = r.array(dtype, cols * k, f"{label} S*V").reshape(cols, k)
-    for name, arr in (("S", s), ("U", u), ("S*V", sv)):
-        bad = int(np.count_nonzero(~np.isfinite(arr)))
-        if bad:
-            raise FormatError(
-                f"{r.path}: {label} variable {name!r}: {bad} of {arr.size} values are NaN or "
-                "Inf; the file is damaged"
-            )
-    return s, u, sv
+    for name, arr in (("S", s), ("U", u)):
+        _check_finite(r, label, name, int(np.count_nonzero(~np.isfinite(arr))), arr.size)
+    r.need(cols * k * size, f"{label} S*V")
+    offset = r.pos
+    norms2 = np.zeros(k, np.float64)
+    bad = 0
+    step = max(1, _CHECK_BYTES // (k * size))
+    for start in range(0, cols, step):
+        block = r.array(dtype, min(step, cols - start) * k, f"{label} S*V").reshape(-1, k)
+        bad += int(np.count_nonzero(~np.isfinite(block)))
+        if not bad:
+            norms2 += np.einsum("ij,ij->j", block.astype(np.float64), block.astype(np.float64))
+    _check_finite(r, label, "S*V", bad, cols * k)
+    return s, u, StoredSV(str(r.path), offset, dtype, cols, k, np.sqrt(norms2))
+
+
+def _check_finite(r: BinaryReader, label: str, name: str, bad: int, total: int) -> None:
+    if bad:
+        raise FormatError(
+            f"{r.path}: {label} variable {name!r}: {bad} of {total} values are NaN or Inf; "
+            "the file is damaged"
+        )
+
+
+def _effective_s(s: np.ndarray, col_norms: np.ndarray) -> np.ndarray:
+    """S as float64; a stored 0 is replaced by the norm of its S*V column."""
+    s64 = s.astype(np.float64)
+    return np.where(s64 == 0, col_norms, s64)
 
 
 def _split_sv(s: np.ndarray, sv: np.ndarray, out_dtype: np.dtype) -> tuple[np.ndarray, np.ndarray]:
-    """``S*V`` (cols, k) -> (S (k,), V (k, cols)) with unit rows where S is the norm."""
-    s64 = s.astype(np.float64)
+    """In-memory ``S*V`` (cols, k) -> (S (k,), V (k, cols)) with unit rows where S is the norm."""
     sv64 = sv.astype(np.float64)
-    zero = s64 == 0
-    if zero.any():
-        s64 = np.where(zero, np.linalg.norm(sv64, axis=0), s64)
+    s64 = _effective_s(s, np.linalg.norm(sv64, axis=0))
     safe = np.where(s64 == 0, 1.0, s64)
-    v = (sv64 / safe).T
-    return s64, v.astype(out_dtype)
+    return s64, (sv64 / safe).T.astype(out_dtype)
+
+
+def _v_rows(
+    sv: StoredSV, s64: np.ndarray, y0: int, y1: int, width: int, dtype: np.dtype, flip: bool
+) -> np.ndarray:
+    """Texel rows y0..y1 (file order) of V = (S*V) / S as (k, y1 - y0, width)."""
+    safe = np.where(s64 == 0, 1.0, s64)
+    block = sv.read(y0 * width, y1 * width).astype(np.float64) / safe
+    v = block.T.reshape(sv.k, y1 - y0, width).astype(dtype)
+    return np.ascontiguousarray(v[:, ::-1]) if flip else v
+
+
+def _lazy_v(
+    sv: StoredSV, s64: np.ndarray, h: BonnHeader, image_origin: str, dtype: np.dtype
+) -> Any:
+    """V (k, y, x) as a dask array that reads S*V from the file one block of rows at a time."""
+    import dask
+    import dask.array as da
+
+    flip = image_origin == "bottom-left"
+    step = max(1, min(h.height, (32 << 20) // max(1, h.width * sv.k * 8)))
+    blocks = []
+    for y0 in range(0, h.height, step):
+        y1 = min(h.height, y0 + step)
+        task = dask.delayed(_v_rows, pure=True)(sv, s64, y0, y1, h.width, dtype, flip)
+        blocks.append(da.from_delayed(task, (sv.k, y1 - y0, h.width), dtype))
+    if flip:
+        blocks = blocks[::-1]
+    return da.concatenate(blocks, axis=1)
 
 
 def _float_dtype(*arrays: np.ndarray) -> np.dtype:
@@ -126,6 +209,25 @@ def _spatial(v: np.ndarray, h: BonnHeader, image_origin: str) -> np.ndarray:
     """(k, height*width) -> (k, y, x), flipped for a bottom-left origin."""
     img = v.reshape(v.shape[0], h.height, h.width)
     return img[:, ::-1, :] if image_origin == "bottom-left" else img
+
+
+def _pad_components(v: Any, k_max: int) -> Any:
+    """(k, y, x) -> (k_max, y, x) with zero components (lazy when ``v`` is a dask array)."""
+    import dask.array as da
+
+    k = v.shape[0]
+    if k == k_max:
+        return v
+    zeros = da.zeros((k_max - k, *v.shape[1:]), dtype=v.dtype, chunks=v.shape)
+    return da.concatenate([da.asarray(v), zeros], axis=0)
+
+
+def _stack(groups: list[Any]) -> Any:
+    import dask.array as da
+
+    if all(isinstance(g, np.ndarray) for g in groups):
+        return np.stack(groups)
+    return da.stack([da.asarray(g) for g in groups])
 
 
 def _common_attrs(h: BonnHeader, path: Path, image_origin: str) -> dict[str, Any]:
@@ -192,12 +294,13 @@ def read_dfmf(r: BinaryReader, signature: str, image_origin: str) -> Any:
     for c, name in enumerate(h.channel_names):
         label = f"channel {c} ({name})"
         s, u, sv = _read_svd(r, label)
-        rows, cols = u.shape[0], sv.shape[0]
+        rows, cols = u.shape[0], sv.cols
         if rows == n_rows and cols == n_cols:
-            pass
+            record: tuple[Any, ...] = (s, u, sv)
         elif rows == n_cols and cols == n_rows:  # images stacked column-wise: B^T = U (S V)^T
             s32 = s.astype(np.float32)
-            s, u, sv = s32, sv / np.where(s32 == 0, 1, s32), u * s32
+            svm = sv.read()
+            record = (s32, svm / np.where(s32 == 0, 1, s32), u * s32)
         else:
             raise FormatError(
                 f"{r.path}: {label}: the factor matrices are {rows} x {cols}, expected "
@@ -207,23 +310,29 @@ def read_dfmf(r: BinaryReader, signature: str, image_origin: str) -> Any:
             raise FormatError(
                 f"{r.path}: {label} component count: {s.size} exceeds the header's maximum {n_max}"
             )
-        records.append((s, u, sv))
-    k_max = max(s.size for s, _, _ in records)
-    u_dtype = _float_dtype(*[u for _, u, _ in records])
+        records.append(record)
+    k_max = max(rec[0].size for rec in records)
+    u_dtype = _float_dtype(*[rec[1] for rec in records])
     v_dtype = np.dtype(np.float64) if u_dtype == np.float64 else np.dtype(np.float32)
     n_c = h.n_channels
     U = np.zeros((n_c, n_rows, k_max), u_dtype)
     S = np.zeros((n_c, k_max), v_dtype)
-    V = np.zeros((n_c, k_max, h.height, h.width), v_dtype)
+    V_groups = []
     rank = np.zeros(n_c, np.int32)
     for c, (s, u, sv) in enumerate(records):
         k = s.size
         # Bonn row v * nL + l  ->  schema row l * nV + v
         U[c, :, :k] = u.reshape(h.n_views, h.n_lights, k).transpose(1, 0, 2).reshape(n_rows, k)
-        s64, v = _split_sv(s, sv, v_dtype)
+        if isinstance(sv, StoredSV):
+            s64 = _effective_s(s, sv.col_norms)
+            v = _lazy_v(sv, s64, h, image_origin, v_dtype)
+        else:
+            s64, vm = _split_sv(s, sv, v_dtype)
+            v = _spatial(vm, h, image_origin)
         S[c, :k] = s64
-        V[c, :k] = _spatial(v, h, image_origin)
+        V_groups.append(_pad_components(v, k_max))
         rank[c] = k
+    V = _stack(V_groups)
     attrs = _common_attrs(h, r.path, image_origin)
     attrs["bonn_color_model"] = int(code)
     attrs["bonn_color_mean"] = [float(v) for v in color_mean]
@@ -250,9 +359,9 @@ def read_fmf(r: BinaryReader, signature: str, image_origin: str) -> Any:
     s, u, sv = _read_svd(r, "FMF")
     n_rows = h.n_lights * h.n_views * h.n_channels
     n_cols = h.width * h.height
-    if (u.shape[0], sv.shape[0]) != (n_rows, n_cols):
+    if (u.shape[0], sv.cols) != (n_rows, n_cols):
         raise FormatError(
-            f"{r.path}: FMF: the factor matrices are {u.shape[0]} x {sv.shape[0]}, expected "
+            f"{r.path}: FMF: the factor matrices are {u.shape[0]} x {sv.cols}, expected "
             f"lights x views x channels = {n_rows} rows and width x height = {n_cols} columns "
             "(the transposed, images-stacked FMF layout is not supported)"
         )
@@ -264,8 +373,8 @@ def read_fmf(r: BinaryReader, signature: str, image_origin: str) -> Any:
     v_dtype = np.dtype(np.float64) if u.dtype == np.float64 else np.dtype(np.float32)
     rows = u.reshape(h.n_views, h.n_lights, h.n_channels, k).transpose(1, 0, 2, 3)
     U = rows.reshape(1, n_rows, k).astype(u.dtype.newbyteorder("="))
-    s64, v = _split_sv(s, sv, v_dtype)
-    V = _spatial(v, h, image_origin)[None]
+    s64 = _effective_s(s, sv.col_norms)
+    V = _lazy_v(sv, s64, h, image_origin, v_dtype)[None]
     model = get_color_model("rgb_log", eps=BONN_EPS) if drr else get_color_model("rgb")
     attrs = _common_attrs(h, r.path, image_origin)
     attrs["bonn_fmf_header_version"] = int(header_version)

@@ -76,6 +76,18 @@ def test_hand_built_dfmf_decodes_as_spelled_out(tmp_path):
     np.testing.assert_array_equal(ds.S.values, 2.0)
     np.testing.assert_array_equal(ds.V.values[:, 0, 0, :], [[0.5, -0.25]] * 3)
     np.testing.assert_array_equal(ds["rank"].values, [1, 1, 1])
+    assert type(ds.V.data).__module__.startswith("dask")  # V is read from the file on demand
+
+
+def test_zero_singular_value_falls_back_to_the_column_norm(tmp_path):
+    data = bytearray(minimal_dfmf())
+    first_s = 10 + 264 + 76 + 8 + 4 + 56 + 13
+    assert data[first_s : first_s + 2] == halfs([2.0])
+    data[first_s : first_s + 2] = halfs([0.0])  # S = 0 while S*V = (1, -0.5)
+    ds = read_ubo2014(write(tmp_path / "z.btf", bytes(data)))["btf/z"]
+    assert ds.S.values[0, 0] == pytest.approx(np.hypot(1.0, 0.5))
+    sv = ds.S.values[0, 0] * ds.V.values[0, 0, 0].astype(np.float64)
+    np.testing.assert_allclose(sv, [1.0, -0.5], rtol=1e-6)  # Bonn's U (S*V)^T is kept
 
 
 def test_dfmf_bottom_left_origin_flips_rows(tmp_path):
