@@ -60,7 +60,10 @@ def read_zip(
     sampling: str,
     group: str | None,
 ) -> dict[str, Any]:
-    """A zip of angle-named images as ``{group: btf dataset}`` (lazy)."""
+    """A zip of angle-named images as ``{group: btf dataset}`` (lazy).
+
+    ``sampling`` names the device; the direction counts are appended.
+    """
     linearize = check_linearize(linearize)
     with _open(path) as z:
         grid = build_grid(z.namelist(), path, extensions)
@@ -70,7 +73,9 @@ def read_zip(
     def load(members: tuple[str, ...]) -> np.ndarray:
         return _load_view(str(path), members, linearize, first.shape)
 
-    attrs = {"sampling": sampling, "source_file": str(path), "reader": reader}
+    n_l, n_v = len(grid.lights_deg), len(grid.views_deg)
+    name = f"{sampling} ({n_l})" if n_l == n_v else f"{sampling} ({n_l} lights x {n_v} views)"
+    attrs = {"sampling": name, "source_file": str(path), "reader": reader}
     if linearize is not None:
         attrs["linearized_from"] = str(linearize)
     ds = grid_dataset(grid, load, first, attrs)

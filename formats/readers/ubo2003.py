@@ -36,7 +36,7 @@ def read_ubo2003(
         EXTENSIONS,
         linearize=linearize,
         reader="ubo2003",
-        sampling="UBO2003 (81)",
+        sampling="UBO2003",
         group=group,
     )
 

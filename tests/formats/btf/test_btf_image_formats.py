@@ -57,6 +57,7 @@ def test_ubo2003_zip_is_parsed_by_pattern_and_linearised(tmp_path):
     np.testing.assert_allclose(np.degrees(ds.light_phi), [0, 90])
     np.testing.assert_allclose(np.degrees(ds.view_theta), [0, 30])
     assert ds.attrs["image_origin"] == "top-left" and ds.attrs["linearized_from"] == "srgb"
+    assert ds.attrs["sampling"] == "UBO2003 (2)"
     refl = ds.reflectance.values
     for i, (tl, _, tv, _) in enumerate(ANGLES):
         b, g, r = DECODED[i]
