@@ -538,7 +538,7 @@ def write_dfmf(fh: Any, ds: Any, path: Path, *, scalar_size: int = 2) -> None:
         raise FormatError(
             f"{path}: DFMF stores one factorisation per channel; this dataset has "
             f"{ds.attrs['channels_per_group']} channels per group (write it as FMF: "
-            "--option layout=fmf)"
+            "layout='fmf')"
         )
     model = _model_of(ds, path)
     if getattr(model, "eps", BONN_EPS) != BONN_EPS:
@@ -577,7 +577,7 @@ def write_fmf(fh: Any, ds: Any, path: Path, *, scalar_size: int = 2) -> None:
     if int(ds.sizes["group"]) != 1:
         raise FormatError(
             f"{path}: FMF stores one factorisation for all channels; this dataset has "
-            f"{ds.sizes['group']} groups (write it as DFMF: --option layout=dfmf)"
+            f"{ds.sizes['group']} groups (write it as DFMF: layout='dfmf')"
         )
     model = _model_of(ds, path)
     if model.name not in ("rgb", "rgb_log") or getattr(model, "eps", BONN_EPS) != BONN_EPS:
