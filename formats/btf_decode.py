@@ -88,7 +88,7 @@ def decode_dataset(ds: Any, *, dtype: Any = np.float32, light_chunk: int = 1) ->
             f"decode_dataset expects a 'btf_factors' dataset, got {ds.attrs.get('cgstore_kind')!r}"
         )
     n_l, n_v = int(ds.sizes["light"]), int(ds.sizes["view"])
-    cpg = int(ds.attrs["channels_per_group"])
+    cpg = int(np.ravel(ds.attrs["channels_per_group"])[0])
     height, width = int(ds.sizes["y"]), int(ds.sizes["x"])
     ranks = np.asarray(ds["rank"].values, dtype=np.int64)
     model = model_of(ds.attrs)

@@ -534,7 +534,7 @@ def write_dfmf(fh: Any, ds: Any, path: Path, *, scalar_size: int = 2) -> None:
     import struct
 
     dtype, origin = _prepare(ds, path, scalar_size)
-    if int(ds.attrs["channels_per_group"]) != 1:
+    if int(np.ravel(ds.attrs["channels_per_group"])[0]) != 1:
         raise FormatError(
             f"{path}: DFMF stores one factorisation per channel; this dataset has "
             f"{ds.attrs['channels_per_group']} channels per group (write it as FMF: "

@@ -376,9 +376,9 @@ def header_from_dataset(ds: Any, signature: str) -> BonnHeader:
         measurement_setup=str(a.get("bonn_measurement_setup", "")),
         image_sensor=str(a.get("bonn_image_sensor", "")),
         light_source=str(a.get("bonn_light_source", "")),
-        ppmm=float(a.get("bonn_ppmm", 0.0)),
+        ppmm=float(np.ravel(a.get("bonn_ppmm", 0.0))[0]),
         rgb_scale_factor=tuple(float(v) for v in np.ravel(scale)),  # type: ignore[arg-type]
-        cosine_flag=int(a.get("bonn_cosine_flag", 0)),
+        cosine_flag=int(np.ravel(a.get("bonn_cosine_flag", 0))[0]),
         xml=str(a.get("bonn_xml", "")),
         channel_names=[str(c) for c in ds["channel"].values],
         view_theta=np.asarray(ds["view_theta"].values, np.float32),

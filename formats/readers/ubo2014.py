@@ -39,6 +39,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ..errors import FormatError
 from ..registry import FileFormat, register
 from ._bonn_bdi import SIGNATURE as BDI_SIGNATURE
@@ -160,7 +162,9 @@ def write_ubo2014(
         if kind == "btf":
             layout = "bdi"
         elif kind == "btf_factors":
-            layout = "dfmf" if int(ds.attrs.get("channels_per_group", 1)) == 1 else "fmf"
+            layout = (
+                "dfmf" if int(np.ravel(ds.attrs.get("channels_per_group", 1))[0]) == 1 else "fmf"
+            )
         else:
             raise FormatError(f"{path}: cannot write a {kind!r} dataset as a Bonn BTF file")
     if layout not in ("dfmf", "fmf", "bdi"):
