@@ -431,8 +431,8 @@ def read_c3d_trial(
     --------
     >>> from pathlib import Path
     >>> p = Path(__file__).resolve().parents[3] / "shared/data/mocap/Eb015pi.c3d"
-    >>> ds = read_c3d_trial(p)  # doctest: +SKIP
-    >>> ds.sizes["marker"], ds.time_mocap.attrs["rate_hz"]  # doctest: +SKIP
+    >>> ds = read_c3d_trial(p)
+    >>> ds.sizes["marker"], ds.time_mocap.attrs["rate_hz"]
     (26, 50.0)
     """
     from ..schemas import gaze

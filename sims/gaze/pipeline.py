@@ -85,8 +85,8 @@ def fit_dataset(
     >>> from pathlib import Path
     >>> from formats.readers.c3d import read_c3d_trial
     >>> p = Path(__file__).resolve().parents[3] / "shared/data/mocap/PiG_Motion-FlatFoot-Full.c3d"
-    >>> fitted, result = fit_dataset(read_c3d_trial(p))  # doctest: +SKIP
-    >>> bool(result.rmse_head_deg.max() < 1.0)  # doctest: +SKIP
+    >>> fitted, result = fit_dataset(read_c3d_trial(p))
+    >>> bool(result.rmse_head_deg.max() < 1.0)
     True
     """
     dim, head, used_head = head_pitch(ds, head_source)
@@ -113,4 +113,27 @@ def fit_dataset(
         fit_cycle_source=used_cycles,
         fit_method="scipy.optimize.least_squares (trf, bounds), per cycle",
     )
+    if "marker_position" in ds:
+        out = add_foot_heights(out)
     return out, result
+
+
+def add_foot_heights(ds: Any) -> Any:
+    """Add ``foot_height_left``/``foot_height_right`` (time_mocap, m): the lower of heel and toe.
+
+    Heights are above each marker's floor level (its 2nd percentile);
+    trials without heel/toe markers are returned unchanged.
+    """
+    heights = signals.foot_height(ds)
+    new = {}
+    for side, (heel, toe) in {"left": ("LHEE", "LTOE"), "right": ("RHEE", "RTOE")}.items():
+        parts = [heights[m] for m in (heel, toe) if m in heights]
+        if parts:
+            with np.errstate(all="ignore"):
+                low = np.nanmin(np.stack(parts), axis=0) if len(parts) > 1 else parts[0]
+            new[f"foot_height_{side}"] = (
+                ("time_mocap",),
+                low,
+                {"units": "m", "long_name": f"{side} foot height above the floor"},
+            )
+    return ds.assign(new) if new else ds

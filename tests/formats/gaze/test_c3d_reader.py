@@ -10,6 +10,8 @@ import numpy as np
 import pytest
 import xarray as xr
 from gaze_format_helpers import DATA, write_mips_c3d
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from formats import registry, store
 from formats.errors import FormatError
@@ -182,3 +184,24 @@ def test_c3d_with_eye_file_one_trial_each_stream_on_its_clock(tmp_path):
     back = xr.open_dataset(out, group=group, engine="h5netcdf")
     assert back.sizes["time_eye"] == ds.sizes["time_eye"] == 8567
     assert back.sizes["time_mocap"] == 315
+
+
+@settings(max_examples=20, deadline=None)
+@given(
+    frames=st.integers(1, 8),
+    markers=st.integers(1, 4),
+    seed=st.integers(0, 2**16),
+    rate=st.sampled_from([50.0, 100.0, 120.0, 240.0]),
+)
+def test_mips_round_trip_property(tmp_path_factory, frames, markers, seed, rate):
+    rng = np.random.default_rng(seed)
+    pts = rng.uniform(-2000, 2000, (frames, markers, 3))
+    pts[rng.random((frames, markers)) < 0.3] = np.nan
+    res = rng.integers(0, 128, (frames, markers))
+    path = tmp_path_factory.mktemp("mips") / "t.c3d"
+    write_mips_c3d(path, pts, [f"M{i}" for i in range(markers)], rate, residual_bytes=res)
+    ds = c3d_reader.read_c3d_trial(path)
+    np.testing.assert_allclose(ds.marker_position.values * 1000, pts, rtol=1e-6, atol=1e-3)
+    expected_res = np.where(np.isnan(pts[..., 0]), np.nan, res * 1e-3)  # |scale| = 1, mm -> m
+    np.testing.assert_allclose(ds.marker_residual.values, expected_res, atol=1e-9)
+    np.testing.assert_allclose(ds.time_mocap.values, np.arange(frames) / rate)

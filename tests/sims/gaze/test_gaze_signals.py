@@ -126,3 +126,13 @@ def test_resample_only_when_asked_with_method():
     assert np.isnan(gapped[25:75]).all() and np.isfinite(gapped[:18]).all()
     with pytest.raises(NumericalError, match="expected linear or nearest"):
         signals.resample(v, t_from, t_to, method="cubic")
+
+
+def test_fit_stores_foot_heights(pig):
+    from sims.gaze.pipeline import fit_dataset
+
+    fitted, _ = fit_dataset(pig)
+    for side in ("left", "right"):
+        h = fitted[f"foot_height_{side}"]
+        assert h.dims == ("time_mocap",) and h.attrs["units"] == "m"
+        assert -0.01 < float(h.min()) < 0.02 and 0.05 < float(h.max()) < 0.35
