@@ -120,6 +120,46 @@ def _initial(
     return amps, base
 
 
+def _jacobian(
+    x: np.ndarray,
+    th: np.ndarray,
+    te: np.ndarray | None,
+    t0: float,
+    step: float,
+    n: int,
+    hscale: float,
+    escale: float,
+) -> np.ndarray:
+    """Analytic Jacobian of the stacked (head, eye) residuals w.r.t. the parameter vector."""
+    amps, mu, sh, _ = x[:n], x[n], x[n + 1], x[n + 2]
+    n_par = x.size
+    rows = th.size + (te.size if te is not None else 0)
+    J = np.zeros((rows, n_par))
+    for k in range(n):
+        d = th - (t0 + mu + k * step)
+        g = np.exp(-(d**2) / (2 * sh * sh))
+        J[: th.size, k] = g
+        J[: th.size, n] += amps[k] * g * d / (sh * sh)
+        J[: th.size, n + 1] += amps[k] * g * d * d / (sh**3)
+    J[: th.size, n + 2] = 1.0
+    J[: th.size] *= hscale
+    if te is not None:
+        alpha, t_e, se = x[n + 3], x[n + 4], x[n + 5]
+        E = J[th.size :]
+        for k in range(n):
+            d = te - (t0 + mu + k * step + t_e)
+            g = np.exp(-(d**2) / (2 * se * se))
+            a = amps[k] / alpha
+            E[:, k] = g / alpha
+            E[:, n] += a * g * d / (se * se)
+            E[:, n + 3] += -amps[k] * g / (alpha * alpha)
+            E[:, n + 4] += a * g * d / (se * se)
+            E[:, n + 5] += a * g * d * d / (se**3)
+        E[:, n + 6] = 1.0
+        E *= escale
+    return J
+
+
 def fit_cycle(
     t_head: np.ndarray,
     head: np.ndarray,
@@ -174,7 +214,10 @@ def fit_cycle(
             r = np.concatenate([r, (cycle_model(p, te, t0, T, n_peaks, "eye") - e) * escale])
         return r
 
-    sol = least_squares(residual, x0, bounds=(lo, hi), method="trf", x_scale="jac")
+    def jacobian(x: np.ndarray) -> np.ndarray:
+        return _jacobian(x, th, te if with_eye else None, t0, step, n_peaks, hscale, escale)
+
+    sol = least_squares(residual, x0, jac=jacobian, bounds=(lo, hi), method="trf", x_scale="jac")
     if not np.all(np.isfinite(sol.x)):
         raise NumericalError(f"cycle [{t0:.3f}, {t1:.3f}] s: the fit diverged ({sol.message})")
     p = unpack(sol.x)

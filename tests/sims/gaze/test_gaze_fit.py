@@ -119,3 +119,29 @@ def test_fit_matches_independent_curve_fit_for_a_gaussian(seed):
     np.testing.assert_allclose(
         [p["theta_hmax"], p["mu"], p["sigma_h"], p["head_offset"]], ref, rtol=1e-4, atol=1e-6
     )
+
+
+@pytest.mark.parametrize("n_peaks", [1, 2])
+def test_analytic_jacobian_matches_finite_differences(n_peaks):
+    from scipy.optimize import approx_fprime
+
+    rng = np.random.default_rng(n_peaks)
+    step = 0.5
+    th = np.sort(rng.uniform(0, step * n_peaks, 40))
+    te = np.sort(rng.uniform(0, step * n_peaks, 30))
+    x = np.array([0.2, -0.1][:n_peaks] + [0.2, 0.07, 0.05, 1.7, 0.03, 0.05, 0.02])
+    names = fit.parameter_names(n_peaks)
+
+    def residual(v):
+        p = dict(zip(names, v, strict=True))
+        T = step * n_peaks
+        return np.concatenate(
+            [
+                fit.cycle_model(p, th, 0.0, T, n_peaks, "head") * 0.3,
+                fit.cycle_model(p, te, 0.0, T, n_peaks, "eye") * 0.2,
+            ]
+        )
+
+    numeric = np.array([approx_fprime(x, lambda v, i=i: residual(v)[i], 1e-7) for i in range(70)])
+    analytic = fit._jacobian(x, th, te, 0.0, step, n_peaks, 0.3, 0.2)
+    np.testing.assert_allclose(analytic, numeric, atol=5e-6)
