@@ -45,7 +45,7 @@ class GroupReport:
     iterations: int
     passes: int
     converged: bool
-    seconds: float
+    seconds: float  # of the whole fit: the groups share their passes
 
 
 @dataclass
@@ -95,6 +95,43 @@ def parse_ranks(text: str | int | tuple[int, ...] | list[int]) -> tuple[int, ...
     if not values or any(v < 1 for v in values):
         raise SchemaError(f"ranks must be >= 1, got {text!r}")
     return tuple(values)
+
+
+def fit_groups(
+    matrix: BTFMatrix,
+    groups: Any,
+    ranks: Any,
+    method: str,
+    *,
+    scheduler: Any = None,
+    on_pass: Any = None,
+    **options: Any,
+) -> list[SVDResult]:
+    """Truncated SVDs (with V) of the channel groups of one matrix, sharing passes over the data.
+
+    ``groups`` are channel-index tuples (or ``None`` for one group of all rows);
+    ``method`` is ``"empca"`` (:func:`btfstore.empca.empca_groups`) or
+    ``"merge"`` (:func:`btfstore.merge.merged_svd_groups`).
+    """
+    from .empca import empca_groups
+    from .merge import merged_svd_groups
+
+    if method == "empca":
+        return empca_groups(
+            matrix,
+            groups,
+            list(ranks),
+            compute_v=True,
+            scheduler=scheduler,
+            progress=on_pass,
+            **options,
+        )
+    if method == "merge":
+        allowed = {k: v for k, v in options.items() if k in ("oversample", "center")}
+        return merged_svd_groups(
+            matrix, groups, list(ranks), compute_v=True, scheduler=scheduler, **allowed
+        )
+    raise SchemaError(f"unknown method {method!r}; use 'empca' or 'merge'")
 
 
 def fit_group(
@@ -216,22 +253,23 @@ def compress_btf(
             f"groups ({layout}); give one rank or {len(group_channels)}"
         )
     report = CompressionReport(method, layout, config)
-    results: list[SVDResult] = []
-    for channels, rank in zip(group_channels, ranks, strict=True):
-        matrix = BTFMatrix(
-            os.fspath(path),
-            group,
-            channels=channels,
-            color_model=config,
-            rows_per_block=rows_per_block,
-        )
-        t0 = time.perf_counter()
+    # one matrix of every coded channel; all groups are fitted from the same passes
+    matrix = BTFMatrix(os.fspath(path), group, color_model=config, rows_per_block=rows_per_block)
+    groups = None if layout == "fmf" else tuple(group_channels)
+    labels = ["+".join(coded_names[c] for c in ch) for ch in group_channels]
+    t0 = time.perf_counter()
+    results = fit_groups(
+        matrix,
+        groups,
+        ranks,
+        method,
+        scheduler=scheduler,
+        on_pass=None if on_pass is None else (lambda g, i, e: on_pass(labels[g], i, e)),
+        **options,
+    )
+    seconds = time.perf_counter() - t0
+    for channels, res in zip(group_channels, results, strict=True):
         label = [coded_names[c] for c in channels]
-        extra = dict(options)
-        if on_pass is not None and method == "empca":
-            name = "+".join(label)
-            extra["progress"] = lambda i, err, name=name: on_pass(name, i, err)
-        res = fit_group(matrix, rank, method, scheduler=scheduler, **extra)
         report.groups.append(
             GroupReport(
                 label,
@@ -240,12 +278,11 @@ def compress_btf(
                 res.iterations,
                 res.passes,
                 res.converged,
-                time.perf_counter() - t0,
+                seconds,
             )
         )
         if progress is not None:
             progress(f"{'+'.join(label)}: rank {res.S.size}, rel. error {res.relative_error:.3e}")
-        results.append(res)
     nl, nv, _, ny, nx = matrix.shape5
     kmax = max(r.S.size for r in results)
     n_row = results[0].U.shape[0]

@@ -26,9 +26,14 @@ from typing import Any
 
 import numpy as np
 
+#: Pass arguments (e.g. the current bases) larger than this are scattered to the workers once.
+SCATTER_BYTES = 2**16
+
 
 def add_results(a: Any, b: Any) -> Any:
-    """Elementwise sum of two block results (arrays, numbers or tuples of them)."""
+    """Elementwise sum of two block results (arrays, numbers, ``None`` or tuples of them)."""
+    if a is None or b is None:
+        return None
     if isinstance(a, tuple):
         return tuple(add_results(x, y) for x, y in zip(a, b, strict=True))
     return a + b
@@ -101,8 +106,11 @@ class DaskRunner:
     def _share(self, args: tuple[Any, ...]) -> list[Any]:
         shared = []
         for a in args:
-            if isinstance(a, np.ndarray) and a.nbytes > 2**16:
-                shared.append(self.client.scatter(a, broadcast=True))
+            arrays = a if isinstance(a, tuple | list) else (a,)
+            size = sum(x.nbytes for x in arrays if isinstance(x, np.ndarray))
+            if size > SCATTER_BYTES:
+                # scatter a tuple of arrays as one object: one future per pass argument
+                shared.append(self.client.scatter([a], broadcast=True)[0])
             else:
                 shared.append(a)
         return shared

@@ -32,6 +32,9 @@ from formats.errors import NumericalError, where
 
 from .matrix import BTFMatrix
 
+#: Channel groups: channel indices per group, or ``None`` for one group of all rows.
+Groups = tuple[tuple[int, ...], ...] | None
+
 
 @dataclass
 class SVDResult:
@@ -71,27 +74,61 @@ class SVDResult:
     squared_norm: float = float("nan")
 
 
+def split_groups(B: np.ndarray, n_channels: int, groups: Groups) -> list[np.ndarray]:
+    """Rows of each channel group of a block whose rows stack (light, view, channel).
+
+    ``groups=None`` is one group of every row (``B`` itself).
+    """
+    if groups is None:
+        return [B]
+    B3 = B.reshape(-1, n_channels, B.shape[1])
+    return [B3[:, list(g), :].reshape(-1, B.shape[1]) for g in groups]
+
+
 def em_step(
-    matrix: BTFMatrix, y0: int, y1: int, C: np.ndarray, dtype: Any = np.float64
-) -> tuple[np.ndarray, np.ndarray, float]:
-    """One block's share of an EM iteration.
+    matrix: BTFMatrix,
+    y0: int,
+    y1: int,
+    Cs: tuple[np.ndarray | None, ...],
+    groups: Groups = None,
+    dtype: Any = np.float64,
+) -> tuple[tuple[np.ndarray, np.ndarray, float] | None, ...]:
+    """One block's share of an EM iteration, for every channel group from one read.
+
+    Parameters
+    ----------
+    Cs
+        Current orthonormal basis (n_g, q_g) per group; ``None`` for a group
+        that has converged (it is skipped).
+    groups
+        Channel indices (into the matrix's channels) per group, or ``None``.
 
     Returns
     -------
     tuple
-        ``B_b X_b^T`` (n, q), ``X_b X_b^T`` (q, q), ``||B_b||_F^2``; all float64.
+        Per group ``(B_b X_b^T (n_g, q_g), X_b X_b^T (q_g, q_g), ||B_b||_F^2)``,
+        all float64, or ``None`` for skipped groups.
     """
-    B = matrix.read(y0, y1, dtype=dtype)
-    X = C.astype(dtype, copy=False).T @ B
-    Y = (B @ X.T).astype(np.float64, copy=False)
-    X = X.astype(np.float64, copy=False)
-    norm2 = float(np.einsum("ij,ij->", B, B, dtype=np.float64))
-    return Y, X @ X.T, norm2
+    parts = split_groups(matrix.read(y0, y1, dtype=dtype), matrix.n_channels, groups)
+    out: list[Any] = []
+    for B, C in zip(parts, Cs, strict=True):
+        if C is None:
+            out.append(None)
+            continue
+        X = C.astype(dtype, copy=False).T @ B
+        Y = (B @ X.T).astype(np.float64, copy=False)
+        X = X.astype(np.float64, copy=False)
+        norm2 = float(np.einsum("ij,ij->", B, B, dtype=np.float64))
+        out.append((Y, X @ X.T, norm2))
+    return tuple(out)
 
 
-def project_block(matrix: BTFMatrix, y0: int, y1: int, U: np.ndarray) -> np.ndarray:
-    """``U^T B_b`` (k, w) float64 of one block (the V pass)."""
-    return U.T @ matrix.read(y0, y1)
+def project_block(
+    matrix: BTFMatrix, y0: int, y1: int, Us: tuple[np.ndarray, ...], groups: Groups = None
+) -> tuple[np.ndarray, ...]:
+    """``U_g^T B_b`` (k_g, w) float64 per group of one block (the V pass)."""
+    parts = split_groups(matrix.read(y0, y1), matrix.n_channels, groups)
+    return tuple(U.T @ B for U, B in zip(Us, parts, strict=True))
 
 
 def residual_block(matrix: BTFMatrix, y0: int, y1: int, U: np.ndarray) -> tuple[float, float]:
@@ -124,13 +161,25 @@ def reorthonormalise(U: np.ndarray, S: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return Q @ W, S2
 
 
-def v_pass(matrix: BTFMatrix, U: np.ndarray, S: np.ndarray, runner: Any) -> np.ndarray:
-    """``V = diag(1/S) U^T B`` (k, m) in one pass; rows of zero singular values are zero."""
-    parts = runner.map(project_block, matrix, matrix.block_ranges(), U)
-    P = np.concatenate(parts, axis=1)
+def _inverse_singular(S: np.ndarray) -> np.ndarray:
     tiny = S <= (S[0] if S.size else 0.0) * 1e-12 + np.finfo(np.float64).tiny
-    inv = np.where(tiny, 0.0, 1.0 / np.where(tiny, 1.0, S))
-    return P * inv[:, None]
+    return np.where(tiny, 0.0, 1.0 / np.where(tiny, 1.0, S))
+
+
+def v_pass(
+    matrix: BTFMatrix,
+    Us: list[np.ndarray],
+    Ss: list[np.ndarray],
+    runner: Any,
+    groups: Groups = None,
+) -> list[np.ndarray]:
+    """``V_g = diag(1/S_g) U_g^T B_g`` (k_g, m) per group in one pass; zero for S = 0."""
+    parts = runner.map(project_block, matrix, matrix.block_ranges(), tuple(Us), groups)
+    out = []
+    for g, S in enumerate(Ss):
+        P = np.concatenate([p[g] for p in parts], axis=1)
+        out.append(P * _inverse_singular(S)[:, None])
+    return out
 
 
 def empca(
@@ -206,65 +255,123 @@ def empca(
     from .matrix import row_means
 
     runner = get_runner(scheduler)
-    n, m = matrix.shape
-    k = int(min(k, n, m))
-    if k < 1:
-        raise ValueError(f"rank must be >= 1, got {k}")
-    q = int(min(k + max(oversample, 0), n, m))
     passes = 0
     mean = None
     if center:
         mean = row_means(matrix, runner)
         matrix = matrix.with_(center=True, row_mean=mean)
         passes += 1
-    ranges = matrix.block_ranges()
-    rng = np.random.default_rng(seed)
-    C = _orthonormal(rng.standard_normal((n, q)))
-    history: list[float] = []
-    prev_err2 = np.inf
-    converged = False
-    U = C[:, :k]
-    S = np.zeros(k)
-    norm2 = 0.0
-    it = 0
-    for it in range(1, max_iter + 1):
-        Y, G, norm2 = runner.map_reduce(em_step, matrix, ranges, C, compute_dtype)
-        passes += 1
-        if not (np.isfinite(Y).all() and np.isfinite(G).all()):
-            raise NumericalError(
-                f"{where(matrix.path, matrix.group, matrix.variable)}: EM-PCA iteration {it} "
-                "produced NaN/Inf (overflow in the block products?)"
-            )
-        U, S, (lam, W) = _ritz(C, G, k)
-        err2 = max(norm2 - float(np.sum(S**2)), 0.0)
-        history.append(float(np.sqrt(err2 / norm2)) if norm2 > 0 else 0.0)
-        if progress is not None:
-            progress(passes, history[-1])
-        if norm2 == 0.0 or prev_err2 - err2 <= tol * err2:
-            converged = True
-            break
-        prev_err2 = err2
-        # M-step C = Y (X X^T)^-1 through the eigen-decomposition of X X^T; directions with no
-        # energy (rank-deficient data) are refilled with fresh random vectors
-        floor = lam[0] * 1e-13 if lam.size and lam[0] > 0 else 0.0
-        good = lam > floor
-        C_new = np.empty((n, q))
-        C_new[:, good] = (Y @ W[:, good]) / lam[good]
-        C_new[:, ~good] = rng.standard_normal((n, int((~good).sum())))
-        C = _orthonormal(C_new)
-    U, S = reorthonormalise(U, S)
-    result = SVDResult(
-        U=U,
-        S=S,
-        mean=mean,
-        relative_error=history[-1] if history else 0.0,
-        iterations=it,
-        passes=passes,
-        converged=converged,
-        history=history,
-        squared_norm=norm2,
+    (result,) = empca_groups(
+        matrix,
+        None,
+        [k],
+        oversample=oversample,
+        max_iter=max_iter,
+        tol=tol,
+        seed=seed,
+        compute_v=compute_v,
+        scheduler=runner,
+        compute_dtype=compute_dtype,
+        progress=None if progress is None else (lambda g, i, e: progress(i + passes, e)),
     )
-    if compute_v:
-        result.V = v_pass(matrix, U, S, runner)
-        result.passes += 1
+    result.mean = mean
+    result.passes += passes
     return result
+
+
+def empca_groups(
+    matrix: BTFMatrix,
+    groups: Groups,
+    ranks: list[int] | tuple[int, ...],
+    *,
+    oversample: int = 10,
+    max_iter: int = 30,
+    tol: float = 1e-4,
+    seed: int = 0,
+    compute_v: bool = False,
+    scheduler: Any = None,
+    compute_dtype: Any = np.float64,
+    progress: Any = None,
+) -> list[SVDResult]:
+    """EM-PCA of several channel groups of one matrix, sharing every pass over the data.
+
+    Each block is read (and range-reduced) once per pass and serves every
+    group that has not converged yet; each group has its own rank, random
+    start (``seed + g``) and stopping test. With ``groups=None`` there is one
+    group of all rows. Parameters as in :func:`empca`; ``progress`` is called
+    as ``progress(group_index, pass_index, relative_error)``.
+
+    Returns
+    -------
+    list of SVDResult
+        One per group; ``passes`` counts the passes over the data that group
+        took part in (the V pass included).
+    """
+    from .distributed import get_runner
+
+    runner = get_runner(scheduler)
+    nl, nv = matrix.shape5[0], matrix.shape5[1]
+    sizes = [matrix.shape[0]] if groups is None else [nl * nv * len(g) for g in groups]
+    m = matrix.shape[1]
+    if len(ranks) != len(sizes):
+        raise ValueError(f"{len(ranks)} ranks for {len(sizes)} groups")
+    ks = [int(min(k, n, m)) for k, n in zip(ranks, sizes, strict=True)]
+    if min(ks) < 1:
+        raise ValueError(f"ranks must be >= 1, got {list(ranks)}")
+    qs = [int(min(k + max(oversample, 0), n, m)) for k, n in zip(ks, sizes, strict=True)]
+    rngs = [np.random.default_rng(seed + g) for g in range(len(ks))]
+    Cs: list[np.ndarray | None] = [
+        _orthonormal(rng.standard_normal((n, q))) for rng, n, q in zip(rngs, sizes, qs, strict=True)
+    ]
+    results = [
+        SVDResult(U=C[:, :k], S=np.zeros(k), converged=False) for C, k in zip(Cs, ks, strict=True)
+    ]
+    prev = [np.inf] * len(ks)
+    ranges = matrix.block_ranges()
+    for it in range(1, max_iter + 1):
+        active = [C is not None for C in Cs]
+        if not any(active):
+            break
+        sums = runner.map_reduce(em_step, matrix, ranges, tuple(Cs), groups, compute_dtype)
+        for g, part in enumerate(sums):
+            if part is None:
+                continue
+            Y, G, norm2 = part
+            res, C = results[g], Cs[g]
+            res.passes += 1
+            res.iterations = it
+            if not (np.isfinite(Y).all() and np.isfinite(G).all()):
+                raise NumericalError(
+                    f"{where(matrix.path, matrix.group, matrix.variable)}: EM-PCA iteration "
+                    f"{it} produced NaN/Inf (overflow in the block products?)"
+                )
+            U, S, (lam, W) = _ritz(C, G, ks[g])
+            err2 = max(norm2 - float(np.sum(S**2)), 0.0)
+            res.history.append(float(np.sqrt(err2 / norm2)) if norm2 > 0 else 0.0)
+            res.U, res.S, res.squared_norm = U, S, norm2
+            if progress is not None:
+                progress(g, res.passes, res.history[-1])
+            if norm2 == 0.0 or prev[g] - err2 <= tol * err2:
+                res.converged = True
+                Cs[g] = None
+                continue
+            prev[g] = err2
+            if it == max_iter:
+                continue
+            # M-step C = Y (X X^T)^-1 through the eigen-decomposition of X X^T; directions with
+            # no energy (rank-deficient data) are refilled with fresh random vectors
+            floor = lam[0] * 1e-13 if lam.size and lam[0] > 0 else 0.0
+            good = lam > floor
+            C_new = np.empty_like(C)
+            C_new[:, good] = (Y @ W[:, good]) / lam[good]
+            C_new[:, ~good] = rngs[g].standard_normal((C.shape[0], int((~good).sum())))
+            Cs[g] = _orthonormal(C_new)
+    for res in results:
+        res.U, res.S = reorthonormalise(res.U, res.S)
+        res.relative_error = res.history[-1] if res.history else 0.0
+    if compute_v:
+        Vs = v_pass(matrix, [r.U for r in results], [r.S for r in results], runner, groups)
+        for res, V in zip(results, Vs, strict=True):
+            res.V = V
+            res.passes += 1
+    return results

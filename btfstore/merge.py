@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from .empca import SVDResult, reorthonormalise, v_pass
+from .empca import Groups, SVDResult, reorthonormalise, split_groups, v_pass
 from .matrix import BTFMatrix
 
 
@@ -153,19 +153,22 @@ def merge_tree(models: Iterable[EigenModel], k: int | None = None) -> EigenModel
     return out
 
 
-def fit_block(matrix: BTFMatrix, y0: int, y1: int, k: int, centred: bool) -> EigenModel:
-    """Eigenspace model of one column block (the leaf of :func:`merged_svd`)."""
-    return fit_model(matrix.read(y0, y1), k, centred=centred)
+def fit_block(
+    matrix: BTFMatrix, y0: int, y1: int, ks: tuple[int, ...], centred: bool, groups: Groups = None
+) -> tuple[EigenModel, ...]:
+    """Eigenspace model per channel group of one column block (the leaf of :func:`merged_svd`)."""
+    parts = split_groups(matrix.read(y0, y1), matrix.n_channels, groups)
+    return tuple(fit_model(B, k, centred=centred) for B, k in zip(parts, ks, strict=True))
 
 
 class _Merger:
-    """Picklable ``merge`` with a fixed ``k`` (for Dask tasks)."""
+    """Picklable per-group ``merge`` with fixed ranks (for Dask tasks)."""
 
-    def __init__(self, k: int) -> None:
-        self.k = k
+    def __init__(self, ks: tuple[int, ...]) -> None:
+        self.ks = ks
 
-    def __call__(self, a: EigenModel, b: EigenModel) -> EigenModel:
-        return merge(a, b, self.k)
+    def __call__(self, a: tuple[EigenModel, ...], b: tuple[EigenModel, ...]):
+        return tuple(merge(x, y, k) for x, y, k in zip(a, b, self.ks, strict=True))
 
 
 def merged_svd(
@@ -197,27 +200,75 @@ def merged_svd(
     >>> bool(np.allclose(res.S, np.linalg.svd(refl.reshape(4, 24), compute_uv=False)))
     True
     """
+    (result,) = merged_svd_groups(
+        matrix,
+        None,
+        [k],
+        oversample=oversample,
+        center=center,
+        compute_v=compute_v,
+        scheduler=scheduler,
+    )
+    return result
+
+
+def merged_svd_groups(
+    matrix: BTFMatrix,
+    groups: Groups,
+    ranks: list[int] | tuple[int, ...],
+    *,
+    oversample: int = 10,
+    center: bool = False,
+    compute_v: bool = False,
+    scheduler: Any = None,
+) -> list[SVDResult]:
+    """:func:`merged_svd` for several channel groups, fitted from the same single pass."""
     from .distributed import get_runner
 
     runner = get_runner(scheduler)
-    n, m = matrix.shape
-    k = int(min(k, n, m))
-    q = int(min(k + max(oversample, 0), n, m))
-    model = runner.map_tree(fit_block, _Merger(q), matrix, matrix.block_ranges(), q, center)
-    U, S = reorthonormalise(model.U[:, :k], model.S[:k])
-    err2 = max(model.energy - float(np.sum(S**2)), 0.0)
-    rel = float(np.sqrt(err2 / model.energy)) if model.energy > 0 else 0.0
-    result = SVDResult(
-        U=U,
-        S=S,
-        mean=model.mean,
-        relative_error=rel,
-        passes=1,
-        history=[rel],
-        squared_norm=model.energy,
+    nl, nv = matrix.shape5[0], matrix.shape5[1]
+    sizes = [matrix.shape[0]] if groups is None else [nl * nv * len(g) for g in groups]
+    m = matrix.shape[1]
+    ks = [int(min(k, n, m)) for k, n in zip(ranks, sizes, strict=True)]
+    qs = tuple(int(min(k + max(oversample, 0), n, m)) for k, n in zip(ks, sizes, strict=True))
+    models = runner.map_tree(
+        fit_block, _Merger(qs), matrix, matrix.block_ranges(), qs, center, groups
     )
+    results = []
+    for model, k in zip(models, ks, strict=True):
+        U, S = reorthonormalise(model.U[:, :k], model.S[:k])
+        err2 = max(model.energy - float(np.sum(S**2)), 0.0)
+        rel = float(np.sqrt(err2 / model.energy)) if model.energy > 0 else 0.0
+        results.append(
+            SVDResult(
+                U=U,
+                S=S,
+                mean=model.mean,
+                relative_error=rel,
+                passes=1,
+                history=[rel],
+                squared_norm=model.energy,
+            )
+        )
     if compute_v:
-        vm = matrix.with_(center=True, row_mean=model.mean) if center else matrix
-        result.V = v_pass(vm, U, S, runner)
-        result.passes += 1
-    return result
+        if center:
+            # V of the centred data: subtract each group's mean rows from the block
+            vm = matrix.with_(center=True, row_mean=_interleave_means(matrix, groups, results))
+        else:
+            vm = matrix
+        Vs = v_pass(vm, [r.U for r in results], [r.S for r in results], runner, groups)
+        for res, V in zip(results, Vs, strict=True):
+            res.V = V
+            res.passes += 1
+    return results
+
+
+def _interleave_means(matrix: BTFMatrix, groups: Groups, results: list[SVDResult]) -> np.ndarray:
+    """Row means of the whole matrix assembled from the groups' means."""
+    if groups is None:
+        return results[0].mean
+    nl, nv = matrix.shape5[0], matrix.shape5[1]
+    mean = np.zeros((nl * nv, matrix.n_channels))
+    for g, res in zip(groups, results, strict=True):
+        mean[:, list(g)] = res.mean.reshape(nl * nv, len(g))
+    return mean.reshape(-1)

@@ -31,7 +31,8 @@ def _close(a, b, what):
     assert np.abs(a - b).max() <= 1e-6 * scale, what
 
 
-def test_cluster_equals_in_process(tmp_path, client):
+def test_cluster_equals_in_process(tmp_path, client, monkeypatch):
+    monkeypatch.setattr(distributed, "SCATTER_BYTES", 0)  # exercise the scatter path too
     B = decaying_matrix(60, 48, decay=0.8, seed=11)
     matrix, _ = store_matrix(tmp_path / "d.h5", B, (4, 5, 3, 8, 6), rows_per_block=1)
     # signs of singular vectors are fixed by the same seed and the same summation tree

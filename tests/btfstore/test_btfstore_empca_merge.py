@@ -89,3 +89,28 @@ def test_thousand_merges_stay_orthonormal():
     assert isinstance(model, EigenModel) and model.count == 3003
     assert orthonormality_error(model.U) < 1e-5
     assert orthonormality_error(model.U) < 1e-12  # in fact at rounding level
+
+
+def test_grouped_fits_share_passes_and_equal_separate_fits(stored):
+    from btfstore.empca import empca_groups
+    from btfstore.merge import merged_svd_groups
+
+    matrix, _ = stored
+    groups, ranks = ((0,), (1, 2)), [4, 7]
+    together = empca_groups(matrix, groups, ranks, tol=1e-9, max_iter=100, compute_v=True)
+    merged = merged_svd_groups(matrix, groups, ranks, compute_v=True, center=True)
+    for g, (channels, k) in enumerate(zip(groups, ranks, strict=True)):
+        alone = empca(
+            matrix.with_(channels=channels), k, tol=1e-9, max_iter=100, seed=g, compute_v=True
+        )
+        assert together[g].iterations == alone.iterations
+        np.testing.assert_allclose(together[g].S, alone.S, rtol=1e-12)
+        np.testing.assert_allclose(
+            together[g].U * together[g].S @ together[g].V,
+            alone.U * alone.S @ alone.V,
+            atol=1e-12 * alone.S[0],
+        )
+        m_alone = merged_svd(matrix.with_(channels=channels), k, compute_v=True, center=True)
+        np.testing.assert_allclose(merged[g].S, m_alone.S, rtol=1e-10)
+        np.testing.assert_allclose(merged[g].mean, m_alone.mean, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(np.abs(merged[g].V), np.abs(m_alone.V), atol=1e-8)
