@@ -1,5 +1,9 @@
 """C3D motion-capture files, through ``ezc3d`` with the pure-Python ``c3d`` package as fallback.
 
+Reader and writer (``ezc3d``): a trial read here writes back to C3D with the
+same markers, analog channels, events and first frame (see
+:func:`c3d_from_dataset`).
+
 ``ezc3d`` is tried first; files it refuses (MIPS/SGI processor files, some
 malformed parameter sections) are read with ``c3d``. Before either library
 sees a file, its header is checked here: ``ezc3d`` hangs on a file truncated
@@ -51,6 +55,7 @@ absolute time to align them by.
 
 from __future__ import annotations
 
+import math
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -217,7 +222,9 @@ def _events_from_params(get: Any) -> tuple[list[float], list[str], list[str]]:
     n = int(np.asarray(used).ravel()[0])
     if n == 0:
         return [], [], []
-    pairs = np.asarray(times, dtype=np.float64).reshape(-1, 2)[:n]
+    arr = np.asarray(times, dtype=np.float64)
+    # TIMES is (2, n) minutes/seconds; some files come back flattened as m0, s0, m1, s1 ...
+    pairs = (arr.T if arr.ndim == 2 and arr.shape[0] == 2 else arr.reshape(-1, 2))[:n]
     labels = _clean_labels(get("EVENT", "LABELS") or [""] * n)[:n]
     contexts = _clean_labels(get("EVENT", "CONTEXTS") or [""] * n)[:n]
     return list(pairs[:, 0] * 60.0 + pairs[:, 1]), labels, contexts
@@ -252,7 +259,7 @@ def _load_ezc3d(path: Path) -> C3DContent:
     masks = np.asarray(meta["camera_masks"], dtype=bool)  # (7, points, frames)
     scale = abs(float(np.asarray(get("POINT", "SCALE")).ravel()[0]))
     low_byte = np.tensordot(2 ** np.arange(masks.shape[0]), masks, axes=(0, 0))
-    invalid = np.asarray(meta["residuals"])[0] < 0
+    invalid = (np.asarray(meta["residuals"])[0] < 0) | np.any(np.isnan(pts[:3]), axis=0)
     residuals = (low_byte * scale).T.astype(np.float64)
     residuals[invalid.T] = np.nan
     points = pts[:3].transpose(2, 1, 0).copy()
@@ -555,6 +562,90 @@ def read_c3d(path: Path, **options: Any) -> dict[str, Any]:
     return {f"/gaze/{ds.attrs['trial']}": ds}
 
 
+def c3d_from_dataset(ds: Any) -> Any:
+    """An ``ezc3d.c3d`` object holding a trial's markers, analog channels and events.
+
+    Positions are written in millimetres (float storage); NaN samples get
+    residual -1, valid ones residual 0 (residual values are not written:
+    ezc3d 1.7 would store them in the camera-mask byte, see the module
+    docstring); the clock's ``first_frame`` (1-based) is kept; event times
+    go back to capture times (``t + (first_frame - 1) / rate``).
+    """
+    import ezc3d
+
+    for v in ("marker", "marker_position"):
+        if v not in ds.variables:
+            raise FormatError(
+                f"cannot write C3D: the dataset has no {v!r} (a motion-capture trial)"
+            )
+    rate = float(ds["time_mocap"].attrs.get("rate_hz", 0.0))
+    t = np.asarray(ds["time_mocap"].values, dtype=np.float64)
+    if not rate > 0 and t.size > 1:
+        rate = float(1.0 / np.median(np.diff(t)))
+    if not rate > 0:
+        raise FormatError("cannot write C3D: the mocap clock has no rate (rate_hz)")
+    first = int(ds["time_mocap"].attrs.get("first_frame", 1))
+    c = ezc3d.c3d()
+    labels = tuple(str(m) for m in ds["marker"].values)
+    pos = np.asarray(ds["marker_position"].values, dtype=np.float64) * 1000.0  # (f, m, 3)
+    pts = np.ones((4, pos.shape[1], pos.shape[0]))
+    pts[:3] = pos.transpose(2, 1, 0)
+    c["parameters"]["POINT"]["RATE"]["value"] = np.array([rate])
+    c["parameters"]["POINT"]["LABELS"]["value"] = labels
+    c["parameters"]["POINT"]["UNITS"]["value"] = ("mm",)
+    c["data"]["points"] = pts
+    missing = np.any(np.isnan(pts[:3]), axis=0)
+    residuals = np.zeros((1, pts.shape[1], pts.shape[2]))
+    residuals[0][missing] = -1.0
+    c["data"]["meta_points"]["residuals"] = residuals
+    if "analog_value" in ds:
+        a_rate = float(ds["time_analog"].attrs.get("rate_hz", 0.0))
+        c["parameters"]["ANALOG"]["RATE"]["value"] = np.array([a_rate])
+        c["parameters"]["ANALOG"]["LABELS"]["value"] = tuple(str(a) for a in ds["analog"].values)
+        if "analog_units" in ds:
+            units = tuple(str(u) for u in ds["analog_units"].values)
+            c["parameters"]["ANALOG"]["UNITS"]["value"] = units
+        c["data"]["analogs"] = np.asarray(ds["analog_value"].values, dtype=np.float64).T[None]
+    if "event_time" in ds:
+        origin = (first - 1) / rate
+        ctx = ds["event_context"].values if "event_context" in ds else [""] * ds.sizes["event"]
+        for tv, lab, cx in zip(ds["event_time"].values, ds["event_label"].values, ctx, strict=True):
+            capture = float(tv) + origin
+            minutes = math.floor(capture / 60.0)
+            c.add_event([minutes, capture - 60.0 * minutes], str(cx), str(lab))
+    c["header"]["points"]["first_frame"] = first - 1  # ezc3d's header is 0-based
+    return c
+
+
+def write_c3d(
+    path: Path, datasets: Any, *, overwrite: bool = False, group: str | None = None
+) -> None:
+    """Registry writer: the (single, or ``group``) mocap trial as a C3D file, atomically."""
+    from ..store import atomic_file
+
+    candidates = {g: d for g, d in datasets.items() if "marker_position" in d.variables}
+    if group is not None:
+        key = "/" + group.strip("/")
+        if key not in candidates:
+            raise FormatError(f"{path}: no motion-capture dataset {key!r}")
+        ds = candidates[key]
+    elif len(candidates) == 1:
+        ds = next(iter(candidates.values()))
+    else:
+        raise FormatError(
+            f"{path}: a C3D file holds one trial; found {len(candidates)} datasets with "
+            f"marker_position ({', '.join(candidates) or 'none'}); choose one with group=..."
+        )
+    c = c3d_from_dataset(ds.load() if hasattr(ds, "load") else ds)
+    with atomic_file(path, overwrite=overwrite) as tmp:
+        staged = tmp.with_name(tmp.name + ".c3d")  # ezc3d appends .c3d to other names
+        try:
+            c.write(str(staged))
+            staged.replace(tmp)
+        finally:
+            staged.unlink(missing_ok=True)
+
+
 def _sniff(path: Path, head: bytes) -> bool:
     return len(head) >= 512 and head[1] == 0x50 and head[0] >= 2
 
@@ -565,8 +656,9 @@ FORMAT = register(
         description="C3D motion capture (ezc3d, c3d fallback); eye=... merges eye-tracker files",
         extensions=(".c3d",),
         read=read_c3d,
+        write=write_c3d,
         sniff=_sniff,
         priority=5,
-        options=("backend", "eye", "eye_format", "eye_offset", "trial"),
+        options=("backend", "eye", "eye_format", "eye_offset", "trial", "group"),
     )
 )

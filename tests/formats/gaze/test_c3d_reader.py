@@ -205,3 +205,32 @@ def test_mips_round_trip_property(tmp_path_factory, frames, markers, seed, rate)
     expected_res = np.where(np.isnan(pts[..., 0]), np.nan, res * 1e-3)  # |scale| = 1, mm -> m
     np.testing.assert_allclose(ds.marker_residual.values, expected_res, atol=1e-9)
     np.testing.assert_allclose(ds.time_mocap.values, np.arange(frames) / rate)
+
+
+@pytest.mark.parametrize("path", [PIG, INTEL], ids=lambda p: p.name)
+def test_c3d_writer_round_trip_read_by_both_libraries(tmp_path, path):
+    src = registry.read(path)
+    ds = next(iter(src.values()))
+    out = tmp_path / "copy.c3d"
+    registry.write(out, src)
+    for backend in ("ezc3d", "c3d"):
+        back = c3d_reader.read_c3d_trial(out, backend=backend)
+        a, b = ds.marker_position.values, back.marker_position.values
+        assert np.array_equal(np.isnan(a), np.isnan(b))
+        np.testing.assert_allclose(b, a, atol=1e-6, equal_nan=True)
+        np.testing.assert_allclose(back.analog_value.values, ds.analog_value.values, rtol=1e-6)
+        np.testing.assert_allclose(back.event_time.values, ds.event_time.values, atol=1e-5)
+        assert list(back.event_label.values) == list(ds.event_label.values)
+        assert back.time_mocap.attrs["first_frame"] == ds.time_mocap.attrs["first_frame"]
+        assert back.time_analog.attrs["rate_hz"] == ds.time_analog.attrs["rate_hz"]
+    with pytest.raises(Exception, match="already exists"):
+        registry.write(out, src)
+
+
+def test_c3d_writer_needs_markers(tmp_path):
+    from formats.readers.gaze_csv import read_gaze_table
+
+    p = tmp_path / "e.csv"
+    p.write_text("time,eye_pitch\n0,1\n0.1,2\n")
+    with pytest.raises(FormatError, match="found 0 datasets with marker_position"):
+        registry.write(tmp_path / "x.c3d", {"/gaze/e": read_gaze_table(p)})
