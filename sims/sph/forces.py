@@ -1,0 +1,200 @@
+"""WCSPH density, pressure and accelerations (paper Eq. 2-8, Akinci 2012 walls).
+
+Density is a kernel sum over fluid/ice neighbours plus wall particles, whose
+contribution is ``rho0_i * V_b * W`` (Akinci et al. 2012: ``V_b`` is the
+volume of a wall particle, ``1 / sum_b' W_bb'``). Pressure is Eq. 3,
+``p = k (rho - rho0)`` with ``k = c^2``, and Eq. 6 clamps it to ``>= 0``
+where asked: on interface particles (a neighbour of another phase; the
+paper's choice) or everywhere (free surfaces of water-only scenes, the usual
+WCSPH clamp). The air rest density follows the temperature (Eq. 7).
+
+Accelerations: Eq. 2 pressure ``-sum_j m_j (p_i + p_j) / (2 rho_i rho_j) grad W``
+(symmetric, momentum conserving), walls mirror the particle's own pressure
+(``-Psi_b p_i / rho_i^2 grad W``); Eq. 5 viscosity with averaged ``mu`` and the
+Laplacian written in Morris' form ``sum_j m_j (mu_i + mu_j) / (rho_i rho_j)
+F_ij v_ij``; optional Monaghan artificial viscosity (``alpha``) for stability
+at coarse resolution; gravity; Eq. 8 buoyancy for air,
+``sigma / (T_max - T_i)`` upward (T clamped one degree below ``T_max``).
+Pairs inside the same rigid body are skipped (their forces cancel).
+"""
+
+from __future__ import annotations
+
+from numba import njit, prange
+
+from .grid import min_image
+from .kernels import ETA2, dw_cubic, w_cubic
+from .state import AIR, SOLID
+
+CLAMPS = {"none": 0, "interface": 1, "all": 2}
+
+
+@njit(cache=True, parallel=True)
+def density_pressure(
+    x,
+    box,
+    start,
+    index,
+    mass,
+    phase,
+    rest_density,
+    boundary_volume,
+    stiffness,
+    h,
+    sigma,
+    clamp,
+    rho,
+    p,
+    interface,
+):
+    """SPH density (kg/m^3), pressure (Pa) and interface flag of every particle.
+
+    ``rest_density`` and ``stiffness`` are per particle (n,), already including Eq. 7.
+    """
+    n = x.shape[0]
+    h2 = h * h
+    for i in prange(n):
+        pi = phase[i]
+        if pi == SOLID:
+            rho[i] = rest_density[i]
+            p[i] = 0.0
+            interface[i] = False
+            continue
+        acc = 0.0
+        itf = False
+        for s in range(start[i], start[i + 1]):
+            j = index[s]
+            d0 = min_image(x[i, 0] - x[j, 0], box[0])
+            d1 = min_image(x[i, 1] - x[j, 1], box[1])
+            d2 = min_image(x[i, 2] - x[j, 2], box[2])
+            r2 = d0 * d0 + d1 * d1 + d2 * d2
+            if r2 >= h2:
+                continue
+            w = w_cubic(r2**0.5, h, sigma)
+            pj = phase[j]
+            if pj == SOLID:
+                acc += rest_density[i] * boundary_volume[j] * w
+            else:
+                acc += mass[j] * w
+                if pj != pi:
+                    itf = True
+        rho[i] = acc
+        interface[i] = itf
+        pr = stiffness[i] * (acc - rest_density[i])
+        if pr < 0.0 and (clamp == 2 or (clamp == 1 and itf)):
+            pr = 0.0
+        p[i] = pr
+
+
+@njit(cache=True, parallel=True)
+def accelerations(
+    x,
+    v,
+    box,
+    start,
+    index,
+    mass,
+    phase,
+    body,
+    rho,
+    p,
+    rest_density,
+    boundary_volume,
+    viscosity,
+    sound_speed,
+    temp,
+    h,
+    sigma,
+    gravity,
+    alpha_visc,
+    wall_viscosity,
+    buoyancy_sigma,
+    t_max,
+    mobile,
+    sleeping,
+    out,
+):
+    """Acceleration (m/s^2) of every particle into ``out`` (n, 3); zero if not mobile."""
+    n = x.shape[0]
+    h2 = h * h
+    eta2 = ETA2 * h2
+    for i in prange(n):
+        out[i, 0] = 0.0
+        out[i, 1] = 0.0
+        out[i, 2] = 0.0
+        if not mobile[i] or sleeping[i]:
+            continue
+        pi = phase[i]
+        bi = body[i]
+        rhoi = rho[i]
+        if rhoi <= 0.0:
+            continue
+        a0 = gravity[0]
+        a1 = gravity[1]
+        a2 = gravity[2]
+        pri = p[i] / (rhoi * rhoi)
+        mui = viscosity[pi]
+        ci = sound_speed[i]
+        for s in range(start[i], start[i + 1]):
+            j = index[s]
+            if j == i:
+                continue
+            pj = phase[j]
+            if bi >= 0 and body[j] == bi:
+                continue
+            d0 = min_image(x[i, 0] - x[j, 0], box[0])
+            d1 = min_image(x[i, 1] - x[j, 1], box[1])
+            d2 = min_image(x[i, 2] - x[j, 2], box[2])
+            r2 = d0 * d0 + d1 * d1 + d2 * d2
+            if r2 >= h2 or r2 == 0.0:
+                continue
+            r = r2**0.5
+            dw = dw_cubic(r, h, sigma) / r  # grad_i W = dw * d
+            if pj == SOLID:
+                psi = rest_density[i] * boundary_volume[j]
+                u0 = v[i, 0]
+                u1 = v[i, 1]
+                u2 = v[i, 2]
+                # pressure mirrored from the particle itself
+                fp = -psi * pri
+                # viscosity towards a wall at rest (Morris form with mu_j = mu_i)
+                fv = psi * wall_viscosity * 2.0 * mui / (rhoi * rhoi) * r * r * dw / (r2 + eta2)
+                vr = u0 * d0 + u1 * d1 + u2 * d2
+                if alpha_visc > 0.0 and vr < 0.0:
+                    mu_ij = h * vr / (r2 + eta2)
+                    fp += psi * alpha_visc * ci * mu_ij / rhoi
+                a0 += fp * dw * d0 + fv * u0
+                a1 += fp * dw * d1 + fv * u1
+                a2 += fp * dw * d2 + fv * u2
+                continue
+            rhoj = rho[j]
+            if rhoj <= 0.0:
+                continue
+            mj = mass[j]
+            fp = -mj * (p[i] + p[j]) / (2.0 * rhoi * rhoj)
+            u0 = v[i, 0] - v[j, 0]
+            u1 = v[i, 1] - v[j, 1]
+            u2 = v[i, 2] - v[j, 2]
+            vr = u0 * d0 + u1 * d1 + u2 * d2
+            if alpha_visc > 0.0 and vr < 0.0:
+                cij = 0.5 * (ci + sound_speed[j])
+                mu_ij = h * vr / (r2 + eta2)
+                fp += mj * alpha_visc * cij * mu_ij / (0.5 * (rhoi + rhoj))
+            fv = mj * (mui + viscosity[pj]) / (rhoi * rhoj) * r * r * dw / (r2 + eta2)
+            a0 += fp * dw * d0 + fv * u0
+            a1 += fp * dw * d1 + fv * u1
+            a2 += fp * dw * d2 + fv * u2
+        if pi == AIR and buoyancy_sigma != 0.0:
+            t = temp[i]
+            if t > t_max - 1.0:
+                t = t_max - 1.0
+            b = buoyancy_sigma / (t_max - t)
+            # "upward" is against gravity
+            gn = (gravity[0] ** 2 + gravity[1] ** 2 + gravity[2] ** 2) ** 0.5
+            if gn > 0.0:
+                a0 -= b * gravity[0] / gn
+                a1 -= b * gravity[1] / gn
+                a2 -= b * gravity[2] / gn
+        out[i, 0] = a0
+        out[i, 1] = a1
+        out[i, 2] = a2

@@ -1,0 +1,205 @@
+"""Uniform-grid neighbour search, rebuilt from scratch every step by counting sort.
+
+Each step the particles are binned into cubic cells of edge >= the search
+radius (counting sort: histogram, prefix sum, scatter), then every particle
+scans the 3^d surrounding cells and the neighbours within the radius are
+written into a compressed sparse row list (``start[i]:start[i+1]`` into
+``index``). Building the list once per step and reusing it in the density,
+heat and force passes keeps the (dominant) search cost to one pass.
+
+Axes may be periodic (``box[k] > 0``, the period in m); distances then follow
+the minimum-image convention (:func:`min_image`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit, prange
+
+from formats.errors import NumericalError
+
+#: Refuse grids with more cells than this (a particle has flown far away).
+MAX_CELLS = 1 << 27
+
+
+@dataclass
+class Neighbours:
+    """Neighbour lists in CSR form.
+
+    Attributes
+    ----------
+    start
+        (n + 1,) int64 offsets into ``index``.
+    index
+        (m,) int32 neighbour indices (the particle itself included).
+    radius
+        Search radius, m.
+    """
+
+    start: np.ndarray
+    index: np.ndarray
+    radius: float
+
+
+@njit(cache=True, inline="always")
+def min_image(d: float, box: float) -> float:
+    """Minimum-image component of a separation ``d`` on an axis of period ``box`` (0: none)."""
+    if box > 0.0:
+        return d - box * np.floor(d / box + 0.5)
+    return d
+
+
+@njit(cache=True)
+def _cell_of(x, origin, cell, ncell, box):
+    n = x.shape[0]
+    cid = np.empty(n, np.int64)
+    for i in prange(n):
+        c = np.empty(3, np.int64)
+        for k in range(3):
+            v = x[i, k]
+            if box[k] > 0.0:
+                v = v - box[k] * np.floor((v - origin[k]) / box[k])
+            ck = int(np.floor((v - origin[k]) / cell[k]))
+            if ck < 0:
+                ck = 0
+            if ck >= ncell[k]:
+                ck = ncell[k] - 1
+            c[k] = ck
+        cid[i] = (c[2] * ncell[1] + c[1]) * ncell[0] + c[0]
+    return cid
+
+
+@njit(cache=True)
+def _counting_sort(cid, ncells):
+    """Stable counting sort of particles by cell: (cell_start (ncells+1,), order (n,))."""
+    n = cid.shape[0]
+    counts = np.zeros(ncells + 1, np.int64)
+    for i in range(n):
+        counts[cid[i] + 1] += 1
+    for c in range(ncells):
+        counts[c + 1] += counts[c]
+    fill = counts[:-1].copy()
+    order = np.empty(n, np.int32)
+    for i in range(n):
+        c = cid[i]
+        order[fill[c]] = i
+        fill[c] += 1
+    return counts, order
+
+
+@njit(cache=True, parallel=True)
+def _scan(x, cid, cell_start, order, ncell, box, radius, start, index, count_only):
+    n = x.shape[0]
+    r2max = radius * radius
+    nx, ny, nz = ncell[0], ncell[1], ncell[2]
+    for i in prange(n):
+        c = cid[i]
+        cx = c % nx
+        cy = (c // nx) % ny
+        cz = c // (nx * ny)
+        m = 0 if count_only else start[i]
+        for dz in range(-1, 2):
+            z = cz + dz
+            if box[2] > 0.0:
+                z = (z + nz) % nz
+            elif z < 0 or z >= nz:
+                continue
+            for dy in range(-1, 2):
+                y = cy + dy
+                if box[1] > 0.0:
+                    y = (y + ny) % ny
+                elif y < 0 or y >= ny:
+                    continue
+                for dx in range(-1, 2):
+                    xx = cx + dx
+                    if box[0] > 0.0:
+                        xx = (xx + nx) % nx
+                    elif xx < 0 or xx >= nx:
+                        continue
+                    cc = (z * ny + y) * nx + xx
+                    for s in range(cell_start[cc], cell_start[cc + 1]):
+                        j = order[s]
+                        r2 = 0.0
+                        for k in range(3):
+                            d = min_image(x[i, k] - x[j, k], box[k])
+                            r2 += d * d
+                        if r2 < r2max:
+                            if not count_only:
+                                index[m] = j
+                            m += 1
+        if count_only:
+            start[i + 1] = m
+
+
+def grid_layout(
+    x: np.ndarray, radius: float, box: np.ndarray, box_origin: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Origin, cell edge and cell counts per axis for positions ``x`` (n, 3) in m."""
+    lo = x.min(axis=0) if len(x) else np.zeros(3)
+    hi = x.max(axis=0) if len(x) else np.zeros(3)
+    origin = lo.astype(np.float64).copy()
+    cell = np.full(3, float(radius))
+    ncell = np.maximum(1, np.floor((hi - lo) / radius).astype(np.int64) + 1)
+    for k in range(3):
+        if box[k] > 0.0:
+            n = int(np.floor(box[k] / radius))
+            if n < 3:
+                raise NumericalError(
+                    f"periodic axis {k} of length {box[k]} m is shorter than 3 search radii "
+                    f"({3 * radius} m); enlarge the box or shrink the smoothing radius"
+                )
+            origin[k] = box_origin[k]
+            cell[k] = box[k] / n
+            ncell[k] = n
+    total = int(np.prod(ncell))
+    if total > MAX_CELLS or not np.all(np.isfinite(x)):
+        raise NumericalError(
+            f"neighbour grid would need {total} cells for a particle cloud spanning "
+            f"{lo} .. {hi} m: particles have escaped the domain (unstable time step?)"
+        )
+    return origin, cell, ncell
+
+
+def build_neighbours(
+    x: np.ndarray,
+    radius: float,
+    box: np.ndarray | None = None,
+    box_origin: np.ndarray | None = None,
+) -> Neighbours:
+    """Neighbour lists of every particle within ``radius`` (m), itself included.
+
+    Parameters
+    ----------
+    x
+        (n, 3) positions, m.
+    radius
+        Search radius, m.
+    box
+        (3,) periods of periodic axes in m (0 for a non-periodic axis).
+    box_origin
+        (3,) lower corner of the periodic box, m.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> x = np.array([[0.0, 0, 0], [0.5, 0, 0], [2.0, 0, 0]])
+    >>> nb = build_neighbours(x, 1.0)
+    >>> sorted(nb.index[nb.start[0]:nb.start[1]].tolist())
+    [0, 1]
+    """
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    box = np.zeros(3) if box is None else np.asarray(box, np.float64)
+    box_origin = np.zeros(3) if box_origin is None else np.asarray(box_origin, np.float64)
+    origin, cell, ncell = grid_layout(x, radius, box, box_origin)
+    cid = _cell_of(x, origin, cell, ncell, box)
+    cell_start, order = _counting_sort(cid, int(np.prod(ncell)))
+    n = x.shape[0]
+    start = np.zeros(n + 1, np.int64)
+    dummy = np.empty(0, np.int32)
+    _scan(x, cid, cell_start, order, ncell, box, float(radius), start, dummy, True)
+    start = np.cumsum(start)
+    index = np.empty(int(start[-1]), np.int32)
+    _scan(x, cid, cell_start, order, ncell, box, float(radius), start, index, False)
+    return Neighbours(start, index, float(radius))

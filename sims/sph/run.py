@@ -1,0 +1,350 @@
+"""Runs streamed into a ``particles`` dataset, resumable from the last frame.
+
+Layout of the dataset group (default ``particles/<scene name>``):
+
+- the ``particles`` schema variables, one frame appended every
+  ``output.frame_every`` steps (float32 state, as the schema declares), plus
+  ``melt_fraction(frame, particle)`` (0..1 for ice/water, 0 for air/walls);
+- the full-precision state of the last stored frame in two checkpoint slots
+  (``checkpoint_{a,b}_{position,velocity,enthalpy,phase,body}``, float64/int):
+  a frame is appended first, then the *other* slot is written, then the
+  ``checkpoint`` attribute (JSON: slot, frame, step, time, rigid body
+  velocities) is switched to it. A kill at any point leaves the previous
+  slot and its attribute intact, so :func:`resume_run` restarts from the last
+  complete checkpoint (dropping a frame appended after it) and repeats the
+  uninterrupted run bit for bit;
+- the normalised scene (``scene`` attribute, JSON) so the run can be rebuilt.
+
+Concurrent readers: the writer holds the file open only while it appends one
+frame (open, append, flush, close), so readers can open the store between
+frames; :func:`open_when_free` retries while the writer holds the lock. This
+is the tested equivalent of HDF5 SWMR (see the module notes in the report).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time as _time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from formats import store
+from formats.errors import StoreError, where
+from formats.schemas import particles as particles_schema
+
+from .phase import melt_fraction
+from .scenes import build_scene, validate_scene
+from .solver import Solver
+
+_SLOT_VARS = ("position", "velocity", "enthalpy", "phase", "body")
+
+
+@dataclass
+class RunResult:
+    """What a run did: store path, group, frames stored, steps and simulated time."""
+
+    path: Path
+    group: str
+    frames: int
+    steps: int
+    time_s: float
+
+
+def _frame_arrays(solver: Solver) -> dict[str, np.ndarray]:
+    s = solver.state
+    mf = melt_fraction(s.e, s.phase, solver.mat)
+    mf = np.where(np.isnan(mf), 0.0, mf)
+    return {
+        "time": np.array([solver.time]),
+        "position": s.x[None].astype(np.float32),
+        "velocity": s.v[None].astype(np.float32),
+        "temperature": s.temperature[None].astype(np.float32),
+        "density": s.rho[None].astype(np.float32),
+        "phase": s.phase[None].astype(np.int8),
+        "melt_fraction": mf[None].astype(np.float32),
+    }
+
+
+def _slot_arrays(solver: Solver) -> dict[str, np.ndarray]:
+    s = solver.state
+    return {
+        "position": s.x.copy(),
+        "velocity": s.v.copy(),
+        "enthalpy": s.e.copy(),
+        "phase": s.phase.astype(np.int8),
+        "body": s.body.astype(np.int32),
+    }
+
+
+_SLOT_DIMS = {
+    "position": ("particle", "space"),
+    "velocity": ("particle", "space"),
+    "enthalpy": ("particle",),
+    "phase": ("particle",),
+    "body": ("particle",),
+}
+
+
+def _checkpoint_attr(solver: Solver, slot: str, frame: int) -> str:
+    return json.dumps(
+        {
+            "slot": slot,
+            "frame": int(frame),
+            "step": int(solver.step_count),
+            "time": float(solver.time),
+            "body_state": solver.body_state.tolist(),
+        }
+    )
+
+
+def _initial_dataset(solver: Solver, scene: dict[str, Any]) -> Any:
+    s = solver.state
+    f = _frame_arrays(solver)
+    mat = solver.mat
+    ds = particles_schema.from_numpy(
+        f["time"],
+        f["position"],
+        f["velocity"],
+        f["temperature"],
+        f["density"],
+        f["phase"],
+        s.mass,
+        solver.rest_density().astype(np.float32),
+        mat.viscosity[s.phase].astype(np.float32),
+        s.body0,
+        kernel="cubic_spline",
+        smoothing_radius_force_m=solver.cfg.h_force,
+        smoothing_radius_heat_m=solver.cfg.h_heat,
+        time_step_s=float(solver.time_step()) if s.n else 0.0,
+        gravity_m_s2=np.asarray(solver.cfg.gravity, float),
+        scene=scene,
+        materials=json.dumps(mat.to_dict()),
+        checkpoint=_checkpoint_attr(solver, "a", 0),
+        frame_every_steps=int(scene["output"]["frame_every"]),
+    )
+    ds["melt_fraction"] = (("frame", "particle"), f["melt_fraction"], {"units": "1"})
+    slot = _slot_arrays(solver)
+    for tag in ("a", "b"):
+        for name in _SLOT_VARS:
+            ds[f"checkpoint_{tag}_{name}"] = (_SLOT_DIMS[name], slot[name])
+    return ds
+
+
+def _write_checkpoint(path: Path, group: str, solver: Solver, frame: int) -> None:
+    with store.open_h5(path, "a") as f:
+        g = f[group]
+        current = json.loads(g.attrs["checkpoint"])
+        slot = "b" if current["slot"] == "a" else "a"
+        for name, arr in _slot_arrays(solver).items():
+            g[f"checkpoint_{slot}_{name}"][...] = arr
+        f.flush()
+        g.attrs["checkpoint"] = _checkpoint_attr(solver, slot, frame)
+        f.flush()
+
+
+def _end_reached(solver: Solver, out: dict[str, Any]) -> bool:
+    if solver.step_count >= int(out["steps"]):
+        return True
+    return out["t_end"] is not None and solver.time >= float(out["t_end"])
+
+
+def _advance(
+    path: Path,
+    group: str,
+    solver: Solver,
+    scene: dict[str, Any],
+    frames: int,
+    *,
+    progress: bool,
+    max_frames: int | None,
+    on_frame: Callable[[int, Solver], None] | None,
+) -> RunResult:
+    from formats.progress import progress_bar
+
+    out = scene["output"]
+    every = max(1, int(out["frame_every"]))
+    total = int(out["steps"])
+    with progress_bar(total, f"sim {scene['name']}", enabled=progress, unit="step") as bar:
+        bar.update(solver.step_count)
+        while not _end_reached(solver, out):
+            if max_frames is not None and frames >= max_frames:
+                break
+            solver.step()
+            bar.update(1)
+            if solver.step_count % every == 0 or _end_reached(solver, out):
+                solver.refresh()
+                with store.append(path) as st:
+                    st.append(group, "frame", _frame_arrays(solver))
+                _write_checkpoint(path, group, solver, frames)
+                frames += 1
+                if on_frame is not None:
+                    on_frame(frames, solver)
+    return RunResult(path, group, frames, solver.step_count, solver.time)
+
+
+def run_scene(
+    scene: dict[str, Any],
+    path: str | os.PathLike,
+    *,
+    group: str | None = None,
+    overwrite: bool = False,
+    progress: bool = False,
+    max_frames: int | None = None,
+    on_frame: Callable[[int, Solver], None] | None = None,
+) -> RunResult:
+    """Simulate ``scene`` and stream its frames into a new store ``path``.
+
+    Parameters
+    ----------
+    scene
+        Scene mapping (validated here, see :mod:`sims.sph.scenes`).
+    path
+        Store file to create.
+    group
+        Dataset group; default ``particles/<scene name>``.
+    overwrite
+        Replace an existing file.
+    progress
+        Progress bar on stderr (terminals only).
+    max_frames
+        Stop after this many stored frames (the run stays resumable).
+    on_frame
+        Called with (frames stored, solver) after each appended frame.
+
+    Examples
+    --------
+    >>> import tempfile, os
+    >>> from sims.sph.scenes import dam_break
+    >>> sc = dam_break(resolution=4)
+    >>> sc["output"] = {"steps": 4, "frame_every": 2}
+    >>> r = run_scene(sc, os.path.join(tempfile.mkdtemp(), "db.h5"))
+    >>> r.frames, r.steps
+    (3, 4)
+    """
+    scene = validate_scene(scene)
+    built = build_scene(scene)
+    solver = Solver(built.state, built.materials, built.settings)
+    path = Path(path)
+    group = "/" + (group or f"particles/{scene['name']}").strip("/")
+    ds = _initial_dataset(solver, built.scene)
+    with store.create(path, overwrite=overwrite) as st:
+        st.write_dataset(group, ds)
+    return _advance(
+        path,
+        group,
+        solver,
+        built.scene,
+        1,
+        progress=progress,
+        max_frames=max_frames,
+        on_frame=on_frame,
+    )
+
+
+def _truncate_frames(path: Path, group: str, n: int) -> None:
+    with store.open_h5(path, "a") as f:
+        g = f[group]
+        for dset in g.values():
+            dims = [d[0].name.rsplit("/", 1)[-1] if len(d) else "" for d in dset.dims]
+            if dims and dims[0] == "frame" and dset.shape[0] > n:
+                dset.resize(n, axis=0)
+        if "frame" in g and g["frame"].shape[0] > n:
+            g["frame"].resize((n,))
+
+
+def load_checkpoint(path: str | os.PathLike, group: str | None = None) -> tuple[Solver, dict, int]:
+    """Rebuild the solver at the last complete checkpoint of a stored run.
+
+    Returns the solver, the scene and the number of frames up to that checkpoint.
+    """
+    path = Path(path)
+    group = store.resolve_group(path, group)
+    with store.open_h5(path) as f:
+        g = f[group]
+        try:
+            scene = json.loads(g.attrs["scene"])
+            ck = json.loads(g.attrs["checkpoint"])
+        except (KeyError, ValueError):
+            raise StoreError(
+                f"{where(path, group)}: not a resumable run (no scene/checkpoint attributes)"
+            ) from None
+        slot = {name: g[f"checkpoint_{ck['slot']}_{name}"][...] for name in _SLOT_VARS}
+    built = build_scene(scene)
+    st = built.state
+    if slot["position"].shape != st.x.shape:
+        raise StoreError(
+            f"{where(path, group)}: checkpoint has {slot['position'].shape[0]} particles, "
+            f"the scene builds {st.n}"
+        )
+    st.x[...] = slot["position"]
+    st.v[...] = slot["velocity"]
+    st.e[...] = slot["enthalpy"]
+    st.phase[...] = slot["phase"]
+    st.body[...] = slot["body"]
+    solver = Solver(
+        st,
+        built.materials,
+        built.settings,
+        body_state=np.asarray(ck["body_state"], float).reshape(-1, 6),
+        time=ck["time"],
+        step_count=ck["step"],
+    )
+    return solver, built.scene, int(ck["frame"]) + 1
+
+
+def resume_run(
+    path: str | os.PathLike,
+    group: str | None = None,
+    *,
+    progress: bool = False,
+    max_frames: int | None = None,
+    steps: int | None = None,
+) -> RunResult:
+    """Continue a stored run from its last complete frame to the scene's end.
+
+    ``steps`` raises the scene's total step count (to run further than planned).
+    """
+    path = Path(path)
+    group = store.resolve_group(path, group)
+    solver, scene, frames = load_checkpoint(path, group)
+    if steps is not None:
+        scene["output"]["steps"] = int(steps)
+        with store.open_h5(path, "a") as f:
+            f[group].attrs["scene"] = json.dumps(scene)
+    _truncate_frames(path, group, frames)
+    return _advance(
+        path,
+        group,
+        solver,
+        scene,
+        frames,
+        progress=progress,
+        max_frames=max_frames,
+        on_frame=None,
+    )
+
+
+def open_when_free(
+    path: str | os.PathLike, group: str | None = None, *, timeout_s: float = 10.0
+) -> Any:
+    """Open a store that a simulation may be appending to, retrying while it is locked.
+
+    Returns an in-memory (loaded) :class:`xarray.Dataset` of the frames stored so far.
+    """
+    deadline = _time.monotonic() + timeout_s
+    while True:
+        try:
+            with store.open_dataset(path, group) as ds:
+                return ds.load()
+        except (StoreError, OSError, KeyError):
+            if _time.monotonic() > deadline:
+                raise
+            _time.sleep(0.02)
+
+
+__all__ = ["RunResult", "run_scene", "resume_run", "load_checkpoint", "open_when_free"]

@@ -1,0 +1,424 @@
+"""The step loop: neighbours, density/pressure, heat, forces, time step, integration, checks.
+
+One :meth:`Solver.step`:
+
+1. rebuild the uniform-grid neighbour lists (radius ``max(h_F, h_H)``);
+2. density and pressure (Eq. 3, 6, 7, Akinci walls), density window check;
+3. sleeping mask (optional, :mod:`sims.sph.sleeping`);
+4. heat rates (:mod:`sims.sph.heat`) and accelerations (:mod:`sims.sph.forces`);
+5. the adaptive (or fixed) time step (:mod:`sims.sph.timestep`);
+6. symplectic Euler ("leap-frog") update of fluids, rigid bodies
+   (:mod:`sims.sph.rigid`) and enthalpies; heat sources and ambient exchange;
+7. ice <-> water phase changes (:mod:`sims.sph.phase`), temperatures;
+8. NaN/Inf check naming the first bad particle, its phase and the quantity.
+
+Everything is deterministic (no atomics, fixed summation order), so a run
+resumed from a checkpoint repeats the uninterrupted one bit for bit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit
+
+from formats.errors import NumericalError
+
+from .boundary import boundary_volumes
+from .forces import CLAMPS, accelerations, density_pressure
+from .grid import Neighbours, build_neighbours
+from .heat import HEAT_MODELS, heat_rate
+from .kernels import cubic_sigma
+from .phase import temperature_from_enthalpy_nb, update_phases
+from .rigid import step_bodies
+from .sleeping import sleeping_mask
+from .sources import Ambient, HairDryer, apply_sources
+from .state import AIR, ICE, PHASE_NAMES, SOLID, WATER, Materials, ParticleState
+from .timestep import TimeStepLimits, time_step
+
+
+@dataclass
+class SolverSettings:
+    """Numerical settings of a run (lengths m, times s, temperatures degC).
+
+    Attributes
+    ----------
+    dim
+        1, 2 (x-z plane) or 3.
+    spacing
+        Initial particle spacing.
+    h_force, h_heat
+        Kernel support radii of density/forces (h_F) and heat (h_H).
+    dt_fixed
+        Fixed time step, or ``None`` for the adaptive one.
+    pressure_clamp
+        Eq. 6 clamp: ``"interface"`` (paper), ``"all"`` (free-surface WCSPH) or ``"none"``.
+    artificial_viscosity
+        Monaghan alpha (0 disables).
+    wall_viscosity
+        Factor on the fluid viscosity towards walls (0: free slip).
+    heat_model
+        ``"cleary_monaghan"`` or ``"paper"`` (Eq. 1).
+    dynamics, heat, rigid
+        Switch motion, heat conduction and rigid ice bodies on/off.
+    density_window
+        Allowed ``rho / rho0`` of non-interface particles.
+    box, box_origin
+        Periods of periodic axes (0: not periodic) and the box's lower corner.
+    domain_lo, domain_hi
+        The tank (for ambient exchange).
+    sleeping, sleep_speed_eps, sleep_temp_eps
+        Sleeping particles and their thresholds (m/s, degC).
+    """
+
+    dim: int = 3
+    spacing: float = 0.01
+    h_force: float = 0.02
+    h_heat: float = 0.02
+    gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
+    dt_fixed: float | None = None
+    limits: TimeStepLimits = field(default_factory=TimeStepLimits)
+    pressure_clamp: str = "interface"
+    artificial_viscosity: float = 0.0
+    wall_viscosity: float = 0.0
+    heat_model: str = "cleary_monaghan"
+    dynamics: bool = True
+    heat: bool = True
+    rigid: bool = True
+    density_window: tuple[float, float] = (0.1, 3.0)
+    box: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    box_origin: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    domain_lo: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    domain_hi: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    sleeping: bool = False
+    sleep_speed_eps: float = 1e-4
+    sleep_temp_eps: float = 1e-3
+    dryers: list[HairDryer] = field(default_factory=list)
+    ambient: Ambient | None = None
+
+    def __post_init__(self) -> None:
+        if self.dim not in (1, 2, 3):
+            raise ValueError(f"dim must be 1, 2 or 3, got {self.dim}")
+        if self.pressure_clamp not in CLAMPS:
+            raise ValueError(f"pressure_clamp must be one of {sorted(CLAMPS)}")
+        if self.heat_model not in HEAT_MODELS:
+            raise ValueError(f"heat_model must be one of {HEAT_MODELS}")
+
+    @property
+    def axes(self) -> list[int]:
+        return {1: [0], 2: [0, 2], 3: [0, 1, 2]}[self.dim]
+
+
+_QUANTITIES = ("position", "velocity", "specific enthalpy", "acceleration")
+
+
+@njit(cache=True)
+def _first_bad(x, v, e, a):
+    n = x.shape[0]
+    bad = np.full(n, 4, np.int8)
+    for i in range(n):
+        for k in range(3):
+            if not np.isfinite(x[i, k]):
+                bad[i] = 0
+            elif not np.isfinite(v[i, k]) and bad[i] > 1:
+                bad[i] = 1
+            elif not np.isfinite(a[i, k]) and bad[i] > 3:
+                bad[i] = 3
+        if not np.isfinite(e[i]) and bad[i] > 2:
+            bad[i] = 2
+    for i in range(n):
+        if bad[i] < 4:
+            return i, bad[i]
+    return -1, 4
+
+
+class Solver:
+    """An SPH ice/water/air simulation advancing a :class:`ParticleState` in place.
+
+    Parameters
+    ----------
+    state
+        Initial particles (enthalpies set; derived arrays are computed here).
+    materials
+        Per-phase constants.
+    settings
+        Numerical settings.
+    body_state
+        (nbodies, 6) rigid body velocities (m/s, rad/s); zeros by default.
+    time, step_count
+        Simulated time (s) and steps done (for resumed runs).
+    """
+
+    def __init__(
+        self,
+        state: ParticleState,
+        materials: Materials,
+        settings: SolverSettings,
+        *,
+        body_state: np.ndarray | None = None,
+        time: float = 0.0,
+        step_count: int = 0,
+    ) -> None:
+        self.state = state
+        self.mat = materials
+        self.cfg = settings
+        self.time = float(time)
+        self.step_count = int(step_count)
+        nbodies = int(state.body0.max()) + 1 if state.n and state.body0.max() >= 0 else 0
+        self.body_state = (
+            np.zeros((nbodies, 6)) if body_state is None else np.asarray(body_state, float)
+        )
+        self._box = np.asarray(settings.box, np.float64)
+        self._box_origin = np.asarray(settings.box_origin, np.float64)
+        self._gravity = np.asarray(settings.gravity, np.float64)
+        self._sig_f = cubic_sigma(settings.h_force, settings.dim)
+        self._sig_h = cubic_sigma(settings.h_heat, settings.dim)
+        self._radius = max(settings.h_force, settings.h_heat)
+        n = state.n
+        self.accel = np.zeros((n, 3))
+        self.heat_rate = np.zeros(n)
+        self.interface = np.zeros(n, np.bool_)
+        self.asleep = np.zeros(n, np.bool_)
+        self.last_limit = ""
+        self.dt = 0.0
+        state.boundary_volume = boundary_volumes(
+            state.x, state.phase, settings.h_force, settings.dim, self._box
+        )
+        self._update_temperature()
+        self._neighbours()
+        self._density()
+
+    # ------------------------------------------------------------------ pieces
+
+    def _update_temperature(self) -> None:
+        s = self.state
+        temperature_from_enthalpy_nb(
+            s.e, s.phase, self.mat.heat_capacity, self.mat.latent_heat, s.temperature
+        )
+
+    def _neighbours(self) -> Neighbours:
+        self.nb = build_neighbours(self.state.x, self._radius, self._box, self._box_origin)
+        return self.nb
+
+    def rest_density(self) -> np.ndarray:
+        """Per-particle rest density (kg/m^3) including Eq. 7 for air."""
+        s = self.state
+        rd = self.mat.rest_density[s.phase]
+        air = s.phase == AIR
+        if air.any() and self.mat.air_theta:
+            rd = rd.copy()
+            denom = np.maximum(1.0 + s.temperature[air] * self.mat.air_theta, 1e-3)
+            rd[air] = rd[air] / denom
+        return rd
+
+    def _density(self) -> None:
+        s = self.state
+        self._rd = self.rest_density()
+        c = self.mat.sound_speed[s.phase]
+        self._c = c
+        density_pressure(
+            s.x,
+            self._box,
+            self.nb.start,
+            self.nb.index,
+            s.mass,
+            s.phase,
+            self._rd,
+            s.boundary_volume,
+            c * c,
+            self.cfg.h_force,
+            self._sig_f,
+            CLAMPS[self.cfg.pressure_clamp],
+            s.rho,
+            s.p,
+            self.interface,
+        )
+
+    def _check_density(self) -> None:
+        s = self.state
+        lo, hi = self.cfg.density_window
+        ratio = s.rho / np.maximum(self._rd, 1e-300)
+        check = (s.phase != SOLID) & ~self.interface
+        bad = np.flatnonzero(check & ((ratio < lo) | (ratio > hi)))
+        if bad.size:
+            i = int(bad[0])
+            raise NumericalError(
+                f"step {self.step_count}, t={self.time:.6g} s: particle {i} "
+                f"(phase {PHASE_NAMES[int(s.phase[i])]}) has density {s.rho[i]:.6g} kg/m^3 = "
+                f"{ratio[i]:.3g} x rest density, outside the window [{lo}, {hi}] "
+                f"({bad.size} particles outside); reduce the time step or raise the sound speed"
+            )
+
+    def mobile(self) -> np.ndarray:
+        s = self.state
+        m = (s.phase == WATER) | (s.phase == AIR)
+        if self.cfg.rigid:
+            m |= (s.phase == ICE) & (s.body >= 0)
+        return m
+
+    def _check_finite(self) -> None:
+        s = self.state
+        i, q = _first_bad(s.x, s.v, s.e, self.accel)
+        if i >= 0:
+            raise NumericalError(
+                f"step {self.step_count}, t={self.time:.6g} s: particle {i} "
+                f"(phase {PHASE_NAMES[int(s.phase[i])]}) has a non-finite "
+                f"{_QUANTITIES[q]}; the simulation became unstable "
+                "(reduce the time step or check the material constants)"
+            )
+
+    def time_step(self) -> float:
+        """The time step (s) the next step will use, from the current accelerations."""
+        if self.cfg.dt_fixed is not None:
+            self.last_limit = "fixed"
+            return float(self.cfg.dt_fixed)
+        s = self.state
+        mob = self.mobile() & ~self.asleep
+        present = np.unique(s.phase[s.phase != SOLID])
+        nu = self.mat.viscosity[present] / np.maximum(self.mat.rest_density[present], 1e-300)
+        alpha = self.mat.diffusivity()[present] if self.cfg.heat else np.zeros(1)
+        speed = float(np.sqrt((s.v[mob] ** 2).sum(axis=1).max())) if mob.any() else 0.0
+        acc = float(np.sqrt((self.accel[mob] ** 2).sum(axis=1).max())) if mob.any() else 0.0
+        cmax = float(self.mat.sound_speed[present].max()) if present.size else 0.0
+        dt, self.last_limit = time_step(
+            h_force=self.cfg.h_force,
+            h_heat=self.cfg.h_heat,
+            sound_speed_max=cmax,
+            speed_max=speed,
+            accel_max=acc,
+            nu_max=float(nu.max()) if nu.size else 0.0,
+            alpha_max=float(alpha.max()) if alpha.size else 0.0,
+            limits=self.cfg.limits,
+            dynamics=self.cfg.dynamics and bool(mob.any()),
+            dim=self.cfg.dim,
+        )
+        return dt
+
+    # ------------------------------------------------------------------ step
+
+    def step(self) -> float:
+        """Advance one time step; returns the step (s)."""
+        s, cfg = self.state, self.cfg
+        self._check_finite()
+        self._neighbours()
+        self._density()
+        self._check_density()
+        if cfg.sleeping:
+            self.asleep = sleeping_mask(
+                s.v,
+                s.temperature,
+                s.phase,
+                s.fixed_temperature,
+                self.nb.start,
+                self.nb.index,
+                cfg.sleep_speed_eps,
+                cfg.sleep_temp_eps,
+            )
+        if cfg.heat:
+            heat_rate(
+                s.x,
+                self._box,
+                self.nb.start,
+                self.nb.index,
+                s.mass,
+                s.rho,
+                s.temperature,
+                s.phase,
+                s.e,
+                self.mat.conductivity,
+                self.mat.heat_capacity,
+                self.mat.latent_heat,
+                cfg.h_heat,
+                self._sig_h,
+                s.fixed_temperature,
+                self.asleep,
+                HEAT_MODELS.index(cfg.heat_model),
+                self.heat_rate,
+            )
+        mob = self.mobile()
+        if cfg.dynamics:
+            accelerations(
+                s.x,
+                s.v,
+                self._box,
+                self.nb.start,
+                self.nb.index,
+                s.mass,
+                s.phase,
+                s.body,
+                s.rho,
+                s.p,
+                self._rd,
+                s.boundary_volume,
+                self.mat.viscosity,
+                self._c,
+                s.temperature,
+                cfg.h_force,
+                self._sig_f,
+                self._gravity,
+                cfg.artificial_viscosity,
+                cfg.wall_viscosity,
+                self.mat.buoyancy_sigma,
+                self.mat.t_max,
+                mob,
+                self.asleep,
+                self.accel,
+            )
+        dt = self.time_step()
+        self.dt = dt
+        if cfg.dynamics:
+            fluid = mob & (s.body < 0) if cfg.rigid else mob
+            s.v[fluid] += dt * self.accel[fluid]
+            if cfg.sleeping:
+                s.v[self.asleep] = 0.0
+            s.x[fluid] += dt * s.v[fluid]
+            if cfg.rigid and self.body_state.shape[0]:
+                step_bodies(s.x, s.v, self.accel, s.mass, s.body, self.body_state, dt, cfg.spacing)
+            for k in range(3):
+                if self._box[k] > 0:
+                    s.x[:, k] = self._box_origin[k] + np.mod(
+                        s.x[:, k] - self._box_origin[k], self._box[k]
+                    )
+        if cfg.heat:
+            s.e += dt * self.heat_rate
+        if cfg.dryers or cfg.ambient is not None:
+            apply_sources(
+                s.x,
+                s.v,
+                s.e,
+                s.phase,
+                self.mat.heat_capacity,
+                self.mat.latent_heat,
+                cfg.dryers,
+                cfg.ambient,
+                np.asarray(cfg.domain_lo),
+                np.asarray(cfg.domain_hi),
+                cfg.axes,
+                dt,
+            )
+        update_phases(s.e, s.phase, s.body, self.mat.latent_heat)
+        self._update_temperature()
+        self.time += dt
+        self.step_count += 1
+        self._check_finite()
+        return dt
+
+    # ------------------------------------------------------------------ diagnostics
+
+    def heat_energy(self) -> float:
+        """Total enthalpy sum m e of non-wall particles, J (ice at 0 degC = 0)."""
+        s = self.state
+        m = s.phase != SOLID
+        return float(np.sum(s.mass[m] * s.e[m]))
+
+    def kinetic_energy(self) -> float:
+        """Total kinetic energy, J."""
+        s = self.state
+        return float(0.5 * np.sum(s.mass * (s.v**2).sum(axis=1)))
+
+    def refresh(self) -> None:
+        """Recompute neighbours, density and pressure for the current positions (for output)."""
+        self._update_temperature()
+        self._neighbours()
+        self._density()

@@ -1,0 +1,32 @@
+"""``cgstore export``: write stored datasets in formats other tools open."""
+
+from __future__ import annotations
+
+import click
+
+command = click.Group("export", help="Export stored datasets (ParaView).")
+
+
+@command.command("paraview")
+@click.argument("store", type=click.Path(exists=True, dir_okay=False))
+@click.argument("out", type=click.Path(dir_okay=False))
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["pvd", "vtkhdf", "xdmf"]),
+    default="pvd",
+    show_default=True,
+    help="pvd: .pvd + .vtp series; vtkhdf: one file (ParaView >= 5.12); xdmf: sidecar into STORE.",
+)
+@click.option("--frames", help="Frames to export, e.g. '0:100:10' or '0,5,-1' (default all).")
+@click.option("--group", help="Dataset group (default: the store's only one).")
+@click.option("--surfaces", is_flag=True, help="Also build metaball surfaces (marching cubes).")
+@click.option("--force", is_flag=True, help="Overwrite existing output files.")
+def paraview_cmd(store, out, fmt, frames, group, surfaces, force) -> None:
+    """Export the particles in STORE to OUT for ParaView."""
+    from formats.paraview import export_paraview
+
+    r = export_paraview(
+        store, out, fmt=fmt, group=group, frames=frames, surfaces=surfaces, overwrite=force
+    )
+    click.echo(f"{r.files[0]}: {len(r.frames)} frames ({len(r.files)} files)")

@@ -1,0 +1,83 @@
+"""``cgstore sim``: run, resume and summarise SPH ice-melting simulations."""
+
+from __future__ import annotations
+
+import click
+
+command = click.Group("sim", help="SPH ice melting with a particle air model.")
+
+
+@command.command("scenes")
+def scenes_cmd() -> None:
+    """List the built-in scenes."""
+    from sims.sph.scenes import DESCRIPTIONS
+
+    for name, text in DESCRIPTIONS.items():
+        click.echo(f"{name:26s} {text}")
+
+
+@command.command("run")
+@click.argument("scene")
+@click.argument("out", type=click.Path(dir_okay=False))
+@click.option("--steps", type=int, help="Total number of steps (overrides the scene).")
+@click.option("--frame-every", type=int, help="Store a frame every N steps.")
+@click.option("--spacing", type=float, help="Particle spacing in m (overrides the scene).")
+@click.option("--group", help="Dataset group (default particles/<scene name>).")
+@click.option("--force", is_flag=True, help="Overwrite OUT.")
+@click.option("--no-progress", is_flag=True, help="No progress bar.")
+def run_cmd(scene, out, steps, frame_every, spacing, group, force, no_progress) -> None:
+    """Run SCENE (a built-in name or a .json/.toml file) into the store OUT."""
+    from sims.sph.run import run_scene
+    from sims.sph.scenes import load_scene
+
+    sc = load_scene(scene)
+    if steps is not None:
+        sc["output"]["steps"] = steps
+        sc["output"]["t_end"] = None
+    if frame_every is not None:
+        sc["output"]["frame_every"] = frame_every
+    if spacing is not None:
+        sc["spacing"] = spacing
+    r = run_scene(sc, out, group=group, overwrite=force, progress=not no_progress)
+    click.echo(f"{r.path}:{r.group}: {r.frames} frames, {r.steps} steps, t = {r.time_s:.6g} s")
+
+
+@command.command("resume")
+@click.argument("store", type=click.Path(exists=True, dir_okay=False))
+@click.option("--group", help="Dataset group (default: the store's only one).")
+@click.option("--steps", type=int, help="New total number of steps.")
+@click.option("--no-progress", is_flag=True, help="No progress bar.")
+def resume_cmd(store, group, steps, no_progress) -> None:
+    """Continue the run in STORE from its last complete frame."""
+    from sims.sph.run import resume_run
+
+    r = resume_run(store, group, steps=steps, progress=not no_progress)
+    click.echo(f"{r.path}:{r.group}: {r.frames} frames, {r.steps} steps, t = {r.time_s:.6g} s")
+
+
+@command.command("stats")
+@click.argument("store", type=click.Path(exists=True, dir_okay=False))
+@click.option("--group", help="Dataset group (default: the store's only one).")
+@click.option("--plot", "plot", type=click.Path(dir_okay=False), help="Write a PNG plot.")
+@click.option("--axis", type=int, default=0, show_default=True, help="Axis of the surge front.")
+def stats_cmd(store, group, plot, axis) -> None:
+    """Melt fraction, ice mass, temperatures, surge front and kinetic energy per frame."""
+    import numpy as np
+
+    from sims.sph.analytics import plot_stats, run_stats
+
+    st = run_stats(store, group, axis=axis)
+    click.echo("frame  time_s        melt_frac  ice_mass_kg  front_m     kinetic_J")
+    for i in range(st.sizes["frame"]):
+        vals = [
+            float(st["time"][i]),
+            float(st["melt_fraction"][i]),
+            float(st["ice_mass"][i]),
+            float(st["front_position"][i]),
+            float(st["kinetic_energy"][i]),
+        ]
+        click.echo(
+            f"{i:5d}  " + "  ".join(f"{v:11.5g}" if np.isfinite(v) else f"{'-':>11s}" for v in vals)
+        )
+    if plot:
+        click.echo(f"plot: {plot_stats(st, plot)}")
