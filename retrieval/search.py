@@ -47,7 +47,7 @@ class TopK:
 
 
 #: Features per accumulation chunk of the kernels (float32 partial sums, float64 total).
-CHUNK_FEATURES = 1024
+CHUNK_FEATURES = 256
 
 
 @njit(parallel=True, fastmath=True, cache=True)
@@ -100,6 +100,74 @@ def sqeuclidean_kernel(x, q, wf, active, chunk, out):  # pragma: no cover - comp
                     s += wj[i] * (d * d)
                 acc += s
             out[j, b] = acc
+
+
+@njit(parallel=True, fastmath=True, cache=True)
+def canberra_kernel_f16(x, q, wf, active, chunk, lut, out):  # pragma: no cover - compiled
+    """:func:`canberra_kernel` on float16 rows given as ``uint16`` bits (``lut`` decodes)."""
+    n = x.shape[1]
+    for b in prange(x.shape[0]):
+        xb = x[b]
+        for j in range(q.shape[0]):
+            qj = q[j]
+            wj = wf[j]
+            acc = 0.0
+            for ci in range(active.shape[1]):
+                if not active[j, ci]:
+                    continue
+                s0 = ci * chunk
+                s1 = min(s0 + chunk, n)
+                s = np.float32(0.0)
+                for i in range(s0, s1):
+                    a = qj[i]
+                    v = lut[xb[i]]
+                    s += wj[i] * (abs(a - v) / max(abs(a) + abs(v), _TINY))
+                acc += s
+            out[j, b] = acc
+
+
+@njit(parallel=True, fastmath=True, cache=True)
+def sqeuclidean_kernel_f16(x, q, wf, active, chunk, lut, out):  # pragma: no cover - compiled
+    """:func:`sqeuclidean_kernel` on float16 rows given as ``uint16`` bits."""
+    n = x.shape[1]
+    for b in prange(x.shape[0]):
+        xb = x[b]
+        for j in range(q.shape[0]):
+            qj = q[j]
+            wj = wf[j]
+            acc = 0.0
+            for ci in range(active.shape[1]):
+                if not active[j, ci]:
+                    continue
+                s0 = ci * chunk
+                s1 = min(s0 + chunk, n)
+                s = np.float32(0.0)
+                for i in range(s0, s1):
+                    d = qj[i] - lut[xb[i]]
+                    s += wj[i] * (d * d)
+                acc += s
+            out[j, b] = acc
+
+
+@njit(parallel=True, cache=True)
+def half_to_float32(x, lut):  # pragma: no cover - compiled
+    """Decode (rows, F) float16 bits (``uint16``) to float32 in parallel (numpy's cast is slow)."""
+    out = np.empty(x.shape, dtype=np.float32)
+    for b in prange(x.shape[0]):
+        for i in range(x.shape[1]):
+            out[b, i] = lut[x[b, i]]
+    return out
+
+
+_HALF_LUT: np.ndarray | None = None
+
+
+def half_lut() -> np.ndarray:
+    """The 65536 float32 values of every float16 bit pattern."""
+    global _HALF_LUT
+    if _HALF_LUT is None:
+        _HALF_LUT = np.arange(65536, dtype=np.uint16).view(np.float16).astype(np.float32)
+    return _HALF_LUT
 
 
 def _feature_weights(weights: np.ndarray, n_features: int) -> tuple[np.ndarray, np.ndarray, int]:
@@ -161,38 +229,44 @@ def block_scores(
     method
         ``"numba"``, ``"blas"`` (sqeuclidean only) or ``"auto"`` (BLAS from 4 queries on).
     """
-    x = np.ascontiguousarray(block, dtype=np.float32)
-    out = np.empty((queries.shape[0], x.shape[0]))
+    half = np.asarray(block).dtype == np.float16
+    if half:  # keep float16 in memory; decode in the kernels through a lookup table
+        x = np.ascontiguousarray(block).view(np.uint16)
+    else:
+        x = np.ascontiguousarray(block, dtype=np.float32)
+    nb = x.shape[0]
+    flat = x.reshape(nb, -1)
+    qflat = queries.reshape(queries.shape[0], -1)
+    out = np.empty((queries.shape[0], nb))
     if metric == "intersection":
-        intersection_kernel(x.reshape(x.shape[0], -1), queries.reshape(queries.shape[0], -1), out)
+        intersection_kernel(half_to_float32(flat, half_lut()) if half else flat, qflat, out)
         return out
-    if metric == "canberra":
-        wf, active, chunk = _feature_weights(weights, x.shape[2])
-        canberra_kernel(
-            x.reshape(x.shape[0], -1), queries.reshape(queries.shape[0], -1), wf, active, chunk, out
+    if metric not in ("canberra", "sqeuclidean"):
+        raise ValueError(
+            f"unknown metric {metric!r}; expected canberra, sqeuclidean or intersection"
         )
+    use_blas = metric == "sqeuclidean" and (
+        method == "blas" or (method == "auto" and queries.shape[0] >= 4)
+    )
+    if not use_blas:
+        wf, active, chunk = _feature_weights(weights, x.shape[2])
+        if metric == "canberra" and half:
+            canberra_kernel_f16(flat, qflat, wf, active, chunk, half_lut(), out)
+        elif metric == "canberra":
+            canberra_kernel(flat, qflat, wf, active, chunk, out)
+        elif half:
+            sqeuclidean_kernel_f16(flat, qflat, wf, active, chunk, half_lut(), out)
+        else:
+            sqeuclidean_kernel(flat, qflat, wf, active, chunk, out)
         return out
-    if metric == "sqeuclidean":
-        use_blas = method == "blas" or (method == "auto" and queries.shape[0] >= 4)
-        if not use_blas:
-            wf, active, chunk = _feature_weights(weights, x.shape[2])
-            sqeuclidean_kernel(
-                x.reshape(x.shape[0], -1),
-                queries.reshape(queries.shape[0], -1),
-                wf,
-                active,
-                chunk,
-                out,
-            )
-            return out
-        x64 = x.astype(np.float64)
-        q64 = queries.astype(np.float64)
-        cell_norms = np.einsum("bcf,bcf->bc", x64, x64)
-        qw = (q64 * weights[:, :, None]).reshape(q64.shape[0], -1)
-        const = np.einsum("jcf,jcf,jc->j", q64, q64, weights)
-        out = cell_norms @ weights.T - 2.0 * (x64.reshape(x64.shape[0], -1) @ qw.T)
-        return np.maximum(out.T + const[:, None], 0.0)
-    raise ValueError(f"unknown metric {metric!r}; expected canberra, sqeuclidean or intersection")
+    x64 = (half_to_float32(flat, half_lut()) if half else flat).astype(np.float64)
+    x64 = x64.reshape(x.shape)
+    q64 = queries.astype(np.float64)
+    cell_norms = np.einsum("bcf,bcf->bc", x64, x64)
+    qw = (q64 * weights[:, :, None]).reshape(q64.shape[0], -1)
+    const = np.einsum("jcf,jcf,jc->j", q64, q64, weights)
+    dist = cell_norms @ weights.T - 2.0 * (x64.reshape(nb, -1) @ qw.T)
+    return np.maximum(dist.T + const[:, None], 0.0)
 
 
 def select_topk(scores: np.ndarray, indices: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:

@@ -59,13 +59,37 @@ def test_intersection_search_is_descending_and_exact():
     assert (np.diff(res.scores, axis=1) <= 0).all()
 
 
-def test_float16_database_and_exclusion():
+@pytest.mark.parametrize(
+    ("metric", "method"), [("canberra", "numba"), ("sqeuclidean", "numba"), ("sqeuclidean", "blas")]
+)
+def test_float16_database_and_exclusion(metric, method):
     q, db, w = data(5, dtype=np.float16)
+    db[0, 0, :3] = np.array([6e-8, -3e-5, 65000], dtype=np.float16)  # subnormals, large
     q = db[[3, 10]].astype(np.float32)
-    res = search(q, db, metric="canberra", k=4, weights=w[:2], exclude=[3, 10])
-    ref_s, ref_i = brute(q, db, w[:2], "canberra")
+    res = search(q, db, metric=metric, k=4, weights=w[:2], exclude=[3, 10], method=method)
+    ref_s, ref_i = brute(q, db, w[:2], metric)
     assert 3 not in res.indices[0] and 10 not in res.indices[1]
     np.testing.assert_array_equal(res.indices, ref_i[:, 1:5])  # rank 0 is the query itself
+
+
+def test_half_lookup_table_decodes_every_float16():
+    from retrieval.search import half_lut, half_to_float32
+
+    bits = np.arange(65536, dtype=np.uint16)
+    finite = np.isfinite(bits.view(np.float16))
+    ref = bits.view(np.float16).astype(np.float32)
+    np.testing.assert_array_equal(half_lut()[finite], ref[finite])
+    got = half_to_float32(bits[finite].reshape(1, -1), half_lut())
+    np.testing.assert_array_equal(got[0], ref[finite])
+
+
+def test_float16_intersection():
+    rng = np.random.default_rng(9)
+    db = rng.random((200, 40)).astype(np.float16)
+    q = rng.random((2, 40)).astype(np.float32)
+    res = search(q, db, metric="intersection", k=5, block_images=64)
+    ref_s, ref_i = brute(q, db, None, "intersection")
+    np.testing.assert_array_equal(res.indices, ref_i[:, :5])
 
 
 def test_unweighted_and_k_larger_than_database():
