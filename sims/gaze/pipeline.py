@@ -137,3 +137,38 @@ def add_foot_heights(ds: Any) -> Any:
                 {"units": "m", "long_name": f"{side} foot height above the floor"},
             )
     return ds.assign(new) if new else ds
+
+
+def resample_onto(
+    ds: Any, variable: str, onto: str, *, method: str = "linear", max_gap_s: float | None = None
+) -> Any:
+    """Add ``<variable>_on_<stream>``: ``variable`` on the clock ``onto`` (e.g. ``time_mocap``).
+
+    Only done when asked; the new variable records ``resample_method``,
+    ``resampled_from`` (the source clock) and its rate. The original stays as recorded.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from formats.schemas import gaze
+    >>> ds = gaze.from_numpy({"eye": np.arange(4) / 2, "mocap": np.arange(7) / 4},
+    ...                      {"eye_pitch": np.arange(4.0)})
+    >>> out = resample_onto(ds, "eye_pitch", "time_mocap")
+    >>> out.eye_pitch_on_mocap.values.round(2).tolist()
+    [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0]
+    """
+    if variable not in ds:
+        raise SchemaError(f"trial {ds.attrs.get('trial', '?')!r}: no variable {variable!r}")
+    dims = ds[variable].dims
+    if len(dims) != 1 or not str(dims[0]).startswith("time_"):
+        raise SchemaError(f"{variable!r} must be a 1-D stream variable, has dims {dims}")
+    if onto not in ds.dims:
+        raise SchemaError(
+            f"trial has no clock {onto!r}; clocks: {[d for d in ds.dims if d.startswith('time_')]}"
+        )
+    source = str(dims[0])
+    values, attrs = signals.resample(
+        ds[variable].values, ds[source].values, ds[onto].values, method=method, max_gap_s=max_gap_s
+    )
+    attrs.update(resampled_from=source, units=ds[variable].attrs.get("units", ""))
+    return ds.assign({f"{variable}_on_{onto[5:]}": ((onto,), values, attrs)})

@@ -136,3 +136,20 @@ def test_fit_stores_foot_heights(pig):
         h = fitted[f"foot_height_{side}"]
         assert h.dims == ("time_mocap",) and h.attrs["units"] == "m"
         assert -0.01 < float(h.min()) < 0.02 and 0.05 < float(h.max()) < 0.35
+
+
+def test_resample_onto_stores_the_method_and_keeps_the_original():
+    from sims.gaze.pipeline import resample_onto
+
+    ds = read_neon(PUPIL_GAZE)
+    out = resample_onto(ds, "eye_pitch", "time_imu", method="nearest")
+    new = out.eye_pitch_on_imu
+    assert new.dims == ("time_imu",) and new.attrs["resample_method"] == "nearest"
+    assert new.attrs["resampled_from"] == "time_eye"
+    assert out.sizes["time_eye"] == ds.sizes["time_eye"]  # the recording is untouched
+    t_eye, t_imu = ds.time_eye.values, ds.time_imu.values
+    k = 1000
+    nearest = np.argmin(np.abs(t_eye - t_imu[k]))
+    assert float(new.values[k]) == pytest.approx(float(ds.eye_pitch.values[nearest]))
+    with pytest.raises(SchemaError, match="trial has no clock 'time_mocap'"):
+        resample_onto(ds, "eye_pitch", "time_mocap")
