@@ -223,7 +223,21 @@ def _world_positions_bvhio(path: Path, names: list[str], frames: int) -> np.ndar
         warnings.simplefilter("ignore", PendingDeprecationWarning)  # PyGLM's "import glm"
         import bvhio
 
-    root = bvhio.readAsHierarchy(str(path))
+    import tempfile
+
+    raw = path.read_bytes()
+    with tempfile.TemporaryDirectory() as tmp:
+        target = path
+        if raw[:3] == b"\xef\xbb\xbf" or raw[:2] == b"\x1f\x8b":
+            # bvhio reads plain text only: hand it the checked text without BOM / gzip
+            target = Path(tmp) / "clean.bvh"
+            target.write_text(common.open_text(path))
+        try:
+            root = bvhio.readAsHierarchy(str(target))
+        except Exception as exc:  # bvhio raises SyntaxError, ValueError, KeyError ...
+            raise FormatError(
+                f"{path}: bvhio cannot read it ({type(exc).__name__}: {exc})"
+            ) from None
     by_name = {j.Name: j for j, _, _ in root.layout()}
     order = [by_name[n] for n in names]
     out = np.empty((frames, len(names), 3))

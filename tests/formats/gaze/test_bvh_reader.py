@@ -187,3 +187,20 @@ def test_writer_needs_a_skeleton(tmp_path):
     ds = read_gaze_table(p)
     with pytest.raises(FormatError, match="found 0 datasets with joint_rotation"):
         bvh.write_bvh(Path(tmp_path / "x.bvh"), {"/gaze/e": ds})
+
+
+def test_bom_crlf_and_gzip_files(tmp_path):
+    import gzip
+
+    text = _mixed(3, 3, seed=5)
+    plain = tmp_path / "plain.bvh"
+    plain.write_text(text)
+    ref = bvh.read_bvh_trial(plain)
+    bom = tmp_path / "bom.bvh"
+    bom.write_bytes(b"\xef\xbb\xbf" + text.replace("\n", "\r\n").encode())
+    gz = tmp_path / "packed.bvh"
+    gz.write_bytes(gzip.compress(text.encode()))
+    for p in (bom, gz):
+        ds = bvh.read_bvh_trial(p)
+        np.testing.assert_allclose(ds.joint_position.values, ref.joint_position.values)
+        np.testing.assert_allclose(ds.joint_rotation.values, ref.joint_rotation.values)
