@@ -6,6 +6,7 @@ import click
 
 
 def _parse_options(items: tuple[str, ...]) -> dict[str, object]:
+    """``KEY=VALUE`` strings to a dict; values are JSON where they parse, else strings."""
     import json
 
     from formats.errors import CgstoreError
@@ -47,7 +48,14 @@ class _FormatHelp(click.Command):
     "options",
     multiple=True,
     metavar="KEY=VALUE",
-    help="Reader/writer option (repeatable), e.g. kind=btf.",
+    help="Reader option (repeatable), e.g. kind=btf or image_origin=bottom-left.",
+)
+@click.option(
+    "--write-option",
+    "write_options",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="Writer option (repeatable), e.g. scalar_size=2 for a DFMF file.",
 )
 @click.option(
     "--eye",
@@ -66,6 +74,7 @@ def command(
     chunks: str | None,
     compression: str | None,
     options: tuple[str, ...],
+    write_options: tuple[str, ...],
     eye: tuple[str, ...],
     force: bool,
 ) -> None:

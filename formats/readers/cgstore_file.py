@@ -18,13 +18,17 @@ def _sniff(path: Path, head: bytes) -> bool:
 
 
 def read_store(path: Path, *, groups: list[str] | None = None, **_: Any) -> dict[str, Any]:
-    """Every dataset (or the listed ``groups``) of a store, lazily, as dask arrays."""
+    """Every dataset (or the listed ``groups``) of a store, lazily, as dask arrays.
+
+    Datasets are read as stored (``decode=False``): converting a ``btf_factors``
+    store keeps the factors instead of expanding them into a full BTF.
+    """
     wanted = [i.group for i in list_datasets(path)]
     if groups:
         from ..store import resolve_group
 
         wanted = [resolve_group(path, g) for g in groups]
-    return {g: open_dataset(path, g, chunks={}) for g in wanted}
+    return {g: open_dataset(path, g, chunks={}, decode=False) for g in wanted}
 
 
 def write_store(

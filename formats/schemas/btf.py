@@ -17,7 +17,7 @@ from ._build import build_dataset
 from ._spec import STRING, Attr, Dim, Schema, Var
 
 #: Accepted values of the ``color_space`` attribute.
-COLOR_SPACES = ("linear_rgb", "yuv_log", "yuv", "ycocg", "spectral")
+COLOR_SPACES = ("linear_rgb", "yuv_log", "yuv", "ycocg", "pca", "rgb_log", "spectral")
 
 _ANGLES = dict(dtypes=("float64", "float32"), units="rad", coord=True)
 

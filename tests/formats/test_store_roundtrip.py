@@ -37,7 +37,7 @@ def _attr_equal(a: object, b: object) -> bool:
 @pytest.mark.parametrize("group", GROUPS)
 def test_cgstore_engine_roundtrip(sample_store, sample_datasets, group):
     original = sample_datasets[group]
-    with xr.open_dataset(sample_store, group=group, engine="cgstore") as ds:
+    with xr.open_dataset(sample_store, group=group, engine="cgstore", decode=False) as ds:
         assert dict(ds.sizes) == dict(original.sizes)
         assert set(ds.variables) == set(original.variables)
         assert set(ds.coords) == set(original.coords)
@@ -97,8 +97,22 @@ def test_ncdump_reads_the_store(sample_store):
     assert "frame = UNLIMITED ; // (6 currently)" in out.stdout
 
 
+def test_btf_factors_decode_to_a_lazy_btf(sample_store, sample_datasets):
+    f = sample_datasets["btf_factors/sample"]
+    with xr.open_dataset(sample_store, group="btf_factors/sample", engine="cgstore") as ds:
+        assert ds.attrs["cgstore_kind"] == "btf"
+        refl = ds.reflectance.values
+    u, s, v = (np.asarray(f[n].values, np.float64) for n in ("U", "S", "V"))
+    n_l, n_v = f.sizes["light"], f.sizes["view"]
+    for c in range(3):
+        expected = (u[c] * s[c]) @ v[c].reshape(len(s[c]), -1)
+        np.testing.assert_allclose(
+            refl[:, :, c].reshape(n_l * n_v, -1), expected, rtol=1e-5, atol=1e-6
+        )
+
+
 def test_open_datatree_cgstore_has_every_kind(sample_store):
-    tree = xr.open_datatree(sample_store, engine="cgstore")
+    tree = xr.open_datatree(sample_store, engine="cgstore", decode=False)
     kinds = {tree[g].attrs["cgstore_kind"] for g in GROUPS}
     assert kinds == {"btf", "btf_factors", "btf_basis", "particles", "gaze", "descriptors"}
     tree.close()
