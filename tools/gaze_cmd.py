@@ -163,6 +163,12 @@ def fit_command(
     show_default=True,
     help="Which of several obstacles a cycle attends to.",
 )
+@click.option(
+    "--path",
+    "path_text",
+    default=None,
+    help="Ground-plane waypoints X,Y;X,Y;... (m); default: straight along +X.",
+)
 @click.option("--fps", default=120.0, show_default=True, help="Output frame rate (Hz).")
 @click.option(
     "--duration", default=None, type=float, help="Seconds (default: past the last obstacle)."
@@ -182,6 +188,7 @@ def generate_command(
     scene: str,
     obstacles: tuple[str, ...],
     choice: str,
+    path_text: str | None,
     fps: float,
     duration: float | None,
     alpha: float,
@@ -210,6 +217,14 @@ def generate_command(
         obs.append(Obstacle((vals[0], vals[1], vals[2]), vals[3]))
     if scene != "stairs" and not obs:
         raise CgstoreError(f"scene {scene!r} needs at least one --obstacle (e.g. --obstacle 5)")
+    waypoints = None
+    if path_text:
+        try:
+            waypoints = [tuple(float(v) for v in p.split(",")) for p in path_text.split(";") if p]
+        except ValueError:
+            waypoints = []
+        if len(waypoints) < 2 or any(len(w) != 2 for w in waypoints):
+            raise CgstoreError(f"bad --path {path_text!r}; expected X,Y;X,Y[;...] (two or more)")
     gen = generate_scene(
         scene,
         obs,
@@ -218,6 +233,7 @@ def generate_command(
         duration_s=duration,
         attention=Attention(choice),
         theta_vmax_rad=math.radians(theta_vmax) if theta_vmax is not None else None,
+        path=waypoints,
     )
     ds = to_dataset(gen, trial=Path(out).stem)
     key = "/" + group.strip("/")

@@ -1,12 +1,14 @@
 """Generated head/eye curves as a ``gaze`` dataset with a skeleton that a BVH file can carry.
 
 The skeleton (BVH convention: Y up, the character faces +Z, centimetres in
-the file, metres in the dataset)::
+the file, metres in the dataset; the model's ground plane x, y and height z
+map to BVH Z, X and Y)::
 
-    Hips (root: Xposition Yposition Zposition Zrotation Xrotation Yrotation)
+    Hips (root: Xposition Yposition Zposition Yrotation Xrotation Zrotation)
       Spine -> Neck -> Head -> LeftEye, RightEye   (Zrotation Xrotation Yrotation)
 
-Rotations: ``Hips`` pitches by the body angle ``theta_B``; ``Head`` by
+Rotations: ``Hips`` turns by the walking direction (Y) and pitches by the
+body angle ``theta_B`` about its turned X axis; ``Head`` by
 ``theta_H(t)`` (local X rotation: positive turns +Z downwards, i.e. looks
 down); each eye by ``theta_E(t)`` relative to the head. So the head's world
 pitch is ``theta_B + theta_H`` and the gaze pitch ``theta_B + theta_H +
@@ -24,7 +26,7 @@ from .model import Generated
 
 #: joint, parent, offset (m), channels
 SKELETON = (
-    ("Hips", "", (0.0, 0.95, 0.0), "Xposition Yposition Zposition Zrotation Xrotation Yrotation"),
+    ("Hips", "", (0.0, 0.95, 0.0), "Xposition Yposition Zposition Yrotation Xrotation Zrotation"),
     ("Spine", "Hips", (0.0, 0.25, 0.0), "Zrotation Xrotation Yrotation"),
     ("Neck", "Spine", (0.0, 0.30, 0.0), "Zrotation Xrotation Yrotation"),
     ("Head", "Neck", (0.0, 0.10, 0.02), "Zrotation Xrotation Yrotation"),
@@ -39,21 +41,24 @@ def skeleton_variables(gen: Generated) -> dict[str, Any]:
     names = [j[0] for j in SKELETON]
     nj, nf = len(names), gen.time_s.size
     rot = np.zeros((nf, nj, 3))
-    # channel order Z X Y: index 1 is the X rotation
+    # root: Y X Z (yaw, then body pitch about the turned X axis); others Z X Y: index 1 is X
+    rot[:, 0, 0] = gen.heading_rad
     rot[:, 0, 1] = gen.character.theta_b_rad
     rot[:, names.index("Head"), 1] = gen.head_pitch
     rot[:, names.index("LeftEye"), 1] = gen.eye_pitch
     rot[:, names.index("RightEye"), 1] = gen.eye_pitch
     offsets = np.array([j[2] for j in SKELETON])
     local = np.broadcast_to(offsets, (nf, nj, 3)).copy()
-    local[:, 0, 2] = gen.along_m
+    # world (x forward, y left, z up) -> BVH (Z, X, Y): a cyclic permutation, same handedness
+    local[:, 0, 2] = gen.xy_m[:, 0]
+    local[:, 0, 0] = gen.xy_m[:, 1]
     local[:, 0, 1] = offsets[0, 1] + gen.ground_m
     end = np.array([END_SITES.get(n, (np.nan,) * 3) for n in names], dtype=float)
     return {
         "joint": (("joint",), np.asarray(names, str), {}),
         "joint_parent": (("joint",), np.asarray([j[1] for j in SKELETON], str), {}),
         "joint_channels": (("joint",), np.asarray([j[3] for j in SKELETON], str), {}),
-        "joint_rotation_order": (("joint",), np.asarray(["ZXY"] * nj, str), {}),
+        "joint_rotation_order": (("joint",), np.asarray(["YXZ"] + ["ZXY"] * (nj - 1), str), {}),
         "joint_offset": (("joint", "space"), offsets, {"units": "m"}),
         "joint_end_offset": (("joint", "space"), end, {"units": "m"}),
         "joint_rotation": (("time_bvh", "joint", "rotation"), rot, {"units": "rad"}),
@@ -75,7 +80,13 @@ def to_dataset(gen: Generated, *, trial: str = "generated") -> Any:
     variables: dict[str, Any] = {
         "head_pitch": gen.head_pitch,
         "eye_pitch": gen.eye_pitch,
-        "path_position": (("time_mocap",), gen.along_m, {"units": "m"}),
+        "path_position": (("time_mocap",), gen.along_m, {"units": "m", "long_name": "arc length"}),
+        "path_point": (
+            ("time_mocap", "space"),
+            np.column_stack([gen.xy_m, gen.ground_m]),
+            {"units": "m", "long_name": "ground point under the character (x, y, z up)"},
+        ),
+        "path_heading": (("time_mocap",), gen.heading_rad, {"units": "rad"}),
         "ground_height": (("time_mocap",), gen.ground_m, {"units": "m"}),
         "cycle_start": c.start,
         "cycle_end": c.end,

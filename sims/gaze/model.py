@@ -257,26 +257,64 @@ def ground_height(scene: Scene, along_m: np.ndarray) -> np.ndarray:
     return np.clip(k, 0, scene.stair_steps) * scene.stair_rise_m
 
 
-def stair_obstacles(scene: Scene) -> list[Obstacle]:
-    """The front edge of every step as an obstacle (the next step is what a climber watches)."""
+def path_points(waypoints: np.ndarray, arc_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Points ``(n, 2)`` and headings ``(n,)`` (rad, +x towards +y) at arc lengths on a polyline.
+
+    Beyond the last waypoint the last segment is extended.
+    """
+    w = np.asarray(waypoints, dtype=np.float64)
+    if w.ndim != 2 or w.shape[1] != 2 or w.shape[0] < 2:
+        raise NumericalError(f"a path needs at least two (x, y) waypoints, got shape {w.shape}")
+    seg = np.diff(w, axis=0)
+    length = np.hypot(seg[:, 0], seg[:, 1])
+    if np.any(length <= 0):
+        raise NumericalError("a path's consecutive waypoints must differ")
+    cum = np.concatenate([[0.0], np.cumsum(length)])
+    s = np.asarray(arc_m, dtype=np.float64)
+    k = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(length) - 1)
+    frac = (s - cum[k]) / length[k]
+    pts = w[k] + seg[k] * frac[..., None]
+    heading = np.arctan2(seg[k, 1], seg[k, 0])
+    return pts, heading
+
+
+def stair_obstacles(scene: Scene, waypoints: np.ndarray | None = None) -> list[Obstacle]:
+    """The front edge of every step as an obstacle (the next step is what a climber watches).
+
+    Steps are laid along the path (arc length ``stair_start_m + k stair_tread_m``).
+    """
+    arcs = scene.stair_start_m + np.arange(scene.stair_steps) * scene.stair_tread_m
+    if waypoints is None:
+        pts = np.stack([arcs, np.zeros_like(arcs)], axis=1)
+    else:
+        pts, _ = path_points(waypoints, arcs)
     return [
-        Obstacle((scene.stair_start_m + k * scene.stair_tread_m, 0.0, (k + 1) * scene.stair_rise_m))
-        for k in range(scene.stair_steps)
+        Obstacle((float(p[0]), float(p[1]), (k + 1) * scene.stair_rise_m))
+        for k, p in enumerate(pts)
     ]
 
 
 def attend(
-    along_m: float,
+    position: float | Sequence[float],
     eye_z_m: float,
     obstacles: Sequence[Obstacle],
     attention: Attention,
+    *,
+    heading_rad: float = 0.0,
 ) -> tuple[float, float] | None:
-    """``(theta_G, l)`` of the obstacle a cycle attends to, or ``None`` when none is ahead."""
+    """``(theta_G, l)`` of the obstacle a cycle attends to, or ``None`` when none is ahead.
+
+    ``position`` is the character's ``(x, y)`` (or ``x`` on the x axis);
+    an obstacle is ahead when it lies in front along ``heading_rad``; ``l``
+    is the horizontal distance to it.
+    """
+    px, py = (float(position), 0.0) if np.ndim(position) == 0 else map(float, position)
+    fx, fy = math.cos(heading_rad), math.sin(heading_rad)
     cands = []
     for ob in obstacles:
-        dx = ob.position[0] - along_m
-        l = math.hypot(dx, ob.position[1])
-        if dx > 0 and l <= attention.attention_range_m:
+        dx, dy = ob.position[0] - px, ob.position[1] - py
+        l = math.hypot(dx, dy)
+        if dx * fx + dy * fy > 0 and l <= attention.attention_range_m:
             cands.append((float(obstacle_angle(eye_z_m - ob.position[2], l)), l, ob.saliency))
     if not cands:
         return None
@@ -299,6 +337,8 @@ class Generated:
     eye_pitch: np.ndarray
     along_m: np.ndarray
     ground_m: np.ndarray
+    xy_m: np.ndarray  # (time, 2) position on the ground plane
+    heading_rad: np.ndarray  # (time,) walking direction, from +x towards +y
     cycles: Cycles
     theta_g: np.ndarray  # per cycle (NaN: nothing attended)
     distance_m: np.ndarray  # per cycle
@@ -319,13 +359,17 @@ def generate_scene(
     start_m: float = 0.0,
     attention: Attention | None = None,
     theta_vmax_rad: float | None = None,
+    path: Sequence[tuple[float, float]] | None = None,
 ) -> Generated:
-    """Head and eye pitch of a character walking, running or climbing a straight path.
+    """Head and eye pitch of a character walking, running or climbing along a path.
 
-    The path runs along +x from ``start_m`` at the scene's speed; cycles are
-    steps of ``scene.step_time_s``. Curves are the sum of every cycle's
-    Gaussians (within a cycle they equal Eq. 9-10 up to the neighbours'
-    tails, which keeps the curves smooth across cycle boundaries).
+    The character moves at the scene's speed from arc length ``start_m``
+    along ``path`` (a polyline of ``(x, y)`` waypoints on the ground, m;
+    default: the +x axis); cycles are steps of ``scene.step_time_s``. An
+    obstacle counts while it is ahead along the current walking direction.
+    Curves are the sum of every cycle's Gaussians (within a cycle they equal
+    Eq. 9-10 up to the neighbours' tails, which keeps the curves smooth
+    across cycle boundaries).
 
     Parameters
     ----------
@@ -343,6 +387,8 @@ def generate_scene(
         Choice among several obstacles.
     theta_vmax_rad
         Override of the scene's view angle.
+    path
+        Ground-plane waypoints ``[(x, y), ...]``; stairs are laid along it.
 
     Returns
     -------
@@ -359,14 +405,26 @@ def generate_scene(
     attention = attention or Attention()
     if not fps > 0:
         raise NumericalError(f"fps must be positive, got {fps!r}")
-    obs = list(obstacles) + (stair_obstacles(scene) if scene.name == "stairs" else [])
+    waypoints = np.array(path if path is not None else [(0.0, 0.0), (1.0, 0.0)], dtype=float)
+    if waypoints.ndim != 2 or waypoints.shape[1] != 2:
+        raise NumericalError(f"path: expected (x, y) waypoints, got shape {waypoints.shape}")
+    obs = list(obstacles) + (
+        stair_obstacles(scene, waypoints if path is not None else None)
+        if scene.name == "stairs"
+        else []
+    )
     if duration_s is None:
-        far = max([o.position[0] for o in obs], default=start_m + 5.0)
-        duration_s = max((far + 2.0 - start_m) / scene.speed_m_s, 2 * scene.step_time_s)
+        if path is not None:
+            total = float(np.sum(np.hypot(*np.diff(waypoints, axis=0).T)))
+            far = total
+        else:
+            far = max([o.position[0] for o in obs], default=start_m + 5.0) + 2.0
+        duration_s = max((far - start_m) / scene.speed_m_s, 2 * scene.step_time_s)
     n = int(math.floor(duration_s * fps)) + 1
     t = np.arange(n) / fps
     along = start_m + scene.speed_m_s * t
     ground = ground_height(scene, along)
+    xy, heading = path_points(waypoints, along)
     n_cycles = int(math.ceil(duration_s / scene.step_time_s))
     starts = np.arange(n_cycles) * scene.step_time_s
     cycles = Cycles(starts, starts + scene.step_time_s, 1, "step", [])
@@ -377,9 +435,10 @@ def generate_scene(
     peaks = np.zeros(n_cycles)
     for c, t0 in enumerate(starts):
         mid = t0 + scene.step_time_s / 2
-        x_mid = start_m + scene.speed_m_s * mid
-        eye_z = float(ground_height(scene, np.asarray(x_mid))) + character.eye_height_m
-        chosen = attend(x_mid, eye_z, obs, attention)
+        s_mid = start_m + scene.speed_m_s * mid
+        p_mid, h_mid = path_points(waypoints, np.asarray([s_mid]))
+        eye_z = float(ground_height(scene, np.asarray(s_mid))) + character.eye_height_m
+        chosen = attend(p_mid[0], eye_z, obs, attention, heading_rad=float(h_mid[0]))
         if chosen is None:
             continue
         theta_g[c], dist[c] = chosen
@@ -391,5 +450,19 @@ def generate_scene(
     if not (np.all(np.isfinite(head)) and np.all(np.isfinite(eye))):
         raise NumericalError("generated head/eye curves are not finite; check the parameters")
     return Generated(
-        t, head, eye, along, ground, cycles, theta_g, dist, peaks, obs, scene, character, attention
+        t,
+        head,
+        eye,
+        along,
+        ground,
+        xy,
+        heading,
+        cycles,
+        theta_g,
+        dist,
+        peaks,
+        obs,
+        scene,
+        character,
+        attention,
     )

@@ -104,6 +104,20 @@ def test_fit_a_generated_trial_on_its_stored_cycles(tmp_path, capsys):
     assert all(abs(c["alpha"] - 1.5) < 0.1 for c in attended)
 
 
+def test_generate_along_a_path(tmp_path, capsys):
+    out = tmp_path / "turn.bvh"
+    args = ["gaze", "generate", "--obstacle", "4,2,0", "--path", "0,0;3,0;3,6", str(out)]
+    assert main(args + ["--fps", "30"]) == 0
+    capsys.readouterr()
+    back = read_bvh_trial(out)
+    assert back.joint_rotation_order.values[0] == "YXZ"
+    hips = back.joint_position.values[:, 0]
+    np.testing.assert_allclose(hips[0, [0, 2]], [0.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(hips[-1, [0, 2]], [6.0, 3.0], atol=0.05)  # BVH X = y, Z = x
+    assert main(["gaze", "generate", "--obstacle", "4", "--path", "0,0", str(out)]) == 1
+    assert "bad --path" in capsys.readouterr().err
+
+
 def test_cli_errors(tmp_path, capsys):
     assert main(["gaze", "generate", "--scene", "walking", str(tmp_path / "x.bvh")]) == 1
     assert "needs at least one --obstacle" in capsys.readouterr().err

@@ -161,3 +161,29 @@ def test_bad_scene_and_choice():
         model.generate_scene("swimming")
     with pytest.raises(NumericalError, match="expected nearest or saliency"):
         Attention("loudest")
+
+
+def test_curved_path_obstacles_ahead_along_the_walking_direction():
+    # walk +x for 4 m, then turn to +y; an obstacle off the first leg is seen only after the turn
+    path = [(0.0, 0.0), (4.0, 0.0), (4.0, 10.0)]
+    obs = [Obstacle((4.0, 6.0, 0.0))]
+    gen = model.generate_scene("walking", obs, Character(), fps=60.0, path=path)
+    np.testing.assert_allclose(gen.xy_m[0], [0.0, 0.0])
+    chords = np.hypot(*np.diff(gen.xy_m, axis=0).T)
+    np.testing.assert_allclose(np.diff(gen.along_m), 1.3 / 60.0)
+    assert np.all(chords <= 1.3 / 60.0 + 1e-12)  # equal, except across the corner
+    assert np.sum(chords < 1.3 / 60.0 - 1e-9) == 1
+    assert gen.heading_rad[0] == 0.0 and gen.heading_rad[-1] == pytest.approx(math.pi / 2)
+    sc = gen.scene
+    for c in range(gen.cycles.start.size):
+        s_mid = sc.speed_m_s * (gen.cycles.start[c] + sc.step_time_s / 2)
+        p, h = model.path_points(np.array(path), np.array([s_mid]))
+        d = np.array([4.0, 6.0]) - p[0]
+        ahead = d @ [math.cos(h[0]), math.sin(h[0])] > 0
+        if ahead:
+            assert gen.distance_m[c] == pytest.approx(np.hypot(*d))
+        else:
+            assert np.isnan(gen.distance_m[c])
+    assert np.isfinite(gen.distance_m).any() and np.isnan(gen.distance_m).any()
+    with pytest.raises(NumericalError, match="at least two"):
+        model.path_points(np.array([[0.0, 0.0]]), np.array([0.0]))

@@ -153,3 +153,21 @@ def test_resample_onto_stores_the_method_and_keeps_the_original():
     assert float(new.values[k]) == pytest.approx(float(ds.eye_pitch.values[nearest]))
     with pytest.raises(SchemaError, match="trial has no clock 'time_mocap'"):
         resample_onto(ds, "eye_pitch", "time_mocap")
+
+
+def test_head_pitch_from_bvh_on_a_turning_path():
+    ch = Character(theta_b_rad=math.radians(6))
+    path = [(0.0, 0.0), (3.0, 0.0), (3.0, -5.0)]
+    gen = model.generate_scene("walking", [Obstacle((3.0, -3.0, 0.0))], ch, fps=50, path=path)
+    ds = generate.to_dataset(gen)
+    # yaw does not leak into the pitch: head world pitch is theta_B + theta_H on every leg
+    np.testing.assert_allclose(
+        signals.head_pitch_from_bvh(ds), gen.head_pitch + math.radians(6), atol=1e-9
+    )
+    from sims.gaze.skeleton import forward_kinematics
+
+    pos, _ = forward_kinematics(ds)
+    hips = pos[:, list(ds.joint.values).index("Hips")]
+    # BVH Z = model x, BVH X = model y
+    np.testing.assert_allclose(hips[:, 2], gen.xy_m[:, 0], atol=1e-9)
+    np.testing.assert_allclose(hips[:, 0], gen.xy_m[:, 1], atol=1e-9)
