@@ -1,0 +1,720 @@
+"""Sparse reconstruction (Den Brok et al., Eq. 3): ``B ~= U (M U)^+ B~``, out of core over texels.
+
+The measurement ``B~`` holds the plan's images (one per measured (light,
+view) pair, all channels). It is range-reduced with the basis's colour
+model, then per coded channel the coefficients are the least-squares
+solution ``C = (M U)^+ B~`` computed from an SVD of ``M U`` with an explicit
+``rcond`` (singular values below ``rcond * s_max`` are dropped and reported).
+Plans whose ``kappa(M U)`` exceeds ``max_kappa`` (duplicated or nearly
+collinear rows) are refused with a :class:`~formats.errors.NumericalError`
+rather than silently solved.
+
+- ABRDF-wise (p = 1): every texel's ABRDF is ``U C``.
+- ABTF-wise (p > 1): every p x p patch (all of them, overlapping) is
+  reconstructed from its ``p**2 n_s`` measured values, and texels average the
+  patches covering them with equal weights.
+
+The result is written as a ``btf`` (range reduction undone: linear RGB, or
+kept coded) or as ``btf_factors`` (per channel ``U`` and the coefficient
+images; for ABTFs the blend is folded into ``p**2 k`` components, so decoding
+is exact). Blocks of texel rows are computed one at a time (in-process) or
+as tasks on a Dask cluster; a block reads only the measured images of its
+rows plus a halo of ``p - 1`` rows.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from formats.errors import NumericalError, SchemaError, where
+
+from .patches import PatchGrid, blend_patches, extract_patches, halo_rows
+from .sampling_plans import MAX_KAPPA, Plan, check_sample_count, measured_rows
+
+#: Default relative cut-off of singular values in the least-squares solve.
+DEFAULT_RCOND = 1e-10
+
+
+@dataclass
+class LstsqResult:
+    """A least-squares solve ``min ||A X - B||_F``.
+
+    Attributes
+    ----------
+    X
+        (k, m) solution.
+    kappa
+        ``s_max / s_min`` of ``A``.
+    rank
+        Singular values kept (above ``rcond * s_max``).
+    residual
+        ``||A X - B||_F / ||B||_F`` (0 for an all-zero ``B``).
+    """
+
+    X: np.ndarray
+    kappa: float
+    rank: int
+    residual: float
+
+
+def pseudo_inverse(
+    A: np.ndarray, *, rcond: float = DEFAULT_RCOND, max_kappa: float = MAX_KAPPA, what: str = "M U"
+) -> tuple[np.ndarray, float, int]:
+    """``(A^+, kappa(A), rank)`` from an SVD with an explicit relative cut-off ``rcond``.
+
+    Raises
+    ------
+    NumericalError
+        ``kappa(A) > max_kappa`` (rank-deficient or nearly so), or ``A`` has
+        fewer rows than columns.
+    """
+    A = np.asarray(A)
+    if A.shape[0] < A.shape[1]:
+        raise NumericalError(
+            f"{what}: {A.shape[0]} rows cannot determine {A.shape[1]} coefficients"
+        )
+    W, s, Vt = np.linalg.svd(A.astype(np.float64, copy=False), full_matrices=False)
+    if not np.all(np.isfinite(s)):
+        raise NumericalError(f"{what}: holds NaN or Inf")
+    kappa = float(s[0] / s[-1]) if s[-1] > 0 else math.inf
+    if not kappa <= max_kappa:
+        raise NumericalError(
+            f"{what}: kappa = {kappa:.3g} exceeds {max_kappa:.3g}: the plan has duplicated or "
+            "nearly collinear rows and cannot determine the basis coefficients; optimise the "
+            "plan (`cgstore btf plan`), add samples or lower the rank"
+        )
+    keep = s > rcond * s[0]
+    P = (Vt[keep].T / s[keep][None, :]) @ W[:, keep].T
+    return P, kappa, int(np.count_nonzero(keep))
+
+
+def lstsq(
+    A: np.ndarray, B: np.ndarray, *, rcond: float = DEFAULT_RCOND, max_kappa: float = MAX_KAPPA
+) -> LstsqResult:
+    """Stable least squares by SVD with explicit ``rcond``; kappa and residual reported.
+
+    Examples
+    --------
+    >>> A = np.vander(np.linspace(0, 1, 6), 3)
+    >>> r = lstsq(A, A @ np.array([[1.0], [2.0], [3.0]]))
+    >>> np.round(r.X.ravel(), 8).tolist(), r.rank
+    ([1.0, 2.0, 3.0], 3)
+    """
+    P, kappa, rank = pseudo_inverse(A, rcond=rcond, max_kappa=max_kappa)
+    B64 = np.asarray(B, np.float64)
+    X = P @ B64
+    nb = float(np.linalg.norm(B64))
+    res = float(np.linalg.norm(A @ X - B64) / nb) if nb > 0 else 0.0
+    return LstsqResult(X, kappa, rank, res)
+
+
+def duplicate_samples(plan: Plan) -> list[tuple[int, int]]:
+    """(light, view) pairs measured more than once."""
+    pairs, counts = np.unique(np.stack([plan.light, plan.view], 1), axis=0, return_counts=True)
+    return [tuple(int(v) for v in p) for p in pairs[counts > 1]]
+
+
+@dataclass
+class Reconstructor:
+    """Per-channel operators of a sparse reconstruction (picklable, sent to Dask workers).
+
+    Parameters
+    ----------
+    U
+        One (n_dir * p**2, k_c) basis per coded channel.
+    P
+        One (k_c, n_s * p**2) pseudo-inverse ``(M U)^+`` per channel.
+    patch_size
+        p.
+    n_light, n_view
+        Output directions.
+    kappa, rank
+        Per channel, from the solve.
+    """
+
+    U: list[np.ndarray]
+    P: list[np.ndarray]
+    patch_size: int
+    n_light: int
+    n_view: int
+    kappa: list[float]
+    rank: list[int]
+    color_model: dict[str, Any] | None = None
+
+    @property
+    def n_channels(self) -> int:
+        return len(self.U)
+
+    def coefficients(self, coded: np.ndarray, channel: int) -> tuple[np.ndarray, PatchGrid | None]:
+        """Coefficients of one channel of a measured block (n_s, channels, by, nx)."""
+        images = np.asarray(coded[:, channel], self.U[channel].dtype)
+        ns, by, nx = images.shape
+        p = self.patch_size
+        if p == 1:
+            return self.P[channel] @ images.reshape(ns, by * nx), None
+        grid = PatchGrid(by, nx, p, 1)
+        return self.P[channel] @ extract_patches(images, grid), grid
+
+    def coded_block(self, coded: np.ndarray) -> np.ndarray:
+        """Reconstructed coded values (n_light, n_view, channels, by, nx) of a measured block."""
+        ns, nc, by, nx = coded.shape
+        out = np.empty((self.n_light * self.n_view, nc, by, nx), np.float64)
+        for c in range(nc):
+            C, grid = self.coefficients(coded, c)
+            X = self.U[c] @ C
+            if grid is None:
+                out[:, c] = X.reshape(-1, by, nx)
+            else:
+                out[:, c] = blend_patches(X, grid)
+        return out.reshape(self.n_light, self.n_view, nc, by, nx)
+
+    def residual_sums(self, coded: np.ndarray) -> np.ndarray:
+        """(channels, 2): ``||M U C - B~||^2`` and ``||B~||^2`` of a measured block."""
+        out = np.zeros((coded.shape[1], 2))
+        p = self.patch_size
+        for c in range(coded.shape[1]):
+            C, grid = self.coefficients(coded, c)
+            images = np.asarray(coded[:, c], np.float64)
+            Bt = (
+                images.reshape(images.shape[0], -1)
+                if grid is None
+                else extract_patches(images, grid)
+            )
+            MU = _rows_of(self.U[c], self.sample_dirs, p)
+            R = MU @ C - Bt
+            out[c] = (float(np.sum(R * R)), float(np.sum(Bt * Bt)))
+        return out
+
+    sample_dirs: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+
+
+def _rows_of(U: np.ndarray, dirs: np.ndarray, p: int) -> np.ndarray:
+    return measured_rows(U, dirs, p)
+
+
+def make_reconstructor(
+    model: Any,
+    plan: Plan | None = None,
+    *,
+    rank: int | None = None,
+    rcond: float = DEFAULT_RCOND,
+    max_kappa: float = MAX_KAPPA,
+    dtype: Any = np.float64,
+) -> Reconstructor:
+    """Check a plan against a model and precompute ``(M U)^+`` per channel.
+
+    Parameters
+    ----------
+    model
+        :class:`~btfstore.linear_models.LinearModel`.
+    plan
+        The plan (default: the model's stored plan).
+    rank
+        Use the first ``rank`` basis vectors of each channel.
+    rcond, max_kappa
+        See :func:`pseudo_inverse`.
+    dtype
+        float64 or float32 for the block products (the solve is float64).
+
+    Raises
+    ------
+    SchemaError
+        No plan, indices outside the sampling, or fewer samples than
+        ``ceil(k / p^2)`` (the message names the minimum).
+    NumericalError
+        Duplicated samples, or kappa above ``max_kappa``.
+    """
+    plan = plan if plan is not None else model.plan
+    if plan is None:
+        raise SchemaError("no sampling plan: make one with `cgstore btf plan` or pass plan=")
+    if plan.n_samples == 0 or plan.light.max() >= model.n_light or plan.view.max() >= model.n_view:
+        raise SchemaError(
+            f"plan indices exceed the model's {model.n_light} lights x {model.n_view} views"
+        )
+    dups = duplicate_samples(plan)
+    if dups:
+        raise NumericalError(
+            f"plan measures {len(dups)} (light, view) pairs more than once, e.g. {dups[:3]}: "
+            "duplicated rows of M U make kappa infinite; remove them"
+        )
+    p = model.patch_size
+    dirs = plan.direction_index(model.n_view)
+    Us, Ps, kappas, ranks = [], [], [], []
+    for c in range(len(model.bases)):
+        U = model.basis(c, rank)
+        check_sample_count(plan.n_samples, U.shape[1], p)
+        P, kappa, r = pseudo_inverse(
+            measured_rows(U, dirs, p),
+            rcond=rcond,
+            max_kappa=max_kappa,
+            what=f"basis {model.cluster}/{model.channels[c]}: M U",
+        )
+        Us.append(np.ascontiguousarray(U, dtype))
+        Ps.append(np.ascontiguousarray(P, dtype))
+        kappas.append(kappa)
+        ranks.append(r)
+    return Reconstructor(
+        Us, Ps, p, model.n_light, model.n_view, kappas, ranks, model.color_model, sample_dirs=dirs
+    )
+
+
+# --------------------------------------------------------------------------- measurements
+
+
+@dataclass(frozen=True)
+class StoredMeasurement:
+    """The plan's images read from a stored ``btf`` (a full BTF or one holding those directions).
+
+    Attributes
+    ----------
+    path, group
+        The store and its ``btf`` group.
+    light, view
+        (n_s,) indices into the stored light and view dims, in plan order.
+    color_model
+        Range reduction to apply to linear data (``None``: use as stored).
+    """
+
+    path: str
+    group: str
+    light: tuple[int, ...]
+    view: tuple[int, ...]
+    color_model: dict[str, Any] | None
+    shape: tuple[int, int]  # (ny, nx)
+
+    def read(self, y0: int, y1: int) -> np.ndarray:
+        """(n_s, channels, y1 - y0, nx) coded float64 images of texel rows ``y0:y1``."""
+        from formats.store import open_h5
+
+        light = np.asarray(self.light)
+        view = np.asarray(self.view)
+        with open_h5(self.path) as f:
+            dset = f[self.group]["reflectance"]
+            nc, nx = dset.shape[2], dset.shape[4]
+            out = np.empty((light.size, nc, y1 - y0, nx), np.float64)
+            for li in np.unique(light):
+                idx = np.nonzero(light == li)[0]
+                views = view[idx]
+                order = np.argsort(views)
+                block = dset[int(li), views[order].tolist(), :, y0:y1, :]
+                out[idx[order]] = block
+        if not np.all(np.isfinite(out)):
+            raise NumericalError(
+                f"{where(self.path, self.group, 'reflectance')}: measured images of rows "
+                f"{y0}:{y1} hold NaN or Inf"
+            )
+        if self.color_model is not None:
+            from formats.color_models import color_model_from_config
+
+            out = color_model_from_config(self.color_model).encode(out, axis=1)
+        return out
+
+
+@dataclass(frozen=True)
+class ArrayMeasurement:
+    """The plan's images held in memory: (n_s, channels, ny, nx), linear or coded."""
+
+    images: np.ndarray
+    color_model: dict[str, Any] | None
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return (int(self.images.shape[2]), int(self.images.shape[3]))
+
+    def read(self, y0: int, y1: int) -> np.ndarray:
+        out = np.asarray(self.images[:, :, y0:y1], np.float64)
+        if not np.all(np.isfinite(out)):
+            raise NumericalError(f"measured images of rows {y0}:{y1} hold NaN or Inf")
+        if self.color_model is not None:
+            from formats.color_models import color_model_from_config
+
+            out = color_model_from_config(self.color_model).encode(out, axis=1)
+        return out
+
+
+def stored_measurement(
+    path: str | os.PathLike, group: str | None, model: Any, plan: Plan, *, atol_rad: float = 1e-4
+) -> StoredMeasurement:
+    """Locate the plan's (light, view) directions in a stored ``btf`` by their angles.
+
+    Raises
+    ------
+    SchemaError
+        A planned direction is not in the store (within ``atol_rad``), or the
+        data's colour space does not match the basis.
+    """
+    from formats import store
+
+    from .sampling import Sampling, angular_distance, nearest_directions
+
+    path = os.fspath(path)
+    group = store.resolve_group(path, group)
+    ds = store.open_dataset(path, group)
+    try:
+        space = str(ds.attrs.get("color_space"))
+        found = {}
+        for kind in ("light", "view"):
+            have = Sampling(kind, ds[f"{kind}_theta"].values, ds[f"{kind}_phi"].values)
+            idx = getattr(plan, kind)
+            want = Sampling(
+                kind, getattr(model, f"{kind}_theta")[idx], getattr(model, f"{kind}_phi")[idx]
+            )
+            near = nearest_directions(have, want.theta, want.phi)
+            err = angular_distance(have.subset(near), want)
+            if np.any(err > atol_rad):
+                bad = int(np.argmax(err))
+                raise SchemaError(
+                    f"{where(path, group)}: planned {kind} direction (theta "
+                    f"{np.degrees(want.theta[bad]):.2f} deg, phi {np.degrees(want.phi[bad]):.2f} "
+                    f"deg) is not measured (nearest is {np.degrees(err[bad]):.2f} deg away)"
+                )
+            found[kind] = tuple(int(i) for i in near)
+        shape = (int(ds.sizes["y"]), int(ds.sizes["x"]))
+    finally:
+        ds.close()
+    config = model.color_model
+    if space != "linear_rgb":
+        if config is not None and space != _space_of(config):
+            raise SchemaError(
+                f"{where(path, group)}: measurement is in {space!r}, the basis models "
+                f"{_space_of(config)!r} values of linear RGB data"
+            )
+        config = None
+    return StoredMeasurement(path, group, found["light"], found["view"], config, shape)
+
+
+def _space_of(config: dict[str, Any]) -> str:
+    from formats.color_models import color_model_from_config
+
+    return color_model_from_config(config).color_space
+
+
+# --------------------------------------------------------------------------- blocks
+
+
+def reconstruct_rows(
+    measurement: Any, recon: Reconstructor, y0: int, y1: int, *, decode: bool = True
+) -> np.ndarray:
+    """Reconstructed (n_light, n_view, channels, y1 - y0, nx) float32 of texel rows ``y0:y1``."""
+    ny = measurement.shape[0]
+    a, b = halo_rows(y0, y1, ny, recon.patch_size) if recon.patch_size > 1 else (y0, y1)
+    coded = recon.coded_block(measurement.read(a, b))[:, :, :, y0 - a : y1 - a]
+    if decode and recon.color_model is not None:
+        from formats.color_models import color_model_from_config
+
+        coded = color_model_from_config(recon.color_model).decode(coded, axis=2)
+    return np.asarray(coded, np.float32)
+
+
+def coefficient_rows(measurement: Any, recon: Reconstructor, y0: int, y1: int) -> np.ndarray:
+    """``btf_factors`` V of rows ``y0:y1``: (channels, components, y1 - y0, nx), zero padded.
+
+    ABRDFs: the coefficients ``C``. ABTFs: for offset ``o = (py, px)`` and
+    vector ``j``, component ``o * k + j`` at texel ``t`` is the coefficient of
+    the patch with origin ``t - o`` divided by the texel's coverage (0 where
+    that patch does not exist), so ``sum_o U_o V_o`` is the blended result.
+    """
+    ny, nx = measurement.shape
+    p = recon.patch_size
+    a, b = halo_rows(y0, y1, ny, p) if p > 1 else (y0, y1)
+    coded = measurement.read(a, b)
+    kmax = max(U.shape[1] for U in recon.U) * p * p
+    out = np.zeros((recon.n_channels, kmax, y1 - y0, nx), np.float32)
+    cov = PatchGrid(ny, nx, p, 1).coverage()[y0:y1] if p > 1 else None
+    for c in range(recon.n_channels):
+        C, grid = recon.coefficients(coded, c)
+        k = C.shape[0]
+        if grid is None:
+            out[c, :k] = C.reshape(k, y1 - y0, nx)
+            continue
+        gy, gx = grid.shape
+        Cw = C.reshape(k, gy, gx)
+        ys, xs = np.arange(y0, y1), np.arange(nx)
+        for py in range(p):
+            oy = ys - py
+            vy = (oy >= 0) & (oy <= ny - p)
+            for px in range(p):
+                ox = xs - px
+                vx = (ox >= 0) & (ox <= nx - p)
+                o = py * p + px
+                sub = Cw[:, oy[vy] - a][:, :, ox[vx]]
+                block = np.zeros((k, y1 - y0, nx))
+                block[:, np.nonzero(vy)[0][:, None], np.nonzero(vx)[0][None, :]] = sub
+                out[c, o * k : (o + 1) * k] = block / cov[None]
+    return out
+
+
+def residual_rows(measurement: Any, recon: Reconstructor, y0: int, y1: int) -> np.ndarray:
+    """(channels, 2) squared residual and squared norm of the measured values of rows ``y0:y1``.
+
+    ABTF rows are whole patch rows; a block owns the patches whose origin row
+    lies in ``y0:y1``.
+    """
+    p = recon.patch_size
+    ny = measurement.shape[0]
+    if p == 1:
+        return recon.residual_sums(measurement.read(y0, y1))
+    top = min(y1, ny - p + 1)
+    if top <= y0:
+        return np.zeros((recon.n_channels, 2))
+    return recon.residual_sums(measurement.read(y0, top + p - 1))
+
+
+# --------------------------------------------------------------------------- driver
+
+
+@dataclass
+class ReconstructionReport:
+    """What a reconstruction did.
+
+    Attributes
+    ----------
+    kappa
+        kappa(M U) per channel.
+    rank
+        Singular values kept per channel (of ``k``).
+    residual
+        ``||M U C - B~||_F / ||B~||_F`` per channel (coded values).
+    samples, patch_size, output, group, seconds
+        Plan size, p, written file and group, wall time [s].
+    """
+
+    channels: list[str]
+    kappa: list[float]
+    rank: list[int]
+    residual: list[float] = field(default_factory=list)
+    samples: int = 0
+    patch_size: int = 1
+    output: str = ""
+    group: str = ""
+    seconds: float = 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+def _blocks(ny: int, rows: int) -> list[tuple[int, int]]:
+    return [(y0, min(ny, y0 + rows)) for y0 in range(0, ny, max(1, rows))]
+
+
+def _default_rows(recon: Reconstructor, nx: int, max_bytes: int) -> int:
+    per_row = recon.n_light * recon.n_view * recon.n_channels * nx * 8 * max(recon.patch_size**2, 1)
+    return int(max(1, max_bytes // max(per_row, 1)))
+
+
+def reconstruct(
+    model: Any,
+    measurement: Any,
+    out_path: str | os.PathLike,
+    out_group: str | None = None,
+    *,
+    plan: Plan | None = None,
+    output: str = "btf",
+    decode: bool = True,
+    rank: int | None = None,
+    rcond: float = DEFAULT_RCOND,
+    max_kappa: float = MAX_KAPPA,
+    dtype: Any = np.float64,
+    rows_per_block: int | None = None,
+    max_bytes: int = 64 * 2**20,
+    scheduler: Any = None,
+    overwrite: bool = False,
+    progress: Callable[[int], None] | None = None,
+) -> ReconstructionReport:
+    """Reconstruct a full BTF from a sparse measurement and write it.
+
+    Parameters
+    ----------
+    model
+        :class:`~btfstore.linear_models.LinearModel` (with its plan, or pass ``plan``).
+    measurement
+        :class:`StoredMeasurement` (see :func:`stored_measurement`) or
+        :class:`ArrayMeasurement`.
+    out_path, out_group
+        Target store (created, or updated if it exists) and group
+        (default ``btf/reconstructed`` or ``btf_factors/reconstructed``).
+    output
+        ``"btf"`` or ``"btf_factors"``.
+    decode
+        ``btf`` output: undo the range reduction (linear RGB); ``False``
+        keeps the coded channels (``color_space`` of the model).
+    rank, rcond, max_kappa, dtype
+        See :func:`make_reconstructor`.
+    rows_per_block
+        Texel rows per block (default: about ``max_bytes`` of work per block).
+    scheduler
+        ``None`` (in-process), a ``distributed.Client`` or a runner: blocks
+        become tasks on the cluster and are written here as they arrive.
+    progress
+        Optional ``progress(rows_done)``.
+
+    Returns
+    -------
+    ReconstructionReport
+    """
+    from formats import store
+    from formats.schemas import btf, btf_factors
+
+    from .distributed import get_runner
+
+    t0 = time.perf_counter()
+    plan = plan if plan is not None else model.plan
+    recon = make_reconstructor(
+        model, plan, rank=rank, rcond=rcond, max_kappa=max_kappa, dtype=dtype
+    )
+    ny, nx = measurement.shape
+    if model.patch_size > min(ny, nx):
+        raise SchemaError(f"patch size {model.patch_size} exceeds the {ny} x {nx} measured texels")
+    rows = int(rows_per_block or _default_rows(recon, nx, max_bytes))
+    ranges = _blocks(ny, rows)
+    runner = get_runner(scheduler)
+    sums = runner.map_reduce(_residual_task, measurement, ranges, recon)
+    residual = [float(math.sqrt(r / b)) if b > 0 else 0.0 for r, b in sums]
+    nc = recon.n_channels
+    coded_names = list(model.channels)
+    config = model.color_model
+    if output == "btf":
+        fn, shape_of = _btf_task, (lambda y0, y1: (model.n_light, model.n_view, nc, y1 - y0, nx))
+        extra: tuple = (decode,)
+    elif output == "btf_factors":
+        fn = _factor_task
+        kmax = max(U.shape[1] for U in recon.U) * recon.patch_size**2
+        shape_of = lambda y0, y1: (nc, kmax, y1 - y0, nx)  # noqa: E731
+        extra = ()
+    else:
+        raise SchemaError(f"unknown output {output!r}; use 'btf' or 'btf_factors'")
+    data = _lazy_rows(runner, fn, measurement, recon, ranges, shape_of, extra, progress)
+    angles = (model.light_theta, model.light_phi, model.view_theta, model.view_phi)
+    space = _space_of(config) if config is not None else "linear_rgb"
+    if output == "btf":
+        decoded = decode and config is not None
+        ds = btf.from_numpy(
+            data,
+            *angles,
+            channel=("R", "G", "B") if decoded and nc == 3 else coded_names,
+            color_space="linear_rgb" if decoded or config is None else space,
+            sampling=model.sampling,
+            reader="btfstore.reconstruct",
+            source_file=_source_name(measurement),
+            **({} if decoded or config is None else {"color_model": json.dumps(config)}),
+        )
+        chunks = {"light": model.n_light, "view": model.n_view, "y": 1, "x": min(nx, 16)}
+        out_group = out_group or "btf/reconstructed"
+    else:
+        p2 = recon.patch_size**2
+        kmax = data.shape[1]
+        U = np.zeros((nc, model.n_directions, kmax), np.float32)
+        for c, Uc in enumerate(recon.U):
+            k = Uc.shape[1]
+            # component o * k + j is row group o of basis vector j
+            U[c, :, : p2 * k] = Uc.reshape(model.n_directions, p2 * k)
+        ds = btf_factors.from_numpy(
+            U,
+            np.ones((nc, kmax)),
+            data,
+            *angles,
+            channel=coded_names,
+            rank=[Uc.shape[1] * p2 for Uc in recon.U],
+            color_space=space,
+            sampling=model.sampling,
+            reader="btfstore.reconstruct",
+            source_file=_source_name(measurement),
+            **({"color_model": json.dumps(config)} if config is not None else {}),
+        )
+        chunks = {"component": 16, "y": 1, "x": min(nx, 16)}
+        out_group = out_group or "btf_factors/reconstructed"
+    out = os.fspath(out_path)
+    if os.path.exists(out) and not overwrite:
+        with store.update(out) as st:
+            st.write_dataset(out_group, ds, chunks=chunks, replace=True)
+    else:
+        with store.create(out, overwrite=overwrite) as st:
+            st.write_dataset(out_group, ds, chunks=chunks)
+    return ReconstructionReport(
+        channels=coded_names,
+        kappa=recon.kappa,
+        rank=recon.rank,
+        residual=residual,
+        samples=plan.n_samples,
+        patch_size=recon.patch_size,
+        output=out,
+        group="/" + out_group.strip("/"),
+        seconds=time.perf_counter() - t0,
+    )
+
+
+def _source_name(measurement: Any) -> str:
+    if isinstance(measurement, StoredMeasurement):
+        return f"{measurement.path}:{measurement.group}"
+    return "in-memory measurement"
+
+
+# Block tasks have the runner signature fn(source, y0, y1, *args).
+def _residual_task(measurement: Any, y0: int, y1: int, recon: Reconstructor) -> tuple:
+    sums = residual_rows(measurement, recon, y0, y1)
+    return tuple((float(r), float(b)) for r, b in sums)
+
+
+def _btf_task(measurement: Any, y0: int, y1: int, recon: Reconstructor, decode: bool) -> np.ndarray:
+    return reconstruct_rows(measurement, recon, y0, y1, decode=decode)
+
+
+def _factor_task(measurement: Any, y0: int, y1: int, recon: Reconstructor) -> np.ndarray:
+    return coefficient_rows(measurement, recon, y0, y1)
+
+
+def _lazy_rows(
+    runner: Any,
+    fn: Callable,
+    measurement: Any,
+    recon: Reconstructor,
+    ranges: list[tuple[int, int]],
+    shape_of: Callable[[int, int], tuple[int, ...]],
+    extra: tuple,
+    progress: Callable[[int], None] | None,
+) -> Any:
+    """A dask array of the row blocks, concatenated along the texel-row axis (axis -2)."""
+    import dask
+    import dask.array as da
+
+    from .distributed import DaskRunner
+
+    def tick(block: np.ndarray, rows: int) -> np.ndarray:
+        if progress is not None:
+            progress(rows)
+        return block
+
+    parts = []
+    if isinstance(runner, DaskRunner):
+        shared = runner.client.scatter(recon, broadcast=True)
+        futures = [
+            runner.client.submit(fn, measurement, y0, y1, shared, *extra, pure=False)
+            for y0, y1 in ranges
+        ]
+        for (y0, y1), fut in zip(ranges, futures, strict=True):
+            parts.append(
+                da.from_delayed(
+                    dask.delayed(tick)(dask.delayed(_fetch)(fut), y1 - y0),
+                    shape_of(y0, y1),
+                    np.float32,
+                )
+            )
+    else:
+        for y0, y1 in ranges:
+            value = dask.delayed(fn, pure=False)(measurement, y0, y1, recon, *extra)
+            parts.append(
+                da.from_delayed(dask.delayed(tick)(value, y1 - y0), shape_of(y0, y1), np.float32)
+            )
+    return da.concatenate(parts, axis=-2)
+
+
+def _fetch(future: Any) -> np.ndarray:
+    return future.result() if hasattr(future, "result") else future
