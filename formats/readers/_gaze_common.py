@@ -140,6 +140,12 @@ def numeric(path: Path, name: str, values: np.ndarray, *, first_line: int = 2) -
     Raises a :class:`FormatError` naming the column and line of the first
     field that is not a number.
     """
+    arr = np.char.strip(np.asarray(values, dtype=str))
+    missing = np.isin(np.char.lower(arr), ("", "nan", "na", "n/a", "none", "."))
+    try:  # fast path: every field a number or a missing marker
+        return np.where(missing, "nan", arr).astype(np.float64)
+    except ValueError:
+        pass
     out = np.full(len(values), np.nan)
     for i, v in enumerate(values):
         s = v.strip()
@@ -157,6 +163,10 @@ def numeric(path: Path, name: str, values: np.ndarray, *, first_line: int = 2) -
 
 def integer_column(path: Path, name: str, values: np.ndarray) -> np.ndarray:
     """A column of integers (e.g. nanosecond time stamps) as int64, exact."""
+    try:
+        return np.char.strip(np.asarray(values, dtype=str)).astype(np.int64)
+    except ValueError:
+        pass
     out = np.empty(len(values), dtype=np.int64)
     for i, v in enumerate(values):
         try:

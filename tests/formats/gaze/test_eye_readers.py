@@ -230,3 +230,26 @@ def test_generic_csv_property(tmp_path_factory, values, dt):
     np.testing.assert_allclose(ds.eye_pitch.values, np.radians(values), rtol=1e-6, atol=1e-6)
     expected = np.arange(len(values)) * dt
     np.testing.assert_allclose(ds.time_eye.values, expected, rtol=1e-9, atol=1e-12)
+
+
+def test_eyelink_binocular(tmp_path):
+    text = (
+        "** CONVERTED FROM x.edf\n"
+        "MSG\t5000 DISPLAY_COORDS 0 0 1919 1079\n"
+        "SAMPLES\tGAZE\tLEFT\tRIGHT\tRATE\t1000.00\tTRACKING\tCR\n"
+        "5000\t 960.0\t 540.0\t 900.0\t 970.0\t 640.0\t 910.0\t.....\n"
+        "5001\t 960.0\t 600.0\t 900.0\t   .\t   .\t   0.0\t.....\n"
+        "5002\t 961.0\t 660.0\t 900.0\t 971.0\t 760.0\t 910.0\t.....\n"
+    )
+    p = tmp_path / "bino.asc"
+    p.write_text(text)
+    ds = eyelink_asc.read_eyelink(
+        p, screen_distance_m=0.65, screen_size_m=[0.53, 0.30], eye="right"
+    )
+    assert ds.attrs["recorded_eyes"] == "left,right"
+    np.testing.assert_allclose(ds.gaze_y_left.values, [540, 600, 660])
+    assert np.isnan(ds.gaze_x_right.values[1])
+    expected = np.arctan2((760 - 540) * 0.30 / 1080, np.hypot(0.65, (971 - 960) * 0.53 / 1920))
+    np.testing.assert_allclose(ds.eye_pitch.values[2], expected, rtol=1e-6)
+    assert np.isnan(ds.eye_pitch.values[1])  # the right eye was lost in that sample
+    assert ds.time_eye.attrs["rate_hz"] == 1000.0
