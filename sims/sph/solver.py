@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 from numba import njit
 
@@ -70,6 +71,10 @@ class SolverSettings:
         The tank (for ambient exchange).
     sleeping, sleep_speed_eps, sleep_temp_eps
         Sleeping particles and their thresholds (m/s, degC).
+    threads, parallel_min_particles
+        numba threads for the step (default: all), and the particle count
+        below which a step runs on one thread (thread start-up costs more
+        than it saves on small problems, badly so on a loaded machine).
     """
 
     dim: int = 3
@@ -96,6 +101,8 @@ class SolverSettings:
     sleep_temp_eps: float = 1e-3
     dryers: list[HairDryer] = field(default_factory=list)
     ambient: Ambient | None = None
+    threads: int | None = None
+    parallel_min_particles: int = 20_000
 
     def __post_init__(self) -> None:
         if self.dim not in (1, 2, 3):
@@ -182,12 +189,15 @@ class Solver:
         self.asleep = np.zeros(n, np.bool_)
         self.last_limit = ""
         self.dt = 0.0
-        state.boundary_volume = boundary_volumes(
-            state.x, state.phase, settings.h_force, settings.dim, self._box
-        )
-        self._update_temperature()
-        self._neighbours()
-        self._density()
+        before = numba.get_num_threads()
+        numba.set_num_threads(self._threads())
+        try:
+            state.boundary_volume = boundary_volumes(
+                state.x, state.phase, settings.h_force, settings.dim, self._box
+            )
+            self.refresh()
+        finally:
+            numba.set_num_threads(before)
 
     # ------------------------------------------------------------------ pieces
 
@@ -297,8 +307,21 @@ class Solver:
 
     # ------------------------------------------------------------------ step
 
+    def _threads(self) -> int:
+        if self.state.n < self.cfg.parallel_min_particles:
+            return 1
+        return int(self.cfg.threads or numba.config.NUMBA_NUM_THREADS)
+
     def step(self) -> float:
         """Advance one time step; returns the step (s)."""
+        before = numba.get_num_threads()
+        numba.set_num_threads(self._threads())
+        try:
+            return self._step()
+        finally:
+            numba.set_num_threads(before)
+
+    def _step(self) -> float:
         s, cfg = self.state, self.cfg
         self._check_finite()
         self._neighbours()
@@ -419,6 +442,14 @@ class Solver:
 
     def refresh(self) -> None:
         """Recompute neighbours, density and pressure for the current positions (for output)."""
+        before = numba.get_num_threads()
+        numba.set_num_threads(self._threads())
+        try:
+            self._refresh()
+        finally:
+            numba.set_num_threads(before)
+
+    def _refresh(self) -> None:
         self._update_temperature()
         self._neighbours()
         self._density()
