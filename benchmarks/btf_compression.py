@@ -229,6 +229,14 @@ def _plan(ks: list[int], quick: bool, have_sklearn: bool) -> list[tuple[str, str
                 (f"cgstore EM-PCA {it} it", "empca", k, {"options": {"max_iter": it, "tol": 0}})
             )
         plan.append(("cgstore EM-PCA tol 1e-4", "empca", k, {"options": {"tol": 1e-4}}))
+        plan.append(
+            (
+                "cgstore EM-PCA tol 1e-4 float32 GEMM",
+                "empca",
+                k,
+                {"options": {"tol": 1e-4, "compute_dtype": "float32"}},
+            )
+        )
         for rows in (1, 4) if quick else (2, 8):
             plan.append((f"cgstore merge {rows} rows/block", "merge", k, {"rows_per_block": rows}))
         if have_sklearn:

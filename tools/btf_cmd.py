@@ -124,6 +124,12 @@ def generate(
 )
 @click.option("--tol", default=1e-4, show_default=True, help="EM-PCA stopping tolerance.")
 @click.option("--max-iter", default=30, show_default=True, help="Most EM-PCA passes.")
+@click.option(
+    "--float32",
+    "use_float32",
+    is_flag=True,
+    help="float32 block products (about 2x faster; sums stay float64).",
+)
 @click.option("--rows-per-block", default=None, type=int, help="Texel rows per column block.")
 @click.option("--force", is_flag=True, help="Replace OUT-GROUP if it exists.")
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
@@ -140,6 +146,7 @@ def compress(
     connect_timeout: float,
     tol: float,
     max_iter: int,
+    use_float32: bool,
     rows_per_block: int | None,
     force: bool,
     as_json: bool,
@@ -151,7 +158,9 @@ def compress(
     from btfstore.compress import compress_btf
     from btfstore.distributed import connect
 
-    options = {"tol": tol, "max_iter": max_iter} if method == "empca" else {}
+    options: dict = {"tol": tol, "max_iter": max_iter} if method == "empca" else {}
+    if use_float32 and method == "empca":
+        options["compute_dtype"] = "float32"
 
     def on_pass(name: str, index: int, err: float) -> None:
         if sys.stderr.isatty():

@@ -67,6 +67,7 @@ def test_generate_compress_decode_preview(tmp_path, generated, capsys):
                 "4",
                 "--out-group",
                 "btf_factors/k4",
+                "--float32",
                 "--tol",
                 "1e-6",
             ]
