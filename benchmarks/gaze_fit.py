@@ -15,8 +15,13 @@ Methods, all run in the same process on the same curves:
     whole signal with ``curve_fit`` (the "cyclic function" the paper rejects).
 
 Data: generated walking trials (an obstacle every 6 m, noise 0.3 deg,
-``--cycles`` cycles) with their true per-cycle head amplitude, and the real
-Plug-in Gait trial's head pitch (no eye). Prints a markdown table, writes
+``--cycles`` cycles) with their true curves and per-cycle head amplitude; a
+harder one with 1.5 deg eye noise and 30 % of the time lost to blinks
+(``*_err_vs_truth`` compares each fit with the noise-free curves, over the
+cycles where the method fitted the eye: ``eye_cycles``; cgstore leaves out
+the eye of a cycle whose peak falls in a blink); and the real Plug-in Gait
+trial's head pitch (no eye). The mean per-cycle error also counts cycles
+whose fit failed, so a baseline that breaks down shows. Prints a markdown table, writes
 ``results/gaze_fit.json`` and ``results/gaze_fit.png`` (time vs RMSE).
 
     python benchmarks/gaze_fit.py            # 50, 200, 800 cycles
@@ -91,7 +96,7 @@ def cycle_rmse_deg(t, y, model, starts, ends):
     return float(np.mean(vals))
 
 
-def run_case(label, t, head, eye, cycles, truth_amp=None):
+def run_case(label, t, head, eye, cycles, truth_amp=None, truth=None):
     from sims.gaze import fit
 
     rows = []
@@ -108,7 +113,13 @@ def run_case(label, t, head, eye, cycles, truth_amp=None):
         "rmse_head_deg": cycle_rmse_deg(t, head, mh, starts, ends),
     }
     if eye is not None:
-        row["rmse_eye_deg"] = cycle_rmse_deg(t, eye, fit.model_curve(res, t, "eye"), starts, ends)
+        me = fit.model_curve(res, t, "eye")
+        row["rmse_eye_deg"] = cycle_rmse_deg(t, eye, me, starts, ends)
+        row["eye_cycles"] = int(np.sum(np.isfinite(res.rmse_eye_deg)))
+        if truth is not None:
+            row["eye_err_vs_truth_deg"] = cycle_rmse_deg(t, truth[1], me, starts, ends)
+    if truth is not None:
+        row["head_err_vs_truth_deg"] = cycle_rmse_deg(t, truth[0], mh, starts, ends)
     if truth_amp is not None:
         amp = res.table()[:, 0]
         row["amp_err_deg"] = math.degrees(float(np.mean(np.abs(amp - truth_amp))))
@@ -127,6 +138,11 @@ def run_case(label, t, head, eye, cycles, truth_amp=None):
     }
     if ge is not None:
         row["rmse_eye_deg"] = cycle_rmse_deg(t, eye, ge, starts, ends)
+        row["eye_cycles"] = int(starts.size)
+        if truth is not None:
+            row["eye_err_vs_truth_deg"] = cycle_rmse_deg(t, truth[1], ge, starts, ends)
+    if truth is not None:
+        row["head_err_vs_truth_deg"] = cycle_rmse_deg(t, truth[0], gh, starts, ends)
     if truth_amp is not None:
         row["amp_err_deg"] = math.degrees(float(np.mean(np.abs(amps - truth_amp))))
     rows.append(row)
@@ -145,11 +161,18 @@ def run_case(label, t, head, eye, cycles, truth_amp=None):
     }
     if se is not None:
         row["rmse_eye_deg"] = cycle_rmse_deg(t, eye, se, starts, ends)
+        row["eye_cycles"] = int(starts.size)
+        if truth is not None:
+            row["eye_err_vs_truth_deg"] = cycle_rmse_deg(t, truth[1], se, starts, ends)
+    if truth is not None:
+        row["head_err_vs_truth_deg"] = cycle_rmse_deg(t, truth[0], sh, starts, ends)
     rows.append(row)
     return rows
 
 
-def synthetic(n_cycles: int, seed: int = 0):
+def synthetic(
+    n_cycles: int, seed: int = 0, eye_noise_deg: float = 0.3, blink_fraction: float = 0.0
+):
     from sims.gaze import model
 
     ch = model.Character(alpha=1.8, sigma_h_s=0.075, sigma_e_s=0.055, t_e_s=0.035)
@@ -162,10 +185,14 @@ def synthetic(n_cycles: int, seed: int = 0):
     rng = np.random.default_rng(seed)
     noise = math.radians(0.3)
     head = gen.head_pitch + rng.normal(0, noise, gen.time_s.size)
-    eye = gen.eye_pitch + rng.normal(0, noise, gen.time_s.size)
+    eye = gen.eye_pitch + rng.normal(0, math.radians(eye_noise_deg), gen.time_s.size)
+    if blink_fraction > 0:  # blinks: runs of ~0.15 s of missing eye samples
+        n_blinks = int(blink_fraction * gen.time_s[-1] / 0.15)
+        for s in rng.integers(0, gen.time_s.size - 18, n_blinks):
+            eye[s : s + 18] = np.nan
     keep = gen.head_peak != 0
     cyc = model.Cycles(gen.cycles.start[keep], np.minimum(gen.cycles.end[keep], gen.time_s[-1]))
-    return gen.time_s, head, eye, cyc, gen.head_peak[keep]
+    return gen.time_s, head, eye, cyc, gen.head_peak[keep], (gen.head_pitch, gen.eye_pitch)
 
 
 def main() -> None:
@@ -176,8 +203,11 @@ def main() -> None:
     sizes = args.cycles or ([20] if args.quick else [50, 200, 800])
     rows = []
     for n in sizes:
-        t, head, eye, cyc, amp = synthetic(n)
-        rows += run_case(f"synthetic {n}", t, head, eye, cyc, truth_amp=amp)
+        t, head, eye, cyc, amp, truth = synthetic(n)
+        rows += run_case(f"synthetic {n}", t, head, eye, cyc, truth_amp=amp, truth=truth)
+    n = sizes[0]
+    t, head, eye, cyc, amp, truth = synthetic(n, seed=1, eye_noise_deg=1.5, blink_fraction=0.3)
+    rows += run_case(f"noisy eye + blinks {n}", t, head, eye, cyc, truth_amp=amp, truth=truth)
     from formats.readers.c3d import read_c3d_trial
     from sims.gaze import gait, signals
 
@@ -185,7 +215,18 @@ def main() -> None:
     head = signals.head_pitch_from_markers(ds)
     cyc, _ = gait.trial_cycles(ds)
     rows += run_case("PiG real (head)", ds.time_mocap.values, head, None, cyc)
-    cols = ["case", "method", "cycles", "time_s", "rmse_head_deg", "rmse_eye_deg", "amp_err_deg"]
+    cols = [
+        "case",
+        "method",
+        "cycles",
+        "time_s",
+        "rmse_head_deg",
+        "rmse_eye_deg",
+        "eye_cycles",
+        "head_err_vs_truth_deg",
+        "eye_err_vs_truth_deg",
+        "amp_err_deg",
+    ]
     print(markdown_table(rows, cols))
     path = save("gaze_fit", {"rows": rows, "sizes": sizes})
     print(f"\nwrote {path}")

@@ -14,6 +14,12 @@ signal only the head parameters are fitted and the eye ones are NaN.
 :func:`scipy.optimize.least_squares` (``trf``, bounds below) minimises the
 residuals in radians; RMSEs are reported in degrees.
 
+Two weak priors keep ill-determined cycles sane: residuals
+``w log(alpha)`` and ``w t_E / T`` with ``w`` = :data:`PRIOR_WEIGHT` (a few
+thousandths of a radian: negligible where the data determine the
+parameters). A cycle whose eye signal misses the head peak (a blink) is
+fitted on the head alone.
+
 When the obstacle geometry of a cycle is known (``theta_G``, distance
 ``l``), the view angle implied by the fit follows from Eq. 8,
 ``theta_V = theta_G - theta_B - A (1 + 1/alpha)``, and ``beta = l /
@@ -35,6 +41,8 @@ from .model import Cycles
 
 DEG = math.pi / 180.0
 MIN_SAMPLES = 6
+#: Weight of the weak priors log(alpha) ~ 0 and t_E ~ 0 (radian-equivalent residuals).
+PRIOR_WEIGHT = 0.002
 
 
 def parameter_names(n_peaks: int, with_eye: bool = True) -> list[str]:
@@ -160,6 +168,68 @@ def _jacobian(
     return J
 
 
+def _solve(
+    names: list[str],
+    x0: list[float],
+    lo: list[float],
+    hi: list[float],
+    data: tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None],
+    t0: float,
+    T: float,
+    n_peaks: int,
+    prior: float,
+) -> tuple[dict[str, float], Any]:
+    th, h, te, e = data
+    step = T / n_peaks
+    with_eye = te is not None
+    hscale = 1.0 / math.sqrt(th.size)
+    escale = 1.0 / math.sqrt(te.size) if with_eye else 0.0
+    ia, it = n_peaks + 3, n_peaks + 4  # alpha, t_e
+
+    def unpack(x: np.ndarray) -> dict[str, float]:
+        return dict(zip(names, map(float, x), strict=True))
+
+    def residual(x: np.ndarray) -> np.ndarray:
+        p = unpack(x)
+        r = (cycle_model(p, th, t0, T, n_peaks, "head") - h) * hscale
+        if with_eye:
+            r_e = (cycle_model(p, te, t0, T, n_peaks, "eye") - e) * escale
+            r_p = [prior * math.log(x[ia]), prior * x[it] / step]
+            r = np.concatenate([r, r_e, r_p])
+        return r
+
+    def jacobian(x: np.ndarray) -> np.ndarray:
+        J = _jacobian(x, th, te, t0, step, n_peaks, hscale, escale)
+        if with_eye:
+            P = np.zeros((2, x.size))
+            P[0, ia] = prior / x[ia]
+            P[1, it] = prior / step
+            J = np.vstack([J, P])
+        return J
+
+    x0a = np.clip(np.asarray(x0, float), np.asarray(lo) + 1e-12, np.asarray(hi) - 1e-12)
+    sol = least_squares(residual, x0a, jac=jacobian, bounds=(lo, hi), method="trf", x_scale="jac")
+    if not np.all(np.isfinite(sol.x)):
+        raise NumericalError(f"cycle [{t0:.3f}, {t0 + T:.3f}] s: the fit diverged ({sol.message})")
+    return unpack(sol.x), sol
+
+
+def _eye_covers_peaks(
+    te: np.ndarray, p: dict[str, float], t0: float, step: float, n_peaks: int, t_eye: np.ndarray
+) -> bool:
+    """Whether the eye signal has at least half its samples around every head peak."""
+    dt = float(np.median(np.diff(t_eye))) if t_eye.size > 1 else 0.0
+    if not dt > 0:
+        return False
+    half = max(1.5 * p["sigma_h"], 2 * dt)
+    for k in range(n_peaks):
+        c = t0 + p["mu"] + k * step
+        n_in = int(np.count_nonzero((te >= c - half) & (te <= c + half)))
+        if n_in < 0.5 * (2 * half / dt):
+            return False
+    return True
+
+
 def fit_cycle(
     t_head: np.ndarray,
     head: np.ndarray,
@@ -170,62 +240,66 @@ def fit_cycle(
     t_eye: np.ndarray | None = None,
     eye: np.ndarray | None = None,
     fix_mu: bool = False,
+    prior_weight: float = PRIOR_WEIGHT,
 ) -> CycleFit:
-    """Fit one cycle ``[t0, t1]``; NaN samples are ignored (see the module docstring)."""
+    """Fit one cycle ``[t0, t1]``; NaN samples are ignored (see the module docstring).
+
+    Two stages: the head alone (Eq. 1 + baseline), then head and eye together
+    from that start (Eq. 1, 2, 6). The eye is left out of a cycle (its
+    parameters NaN, ``message`` says why) when it has too few samples or
+    misses the head peaks (a blink): its amplitude ``theta_Hmax / alpha``
+    would then be unconstrained.
+    """
     T = t1 - t0
     if not T > 0:
         raise NumericalError(f"cycle [{t0}, {t1}] has no duration")
     step = T / n_peaks
     sh = (t_head >= t0) & (t_head <= t1) & np.isfinite(head)
     th, h = t_head[sh], head[sh]
-    with_eye = t_eye is not None and eye is not None
-    if with_eye:
-        se = (t_eye >= t0) & (t_eye <= t1) & np.isfinite(eye)
-        te, e = t_eye[se], eye[se]
-        with_eye = te.size >= MIN_SAMPLES
-    names = parameter_names(n_peaks, with_eye)
+    nan = {n: np.nan for n in parameter_names(n_peaks)}
     if th.size < MIN_SAMPLES:
-        nan = {n: np.nan for n in parameter_names(n_peaks)}
         return CycleFit(nan, np.nan, np.nan, int(th.size), 0, False, "too few head samples")
     amps, base = _initial(th, h, t0, T, n_peaks)
     x0 = amps + [step / 2, step / 4, base]
-    lo = [-math.pi / 2] * n_peaks + [0.0, 0.01 * step, -math.pi]
+    lo = [-math.pi / 2] * n_peaks + [0.0, 0.05 * step, -math.pi]
     hi = [math.pi / 2] * n_peaks + [step, step, math.pi]
     if fix_mu:
         lo[n_peaks] = step / 2 - 1e-9
         hi[n_peaks] = step / 2 + 1e-9
-    if with_eye:
+    head_names = parameter_names(n_peaks, False)
+    p, sol = _solve(head_names, x0, lo, hi, (th, h, None, None), t0, T, n_peaks, prior_weight)
+    message = str(sol.message)
+    te = e = None
+    if t_eye is not None and eye is not None:
+        t_eye = np.asarray(t_eye, float)
+        eye = np.asarray(eye, float)
+        se = (t_eye >= t0) & (t_eye <= t1) & np.isfinite(eye)
+        te, e = t_eye[se], eye[se]
+        if te.size < MIN_SAMPLES:
+            te = e = None
+            message = "eye left out: too few eye samples"
+        elif not _eye_covers_peaks(te, p, t0, step, n_peaks, t_eye):
+            te = e = None
+            message = "eye left out: no eye samples around the head peak (blink or track loss)"
+    if te is not None:
         e_amps, e_base = _initial(te, e, t0, T, n_peaks)
-        ratio = amps[0] / e_amps[0] if abs(e_amps[0]) > 1e-6 else 1.0
-        x0 += [float(np.clip(abs(ratio), 0.1, 10.0)), 0.0, step / 4, e_base]
-        lo += [0.05, -step / 2, 0.01 * step, -math.pi]
-        hi += [20.0, step / 2, step, math.pi]
-    x0 = np.clip(np.asarray(x0, float), np.asarray(lo) + 1e-12, np.asarray(hi) - 1e-12)
-    hscale = 1.0 / math.sqrt(th.size)
-    escale = 1.0 / math.sqrt(te.size) if with_eye else 0.0
-
-    def unpack(x: np.ndarray) -> dict[str, float]:
-        return dict(zip(names, map(float, x), strict=True))
-
-    def residual(x: np.ndarray) -> np.ndarray:
-        p = unpack(x)
-        r = (cycle_model(p, th, t0, T, n_peaks, "head") - h) * hscale
-        if with_eye:
-            r = np.concatenate([r, (cycle_model(p, te, t0, T, n_peaks, "eye") - e) * escale])
-        return r
-
-    def jacobian(x: np.ndarray) -> np.ndarray:
-        return _jacobian(x, th, te if with_eye else None, t0, step, n_peaks, hscale, escale)
-
-    sol = least_squares(residual, x0, jac=jacobian, bounds=(lo, hi), method="trf", x_scale="jac")
-    if not np.all(np.isfinite(sol.x)):
-        raise NumericalError(f"cycle [{t0:.3f}, {t1:.3f}] s: the fit diverged ({sol.message})")
-    p = unpack(sol.x)
+        ratio = p["theta_hmax"] / e_amps[0] if abs(e_amps[0]) > 1e-6 else 1.0
+        x1 = [p[n] for n in head_names] + [
+            float(np.clip(abs(ratio), 0.2, 5.0)),
+            0.0,
+            p["sigma_h"],
+            e_base,
+        ]
+        lo_e = lo + [0.1, -step / 2, 0.05 * step, -math.pi]
+        hi_e = hi + [10.0, step / 2, step, math.pi]
+        names = parameter_names(n_peaks, True)
+        p, sol = _solve(names, x1, lo_e, hi_e, (th, h, te, e), t0, T, n_peaks, prior_weight)
+        message = str(sol.message)
     rh = math.degrees(
         float(np.sqrt(np.mean((cycle_model(p, th, t0, T, n_peaks, "head") - h) ** 2)))
     )
     re = np.nan
-    if with_eye:
+    if te is not None:
         re = math.degrees(
             float(np.sqrt(np.mean((cycle_model(p, te, t0, T, n_peaks, "eye") - e) ** 2)))
         )
@@ -235,9 +309,9 @@ def fit_cycle(
         rh,
         re,
         int(th.size),
-        int(te.size) if with_eye else 0,
+        int(te.size) if te is not None else 0,
         bool(sol.success),
-        str(sol.message),
+        message,
     )
 
 

@@ -145,3 +145,18 @@ def test_analytic_jacobian_matches_finite_differences(n_peaks):
     numeric = np.array([approx_fprime(x, lambda v, i=i: residual(v)[i], 1e-7) for i in range(70)])
     analytic = fit._jacobian(x, th, te, 0.0, step, n_peaks, 0.3, 0.2)
     np.testing.assert_allclose(analytic, numeric, atol=5e-6)
+
+
+def test_eye_left_out_when_a_blink_hides_the_peak():
+    ch = Character(alpha=1.5, sigma_h_s=0.07, sigma_e_s=0.06, t_e_s=0.02)
+    gen = model.generate_scene("walking", [Obstacle((5.0, 0.0, 0.0))], ch, fps=120.0)
+    eye = gen.eye_pitch.copy()
+    c = int(np.argmax(gen.head_peak))
+    t0, t1 = gen.cycles.start[c], gen.cycles.end[c]
+    mid = (t0 + t1) / 2
+    eye[(gen.time_s > mid - 0.12) & (gen.time_s < mid + 0.12)] = np.nan  # a blink at the peak
+    f = fit.fit_cycle(gen.time_s, gen.head_pitch, t0, t1, t_eye=gen.time_s, eye=eye)
+    assert "eye left out" in f.message and np.isnan(f.params["alpha"]) and f.n_eye == 0
+    assert f.params["theta_hmax"] == pytest.approx(gen.head_peak[c], rel=0.02)
+    ok = fit.fit_cycle(gen.time_s, gen.head_pitch, t0, t1, t_eye=gen.time_s, eye=gen.eye_pitch)
+    assert ok.params["alpha"] == pytest.approx(1.5, rel=0.03)
