@@ -31,8 +31,8 @@ def relative_error(estimate: np.ndarray, reference: np.ndarray) -> float:
 
     Examples
     --------
-    >>> relative_error(np.array([1.0, 2.0]), np.array([1.0, 1.0]))
-    0.7071067811865476
+    >>> round(relative_error(np.array([1.0, 2.0]), np.array([1.0, 1.0])), 12)
+    0.707106781187
     """
     e = np.asarray(estimate, np.float64)
     r = np.asarray(reference, np.float64)

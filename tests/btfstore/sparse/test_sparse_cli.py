@@ -1,0 +1,147 @@
+"""``fit-basis``, ``plan``, ``reconstruct`` in-process through click."""
+
+from __future__ import annotations
+
+import json
+
+import click
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from formats import store
+from formats.errors import NumericalError, SchemaError
+from tools.btf_sparse import commands
+
+
+@pytest.fixture()
+def cli():
+    group = click.Group("btf")
+    for cmd in commands:
+        group.add_command(cmd)
+    runner = CliRunner()
+
+    def run(*args):
+        return runner.invoke(group, [str(a) for a in args], catch_exceptions=True)
+
+    return run
+
+
+def test_fit_plan_reconstruct(cli, tiny_db, tmp_path):
+    db = tiny_db.entries[0].path
+    basis = tmp_path / "basis.h5"
+    r = cli(
+        "fit-basis",
+        db,
+        "--cluster",
+        "leather",
+        "--patch",
+        3,
+        "--rank",
+        8,
+        "--material-ranks",
+        "4",
+        "--holdout",
+        1,
+        "-o",
+        basis,
+        "--json",
+    )
+    assert r.exit_code == 0, r.output
+    info = json.loads(r.output)
+    assert info["ranks"] == [8, 8, 8] and len(info["training_materials"]) == 2
+
+    r = cli("plan", basis, "--samples", 12, "--steps", 100, "--export-angles", tmp_path / "a.csv")
+    assert r.exit_code == 0, r.output
+    assert "kappa(M U) logY" in r.output and "steps" in r.output
+    assert len((tmp_path / "a.csv").read_text().splitlines()) == 13
+
+    r = cli("plan", basis, "--device", "pmap7", "-o", tmp_path / "pmap.h5", "--json")
+    assert r.exit_code == 0, r.output
+    pm = json.loads(r.output)
+    assert pm["device"] == "pmap7" and pm["samples"] == pm["shots"] > 0
+
+    test_entry = tiny_db.split(1)[1].cluster("leather")[0]
+    out = tmp_path / "rec.h5"
+    r = cli(
+        "reconstruct",
+        basis,
+        basis,
+        test_entry.path,
+        out,
+        "--measurement-group",
+        test_entry.group,
+        "--json",
+    )
+    assert r.exit_code == 0, r.output
+    rep = json.loads(r.output)
+    assert rep["samples"] == 12 and rep["patch_size"] == 3 and len(rep["kappa"]) == 3
+    ds = store.open_dataset(out, rep["group"])
+    assert ds.reflectance.shape == (10, 10, 3, 8, 8)
+    assert np.isfinite(ds.reflectance.values).all()
+    ds.close()
+
+    r = cli(
+        "reconstruct",
+        basis,
+        tmp_path / "pmap.h5",
+        test_entry.path,
+        tmp_path / "f.h5",
+        "--measurement-group",
+        test_entry.group,
+        "--output",
+        "btf_factors",
+    )
+    assert r.exit_code == 0, r.output
+    assert "btf_factors/reconstructed" in r.output
+
+
+def test_errors(cli, tiny_db, tmp_path):
+    db = tiny_db.entries[0].path
+    basis = tmp_path / "b.h5"
+    assert (
+        cli(
+            "fit-basis",
+            db,
+            "--cluster",
+            "leather",
+            "--rank",
+            30,
+            "--material-ranks",
+            15,
+            "-o",
+            basis,
+        ).exit_code
+        == 0
+    )
+    r = cli("plan", basis, "--samples", 20)
+    assert isinstance(r.exception, SchemaError)
+    assert "minimum is ceil(30 / 1^2) = 30 samples" in str(r.exception)
+    r = cli("fit-basis", db, "--cluster", "metal", "-o", tmp_path / "m.h5")
+    assert isinstance(r.exception, SchemaError) and "no material of class 'metal'" in str(
+        r.exception
+    )
+    r = cli(
+        "reconstruct",
+        basis,
+        basis,
+        db,
+        tmp_path / "x.h5",
+        "--measurement-group",
+        tiny_db.entries[0].group,
+    )
+    assert isinstance(r.exception, SchemaError) and "holds no sampling plan" in str(r.exception)
+    # a plan with too high kappa for the demanded limit is refused, not solved
+    assert cli("plan", basis, "--samples", 30, "--steps", 5).exit_code == 0
+    r = cli(
+        "reconstruct",
+        basis,
+        basis,
+        db,
+        tmp_path / "x.h5",
+        "--measurement-group",
+        tiny_db.entries[0].group,
+        "--max-kappa",
+        1.0,
+    )
+    assert isinstance(r.exception, NumericalError) and "exceeds" in str(r.exception)
