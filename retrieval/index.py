@@ -17,10 +17,11 @@ dimension in the schema, hence rewrite rather than append.)
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import os
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -166,18 +167,49 @@ def _describe_job(args: tuple[int, str, dict, np.ndarray | None, bool]) -> tuple
     return pos, out
 
 
-def _run_jobs(jobs: list[tuple], workers: int, on_result: Callable[[int, Any], None]) -> None:
-    if workers <= 1 or len(jobs) <= 1:
-        for j in jobs:
-            on_result(*_describe_job(j))
+def _sift_job(args: tuple[int, str, dict]) -> tuple[int, Any]:
+    """Worker: dense SIFT descriptors of one image (vocabulary training), or error text."""
+    from .imageio import resize_square
+    from .sift_pyramid import dense_sift
+
+    pos, path, pdoc = args
+    params = Parameters.from_json(pdoc)
+    try:
+        img = resize_square(read_image(path), params.image_size)
+        return pos, dense_sift(img, patch=params.sift_patch, step=params.sift_step)[1]
+    except CgstoreError as exc:
+        return pos, str(exc)
+    except Exception as exc:  # noqa: BLE001
+        return pos, f"{path}: {type(exc).__name__}: {exc}"
+
+
+@contextlib.contextmanager
+def _worker_pool(workers: int) -> Iterator[Any]:
+    """One process pool for a whole build (``None``: run in-process)."""
+    if workers <= 1:
+        yield None
         return
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
     ctx = mp.get_context("spawn")
     with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker) as ex:
-        for pos, res in ex.map(_describe_job, jobs, chunksize=max(1, len(jobs) // (8 * workers))):
-            on_result(pos, res)
+        yield ex
+
+
+def _run_jobs(
+    fn: Callable[[tuple], tuple[int, Any]],
+    jobs: list[tuple],
+    pool: Any,
+    on_result: Callable[[int, Any], None],
+) -> None:
+    if pool is None or len(jobs) <= 1:
+        for j in jobs:
+            on_result(*fn(j))
+        return
+    chunk = max(1, min(8, len(jobs) // 16))
+    for pos, res in pool.map(fn, jobs, chunksize=chunk):
+        on_result(pos, res)
 
 
 # --------------------------------------------------------------------------- store I/O
@@ -253,24 +285,21 @@ def write_index(
 # --------------------------------------------------------------------------- build
 
 
-def _train_vocabulary(
-    records: list[ImageRecord], params: Parameters, workers: int, report: BuildReport
-) -> np.ndarray:
+def _train_vocabulary(records: list[ImageRecord], params: Parameters, pool: Any) -> np.ndarray:
     from .sift_pyramid import kmeans_vocabulary
 
     rng = np.random.default_rng(params.vocab_seed)
     n_img = min(params.vocab_images, len(records))
     chosen = sorted(rng.choice(len(records), n_img, replace=False).tolist())
     pdoc = params.to_json()
-    sift_only = Parameters.from_json({**pdoc, "descriptors": ["spsift"]}).to_json()
-    jobs = [(i, str(records[i].path), sift_only, None, True) for i in chosen]
+    jobs = [(i, str(records[i].path), pdoc) for i in chosen]
     pools: list[np.ndarray] = []
 
     def take(pos: int, res: Any) -> None:
-        if isinstance(res, dict):
-            pools.append(res["sift"][1])
+        if not isinstance(res, str):
+            pools.append(res)
 
-    _run_jobs(jobs, workers, take)
+    _run_jobs(_sift_job, jobs, pool, take)
     if not pools:
         raise StoreError(
             f"no readable image among the {len(jobs)} sampled to train the visual vocabulary"
@@ -333,7 +362,6 @@ def build_index(
     BuildReport
         Counts, failures ``(path, reason)`` and timing.
     """
-    from formats.progress import progress_bar
 
     t0 = time.perf_counter()
     params = params or Parameters()
@@ -373,15 +401,58 @@ def build_index(
     if changed:  # re-describe changed files: drop their old rows
         keep = [i for i, s in enumerate(rows["source"]) if str(s) not in changed]
         rows = {k: [v[i] for i in keep] for k, v in rows.items()}
-    if "spsift" in params.descriptors and vocab is None and todo:
-        vocab = _train_vocabulary([r for r, _ in todo], params, workers, report)
     pdoc = params.to_json()
+    with _worker_pool(min(workers, max(1, len(todo)))) as pool:
+        if "spsift" in params.descriptors and vocab is None and todo:
+            vocab = _train_vocabulary([r for r, _ in todo], params, pool)
+        _describe_all(
+            todo,
+            rows,
+            params,
+            pdoc,
+            vocab,
+            pool,
+            report,
+            progress,
+            checkpoint_every,
+            lambda: _checkpoint(outp, params, rows, vocab, group, compression),
+        )
+    if not rows["source"]:
+        raise StoreError(
+            f"no readable image could be indexed from {', '.join(map(str, inputs))} "
+            f"({len(report.failed)} unreadable)"
+        )
+    if not todo and not outp.exists():
+        _checkpoint(outp, params, rows, vocab, group, compression)
+    report.indexed = len(rows["source"])
+    report.seconds = time.perf_counter() - t0
+    return report
 
-    def checkpoint() -> None:
-        if rows["source"]:
-            arrays = {k: np.asarray(v) for k, v in rows.items()}
-            arrays["vocabulary"] = vocab
-            write_index(outp, params, arrays, group=group, compression=compression)
+
+def _checkpoint(
+    outp: Path, params: Parameters, rows: dict, vocab: Any, group: str, compression: Any
+) -> None:
+    """Atomically rewrite the index with every row so far."""
+    if rows["source"]:
+        arrays = {k: np.asarray(v) for k, v in rows.items()}
+        arrays["vocabulary"] = vocab
+        write_index(outp, params, arrays, group=group, compression=compression)
+
+
+def _describe_all(
+    todo: list,
+    rows: dict,
+    params: Parameters,
+    pdoc: dict,
+    vocab: Any,
+    pool: Any,
+    report: BuildReport,
+    progress: bool,
+    checkpoint_every: int,
+    checkpoint: Callable[[], None],
+) -> None:
+    """Describe the ``todo`` images in batches, checkpointing after each batch."""
+    from formats.progress import progress_bar
 
     with progress_bar(len(todo), "index", enabled=progress, unit="img") as bar:
         for b0 in range(0, len(todo), max(1, checkpoint_every)):
@@ -402,15 +473,5 @@ def build_index(
                     rows[k].append(np.asarray(res[k]))
                 report.new += 1
 
-            _run_jobs(jobs, workers, take)
+            _run_jobs(_describe_job, jobs, pool, take)
             checkpoint()
-    if not rows["source"]:
-        raise StoreError(
-            f"no readable image could be indexed from {', '.join(map(str, inputs))} "
-            f"({len(report.failed)} unreadable)"
-        )
-    if not todo and not outp.exists():
-        checkpoint()
-    report.indexed = len(rows["source"])
-    report.seconds = time.perf_counter() - t0
-    return report

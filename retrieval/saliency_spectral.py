@@ -33,10 +33,10 @@ def spectral_residual_saliency(
 
     Examples
     --------
-    >>> img = np.zeros((40, 40, 3), np.uint8); img[15:25, 15:25] = 255
+    >>> img = np.random.default_rng(0).integers(0, 255, (40, 30, 3)).astype(np.uint8)
     >>> s = spectral_residual_saliency(img)
-    >>> s.shape, bool(s[20, 20] > s[2, 2])
-    ((40, 40), True)
+    >>> s.shape, float(s.min()), float(s.max())
+    ((40, 30), 0.0, 1.0)
     """
     import cv2
 

@@ -23,7 +23,7 @@ from scipy.signal import find_peaks
 from formats.errors import NumericalError, SchemaError
 
 from .model import Cycles
-from .signals import _marker, vertical_axis
+from .signals import marker_track, vertical_axis
 
 STRIKE_LABELS = ("foot strike", "heel strike", "rhs", "lhs", "ic", "initial contact")
 
@@ -59,7 +59,7 @@ def walking_direction(ds: Any, up: int, pelvis: Sequence[str], feet: Sequence[tu
     pel = [m for m in pelvis if m in labels]
     d = np.zeros(3)
     if pel:
-        centre = np.nanmean(np.stack([_marker(ds, m) for m in pel]), axis=0)
+        centre = np.nanmean(np.stack([marker_track(ds, m) for m in pel]), axis=0)
         ok = np.all(np.isfinite(centre), axis=1)
         if ok.sum() > 2:
             v = (centre[ok][-1] - centre[ok][0]) / max(t[ok][-1] - t[ok][0], 1e-9)
@@ -71,7 +71,7 @@ def walking_direction(ds: Any, up: int, pelvis: Sequence[str], feet: Sequence[tu
         if not pairs:
             raise SchemaError("cannot tell the walking direction: no pelvis or heel/toe markers")
         d = np.nanmean(
-            np.concatenate([_marker(ds, to) - _marker(ds, h) for h, to in pairs]), axis=0
+            np.concatenate([marker_track(ds, to) - marker_track(ds, h) for h, to in pairs]), axis=0
         )
         d[up] = 0.0
     n = np.linalg.norm(d)
@@ -107,10 +107,10 @@ def detect_heel_strikes(
     pel = [m for m in pelvis if m in labels]
     if not pel:
         raise SchemaError(f"heel-strike detection needs pelvis markers (one of {list(pelvis)})")
-    centre = np.nanmean(np.stack([_marker(ds, m) for m in pel]), axis=0)
+    centre = np.nanmean(np.stack([marker_track(ds, m) for m in pel]), axis=0)
     out = {}
     for foot, heel in heels.items():
-        rel = (_marker(ds, heel) - centre) @ forward
+        rel = (marker_track(ds, heel) - centre) @ forward
         ok = np.isfinite(rel)
         if ok.sum() < 3:
             out[foot] = np.zeros(0)

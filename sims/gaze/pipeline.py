@@ -54,7 +54,7 @@ def obstacle_geometry(
     heads = [m for m in ("LFHD", "RFHD", "LBHD", "RBHD") if m in labels]
     if not heads:
         raise SchemaError("obstacle geometry needs head markers (LFHD, RFHD, LBHD, RBHD)")
-    centre = np.nanmean(np.stack([signals._marker(ds, m) for m in heads]), axis=0)
+    centre = np.nanmean(np.stack([signals.marker_track(ds, m) for m in heads]), axis=0)
     t = np.asarray(ds["time_mocap"].values)
     ob = np.asarray(obstacle, dtype=float)
     g, dist = [], []

@@ -17,7 +17,8 @@ HEAD_PAIRS = (("LFHD", "LBHD"), ("RFHD", "RBHD"))
 FOOT_MARKERS = ("LHEE", "RHEE", "LTOE", "RTOE")
 
 
-def _marker(ds: Any, name: str) -> np.ndarray:
+def marker_track(ds: Any, name: str) -> np.ndarray:
+    """Trajectory ``(time_mocap, 3)`` of marker ``name`` (float64, NaN where missing)."""
     labels = [str(m) for m in ds["marker"].values]
     if name not in labels:
         raise SchemaError(
@@ -34,8 +35,8 @@ def vertical_axis(ds: Any, *, head: Sequence[str] = ("RFHD", "LFHD", "RBHD", "LB
     bottom = [m for m in FOOT_MARKERS if m in labels]
     if not top or not bottom:
         return 2
-    hi = np.nanmean(np.stack([_marker(ds, m) for m in top]), axis=(0, 1))
-    lo = np.nanmean(np.stack([_marker(ds, m) for m in bottom]), axis=(0, 1))
+    hi = np.nanmean(np.stack([marker_track(ds, m) for m in top]), axis=(0, 1))
+    lo = np.nanmean(np.stack([marker_track(ds, m) for m in bottom]), axis=(0, 1))
     return int(np.argmax(np.abs(hi - lo)))
 
 
@@ -82,7 +83,9 @@ def head_pitch_from_markers(
             f"trial {ds.attrs.get('trial', '?')!r}: no complete head-marker pair among "
             f"{list(pairs)}; pass pairs=[(front, back), ...]"
         )
-    pitches = np.stack([pitch_of_vectors(_marker(ds, f) - _marker(ds, b), up) for f, b in usable])
+    pitches = np.stack(
+        [pitch_of_vectors(marker_track(ds, f) - marker_track(ds, b), up) for f, b in usable]
+    )
     with np.errstate(all="ignore"):
         count = np.sum(np.isfinite(pitches), axis=0)
         total = np.nansum(pitches, axis=0)
@@ -116,7 +119,7 @@ def foot_height(
     out = {}
     for m in markers:
         if m in labels:
-            z = _marker(ds, m)[:, up]
+            z = marker_track(ds, m)[:, up]
             floor = np.nanpercentile(z, 2) if np.any(np.isfinite(z)) else 0.0
             out[m] = z - floor
     return out
