@@ -8,12 +8,18 @@ where asked: on interface particles (a neighbour of another phase; the
 paper's choice) or everywhere (free surfaces of water-only scenes, the usual
 WCSPH clamp). The air rest density follows the temperature (Eq. 7).
 
-Accelerations: Eq. 2 pressure ``-sum_j m_j (p_i + p_j) / (2 rho_i rho_j) grad W``
-(symmetric, momentum conserving), walls mirror the particle's own pressure
-(``-Psi_b p_i / rho_i^2 grad W``); Eq. 5 viscosity with averaged ``mu`` and the
-Laplacian written in Morris' form ``sum_j m_j (mu_i + mu_j) / (rho_i rho_j)
-F_ij v_ij``; optional Monaghan artificial viscosity (``alpha``) for stability
-at coarse resolution; gravity; Eq. 8 buoyancy for air,
+Accelerations: Eq. 2 pressure ``-sum_j m_j (p_i + p_j) / (rho_i rho_j) grad W``
+(symmetric, momentum conserving). Eq. 2 as printed (after Mueller et al. 2003)
+carries a factor 1/2 and so approximates only half of ``grad p / rho`` (the
+sum form ``sum_j V_j (p_i + p_j) grad W`` is ``grad p`` already); without the
+1/2 a resting column carries its hydrostatic pressure ``rho g depth``
+(tested), and for equal densities it is the usual
+``p_i / rho_i^2 + p_j / rho_j^2`` form. Walls mirror the particle's own pressure
+(``-2 Psi_b p_i / rho_i^2 grad W``, the fluid term with ``p_j = p_i``); Eq. 5
+viscosity with averaged ``mu`` and the Laplacian written in Morris' form
+``sum_j m_j (mu_i + mu_j) / (rho_i rho_j) F_ij v_ij``; optional Monaghan
+artificial viscosity (``alpha``) for stability at coarse resolution; gravity;
+Eq. 8 buoyancy for air,
 ``sigma / (T_max - T_i)`` upward (T clamped one degree below ``T_max``).
 Pairs inside the same rigid body are skipped (their forces cancel).
 """
@@ -155,8 +161,8 @@ def accelerations(
                 u0 = v[i, 0]
                 u1 = v[i, 1]
                 u2 = v[i, 2]
-                # pressure mirrored from the particle itself
-                fp = -psi * pri
+                # pressure mirrored from the particle itself (p_j = p_i, rho_j = rho_i)
+                fp = -2.0 * psi * pri
                 # viscosity towards a wall at rest (Morris form with mu_j = mu_i)
                 fv = psi * wall_viscosity * 2.0 * mui / (rhoi * rhoi) * r * r * dw / (r2 + eta2)
                 vr = u0 * d0 + u1 * d1 + u2 * d2
@@ -171,7 +177,7 @@ def accelerations(
             if rhoj <= 0.0:
                 continue
             mj = mass[j]
-            fp = -mj * (p[i] + p[j]) / (2.0 * rhoi * rhoj)
+            fp = -mj * (p[i] + p[j]) / (rhoi * rhoj)
             u0 = v[i, 0] - v[j, 0]
             u1 = v[i, 1] - v[j, 1]
             u2 = v[i, 2] - v[j, 2]

@@ -278,6 +278,21 @@ class Solver:
                 "(reduce the time step or check the material constants)"
             )
 
+    def _check_speed(self, dt: float, mob: np.ndarray) -> None:
+        """Refuse a step in which a particle would cross a whole kernel support."""
+        s = self.state
+        speed = np.sqrt(((s.v + dt * self.accel) ** 2).sum(axis=1))
+        speed[~mob] = 0.0
+        i = int(np.argmax(speed)) if len(speed) else 0
+        if len(speed) and speed[i] * dt > self.cfg.h_force:
+            raise NumericalError(
+                f"step {self.step_count}, t={self.time:.6g} s: particle {i} "
+                f"(phase {PHASE_NAMES[int(s.phase[i])]}) would move {speed[i] * dt:.3g} m in one "
+                f"step, more than the support radius h_F = {self.cfg.h_force:.3g} m "
+                f"(velocity {speed[i]:.3g} m/s, dt {dt:.3g} s): the simulation is unstable; "
+                "use a smaller (or the adaptive) time step"
+            )
+
     def time_step(self) -> float:
         """The time step (s) the next step will use, from the current accelerations."""
         if self.cfg.dt_fixed is not None:
@@ -391,6 +406,7 @@ class Solver:
         dt = self.time_step()
         self.dt = dt
         if cfg.dynamics:
+            self._check_speed(dt, mob)
             fluid = mob & (s.body < 0) if cfg.rigid else mob
             s.v[fluid] += dt * self.accel[fluid]
             if cfg.sleeping:
