@@ -15,7 +15,7 @@ from formats.errors import StoreError
 from .describe import METRIC_OF, describe_image, query_weights, va_sp_sift
 from .imageio import read_image
 from .index import DEFAULT_GROUP
-from .search import search_store
+from .search import search_sharded, search_store
 
 
 @dataclass
@@ -42,11 +42,15 @@ def query_image(
     k: int = 10,
     threshold: float | None = None,
     group: str = DEFAULT_GROUP,
+    scheduler: str | None = None,
+    shards: int = 4,
 ) -> QueryResult:
     """Describe ``image_path`` with the index's parameters and search the index.
 
     The search streams the stored descriptor block by block
-    (:func:`retrieval.search.search_store`).
+    (:func:`retrieval.search.search_store`); with ``scheduler`` (a Dask
+    distributed address) it runs as ``shards`` shards on that cluster
+    (:func:`retrieval.search.search_sharded`).
     """
     import h5py
 
@@ -84,9 +88,31 @@ def query_image(
             q = q.reshape(q.shape[0], -1)
         if va:
             weights = query_weights(d["weights"], descriptor, params, threshold)[None]
-    res = search_store(
-        store_path, grp, descriptor, q[None], metric=METRIC_OF[descriptor], k=k, weights=weights
-    )
+    if scheduler is None:
+        res = search_store(
+            store_path,
+            grp,
+            descriptor,
+            q[None],
+            metric=METRIC_OF[descriptor],
+            k=k,
+            weights=weights,
+        )
+    else:
+        from distributed import Client
+
+        with Client(scheduler) as client:
+            res = search_sharded(
+                Path(store_path).resolve(),
+                grp,
+                descriptor,
+                q[None],
+                metric=METRIC_OF[descriptor],
+                k=k,
+                weights=weights,
+                n_shards=shards,
+                client=client,
+            )
     idx = res.indices[0]
     ok = idx >= 0
     idx = idx[ok]

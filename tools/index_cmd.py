@@ -94,12 +94,24 @@ def build_cmd(
 @click.option("--html", "html_path", type=click.Path(), help="Write an HTML contact sheet.")
 @click.option("--png", "png_path", type=click.Path(), help="Write a PNG contact sheet.")
 @click.option("--group", default="descriptors", show_default=True)
-def query_cmd(store, image, k, descriptor, va, threshold, html_path, png_path, group) -> None:
+@click.option("--scheduler", default=None, help="Dask scheduler address: sharded search there.")
+@click.option("--shards", type=int, default=4, show_default=True, help="Shards with --scheduler.")
+def query_cmd(
+    store, image, k, descriptor, va, threshold, html_path, png_path, group, scheduler, shards
+) -> None:
     """Rank the images of STORE by similarity to IMAGE."""
     from retrieval.query import contact_sheet_html, contact_sheet_png, query_image
 
     result = query_image(
-        store, image, descriptor=descriptor, va=va, k=k, threshold=threshold, group=group
+        store,
+        image,
+        descriptor=descriptor,
+        va=va,
+        k=k,
+        threshold=threshold,
+        group=group,
+        scheduler=scheduler,
+        shards=shards,
     )
     order = "distance, ascending" if result.metric != "intersection" else "intersection, descending"
     click.echo(f"{'rank':>4}  {'score':>12}  label / domain / source   ({result.metric}: {order})")

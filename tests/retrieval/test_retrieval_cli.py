@@ -105,3 +105,53 @@ def test_user_errors_are_one_line(tmp_path, capsys):
     assert "holds no 'gist' descriptor" in capsys.readouterr().err
     assert main(["index", "build", str(out)]) == 1
     assert "OUT.h5" in capsys.readouterr().err
+
+
+def test_query_sharded_on_a_cluster_equals_local(tmp_path, capsys):
+    from distributed import LocalCluster
+
+    tree = make_tree(tmp_path / "pacs", domains=("photo", "sketch"), labels=("horse",), n=3)
+    out = tmp_path / "ix.h5"
+    assert (
+        main(
+            [
+                "index",
+                "build",
+                str(tree),
+                str(out),
+                "--descriptors",
+                "nhog",
+                "--saliency",
+                "spectral",
+                "--workers",
+                "1",
+            ]
+        )
+        == 0
+    )
+    capsys.readouterr()
+    query = sorted((tree / "photo" / "horse").iterdir())[1]
+    assert main(["index", "query", str(out), str(query), "-k", "4", "--va"]) == 0
+    local = capsys.readouterr().out
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        assert (
+            main(
+                [
+                    "index",
+                    "query",
+                    str(out),
+                    str(query),
+                    "-k",
+                    "4",
+                    "--va",
+                    "--scheduler",
+                    cluster.scheduler_address,
+                    "--shards",
+                    "3",
+                ]
+            )
+            == 0
+        )
+    assert capsys.readouterr().out == local
