@@ -68,7 +68,7 @@ class CompressionReport:
 def _source_metadata(path: str | os.PathLike, group: str) -> Any:
     from formats import store
 
-    ds = store.open_dataset(path, group)
+    ds = store.open_dataset(path, group, decode=False)
     kind = ds.attrs.get("cgstore_kind")
     if kind != "btf":
         raise SchemaError(f"{where(path, group)}: is a {kind!r} dataset, expected 'btf'")

@@ -229,7 +229,7 @@ def decode(
     group = store.resolve_group(inp, group)
     li, vi, reg = _indices(lights), _indices(views), _region(region)
     values = decode_factors(inp, group, li, vi, reg, components)
-    src = store.open_dataset(inp, group)
+    src = store.open_dataset(inp, group, decode=False)
     lsel = slice(None) if li is None else li
     vsel = slice(None) if vi is None else vi
     lt, lp = src["light_theta"].values[lsel], src["light_phi"].values[lsel]

@@ -8,7 +8,7 @@ import pytest
 from btfstore import sampling
 from formats.errors import FormatError
 
-DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "btf"
+DATA = Path(__file__).resolve().parents[3] / ".." / "shared" / "data" / "btf"
 TABLE = DATA / "bonn_dome1_angles.bin"
 
 

@@ -46,7 +46,7 @@ def test_dfmf_full_rank_is_lossless_and_rank_errors_are_reported(tmp_path, gener
     report = compress_btf(
         path, None, out, ranks="48,48,48", method=method, tol=1e-12, max_iter=200, rows_per_block=2
     )
-    ds = store.open_dataset(out, "btf_factors/leather").load()
+    ds = store.open_dataset(out, "btf_factors/leather", decode=False).load()
     assert ds.attrs["color_space"] == "yuv_log" and int(ds.attrs["channels_per_group"]) == 1
     assert list(ds["channel"].values) == ["logY", "U/Y", "V/Y"]
     assert [g.rank for g in report.groups] == [48, 48, 48]  # = texels: exact up to float32
@@ -59,7 +59,7 @@ def test_dfmf_full_rank_is_lossless_and_rank_errors_are_reported(tmp_path, gener
     assert [g.rank for g in lossy.groups] == [6, 3, 3]
     # the reported errors are the paper's projection errors of the coded channels
     coded = get_color_model("yuv_log").encode(rgb, axis=2)
-    ds2 = store.open_dataset(out, "btf_factors/lossy").load()
+    ds2 = store.open_dataset(out, "btf_factors/lossy", decode=False).load()
     for c, g in enumerate(lossy.groups):
         B = coded[:, :, c].reshape(-1, 48)
         U = ds2["U"].values[c, :, : g.rank].astype(np.float64)
@@ -73,7 +73,7 @@ def test_fmf_layout_and_error_measures(tmp_path, generated):
     path, rgb = generated
     out = tmp_path / "fmf.h5"
     compress_btf(path, None, out, ranks=10, layout="fmf", color_model=None, rows_per_block=3)
-    ds = store.open_dataset(out).load()
+    ds = store.open_dataset(out, decode=False).load()
     assert ds.sizes["group"] == 1 and int(ds.attrs["channels_per_group"]) == 3
     assert ds.attrs["color_space"] == "linear_rgb"
     k = int(ds["rank"][0])

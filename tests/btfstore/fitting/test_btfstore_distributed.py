@@ -61,8 +61,8 @@ def test_compress_on_cluster_and_errors_travel_back(tmp_path, client):
     kwargs = dict(ranks="5,3,3", method="empca", tol=1e-9, max_iter=100)
     compress_btf(tmp_path / "c.h5", None, tmp_path / "here.h5", **kwargs)
     compress_btf(tmp_path / "c.h5", None, tmp_path / "there.h5", scheduler=client, **kwargs)
-    a = store.open_dataset(tmp_path / "here.h5").load()
-    b = store.open_dataset(tmp_path / "there.h5").load()
+    a = store.open_dataset(tmp_path / "here.h5", decode=False).load()
+    b = store.open_dataset(tmp_path / "there.h5", decode=False).load()
     for name in ("S", "U", "V"):
         _close(b[name].values.astype(float), a[name].values.astype(float), name)
     B[3, 40] = np.nan
