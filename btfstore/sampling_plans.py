@@ -40,6 +40,8 @@ import numpy as np
 
 from formats.errors import NumericalError, SchemaError
 
+from .kappa_tracking import make_tracker
+
 #: kappa above which a plan is reported as (numerically) rank-deficient.
 MAX_KAPPA = 1e8
 
@@ -73,6 +75,7 @@ class PlanReport:
     history: list[tuple[int, float]] = field(default_factory=list)
     seconds: float = 0.0
     budget: int = 0
+    kappa_method: str = ""
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -83,6 +86,7 @@ class PlanReport:
             "final_kappa": self.final_kappa,
             "converged": self.converged,
             "seconds": self.seconds,
+            "kappa_method": self.kappa_method,
         }
 
 
@@ -256,17 +260,6 @@ def model_kappa(model: Any, plan: Plan, *, rank: int | None = None) -> list[floa
     return [plan_kappa(model.basis(c, rank), d, model.patch_size) for c in range(len(model.bases))]
 
 
-def _gram_score(G: np.ndarray) -> tuple[int, float]:
-    """(number of numerically zero eigenvalues, kappa of the rest) of a Gram matrix."""
-    lam = np.linalg.eigvalsh(G)
-    top = lam[-1]
-    if top <= 0:
-        return (lam.size, math.inf)
-    floor = top * np.finfo(np.float64).eps * lam.size * 4
-    bad = int(np.count_nonzero(lam <= floor))
-    return (bad, float(math.sqrt(top / lam[bad]))) if bad < lam.size else (bad, math.inf)
-
-
 def minimum_samples(rank: int, patch_size: int = 1) -> int:
     """Fewest direction pairs that can determine ``rank`` coefficients: ``ceil(rank / p^2)``."""
     return -(-int(rank) // (int(patch_size) ** 2))
@@ -300,6 +293,8 @@ def optimise_plan(
     tol: float = 1e-9,
     refresh: int = 200,
     seed: int = 0,
+    kappa_method: str = "auto",
+    dense_max: int = 768,
     progress: Callable[[int, float], None] | None = None,
 ) -> Plan:
     """Algorithm 1: random single-sample swaps kept when kappa(M U) does not increase.
@@ -325,7 +320,14 @@ def optimise_plan(
         Stop after this many swaps without a relative improvement above
         ``tol`` (default ``max(200, 2 * units)``): the convergence test.
     refresh
-        Rebuild the Gram matrix from scratch after this many accepted swaps.
+        Rebuild the Gram matrix (and inverse) from scratch after this many
+        accepted swaps.
+    kappa_method
+        ``"dense"`` (all eigenvalues of the updated Gram matrix, O(k^3) per
+        step), ``"woodbury"`` (Woodbury-updated inverse + warm-started
+        Lanczos, O(k^2) per step) or ``"auto"`` (dense up to ``dense_max``
+        vectors or while the plan is rank-deficient); see
+        :mod:`btfstore.kappa_tracking`.
     seed
         Seed of the :class:`numpy.random.Generator`.
     progress
@@ -385,8 +387,8 @@ def optimise_plan(
     chosen = rng.choice(units.shape[0], size=n_units, replace=False)
     in_plan = np.zeros(units.shape[0], bool)
     in_plan[chosen] = True
-    G = gram(chosen)
-    score = _gram_score(G)
+    tracker = make_tracker(gram(chosen), kappa_method, dense_max=dense_max)
+    score = tracker.score
     report = PlanReport(
         initial_kappa=kappa_exact(measured_rows(U, units[chosen].ravel(), patch_size))
     )
@@ -402,19 +404,23 @@ def optimise_plan(
         new = int(rng.integers(units.shape[0]))
         while in_plan[new]:
             new = int(rng.integers(units.shape[0]))
-        old_rows, new_rows = unit_rows(int(chosen[i])), unit_rows(new)
-        G_new = G - old_rows.T @ old_rows + new_rows.T @ new_rows
-        s_new = _gram_score(G_new)
+        s_new = tracker.propose(unit_rows(int(chosen[i])), unit_rows(new))
         if s_new <= score:
             improved = s_new[0] < score[0] or s_new[1] < score[1] * (1 - tol)
             in_plan[chosen[i]] = False
             in_plan[new] = True
             chosen[i] = new
-            G, score = G_new, s_new
+            tracker.accept(s_new)
+            score = s_new
             report.accepted += 1
-            if report.accepted % max(refresh, 1) == 0:
-                G = gram(chosen)
-                score = _gram_score(G)
+            if report.accepted % max(refresh, 1) == 0 or (
+                kappa_method == "auto"
+                and tracker.name == "dense"
+                and k > dense_max
+                and score[0] == 0
+            ):  # drift control, or leave the dense tracker once the start is full-rank
+                tracker = make_tracker(gram(chosen), kappa_method, dense_max=dense_max)
+                score = tracker.score
             if improved:
                 since = 0
                 report.history.append((step, score[1]))
@@ -428,6 +434,7 @@ def optimise_plan(
             report.converged = True
             break
     report.steps = step
+    report.kappa_method = tracker.name
     dirs = units[np.sort(chosen)].ravel()
     report.final_kappa = kappa_exact(measured_rows(U, dirs, patch_size))
     report.seconds = time.perf_counter() - t0

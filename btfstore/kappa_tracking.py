@@ -1,0 +1,151 @@
+"""kappa(M U) under row swaps, updated rather than recomputed (the inner loop of Algorithm 1).
+
+With ``G = (M U)^T (M U)`` (k x k), ``kappa(M U) = sqrt(lambda_max(G) / lambda_min(G))``.
+A swap replaces the ``r`` rows of one measured unit by ``r`` others:
+``G' = G + W^T D W`` with ``W`` the 2r rows and ``D = diag(+1..., -1...)``.
+
+- :class:`DenseKappa` updates ``G`` (``O(r k^2)``) and takes all eigenvalues
+  of ``G'`` (``O(k^3)``); exact, robust for rank-deficient ``G``, best for
+  small k.
+- :class:`InverseKappa` also keeps ``G^-1`` and updates it with the Woodbury
+  identity, ``G'^-1 = G^-1 - Y S^-1 Y^T`` (``Y = G^-1 W^T``,
+  ``S = D + W Y``, 2r x 2r). Both extreme eigenvalues come from Lanczos
+  (ARPACK) on the *implicit* updated operators, warm-started from the last
+  accepted eigenvectors: ``lambda_max(G')`` and
+  ``lambda_min(G') = 1 / lambda_max(G'^-1)``, so a proposal costs
+  ``O(r k^2)`` plus a few dozen ``O(k^2)`` products instead of ``O(k^3)``;
+  the matrices are only changed when a swap is kept.
+
+Scores are ``(n_zero, kappa)`` tuples compared lexicographically: a
+rank-deficient ``G`` (``n_zero`` numerically zero eigenvalues) is worse than
+any full-rank one, so Algorithm 1 also climbs out of singular starts.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+Score = tuple[int, float]
+
+
+def gram_score(G: np.ndarray) -> Score:
+    """(number of numerically zero eigenvalues, kappa of the rest) of a Gram matrix (dense)."""
+    lam = np.linalg.eigvalsh(G)
+    top = lam[-1]
+    if top <= 0:
+        return (lam.size, math.inf)
+    floor = top * np.finfo(np.float64).eps * lam.size * 4
+    bad = int(np.count_nonzero(lam <= floor))
+    return (bad, float(math.sqrt(top / lam[bad]))) if bad < lam.size else (bad, math.inf)
+
+
+class DenseKappa:
+    """Exact kappa from all eigenvalues of the updated Gram matrix."""
+
+    name = "dense"
+
+    def __init__(self, G: np.ndarray) -> None:
+        self.reset(G)
+
+    def reset(self, G: np.ndarray) -> None:
+        self.G = np.array(G, np.float64)
+        self.score = gram_score(self.G)
+        self._pending: np.ndarray | None = None
+
+    def propose(self, old_rows: np.ndarray, new_rows: np.ndarray) -> Score:
+        self._pending = self.G - old_rows.T @ old_rows + new_rows.T @ new_rows
+        return gram_score(self._pending)
+
+    def accept(self, score: Score) -> None:
+        assert self._pending is not None
+        self.G, self.score, self._pending = self._pending, score, None
+
+
+class InverseKappa:
+    """kappa from Lanczos on implicitly updated ``G`` and ``G^-1`` (Woodbury), warm-started.
+
+    Parameters
+    ----------
+    G
+        Full-rank Gram matrix (raises ``numpy.linalg.LinAlgError`` otherwise).
+    tol
+        Relative accuracy of the Lanczos eigenvalues.
+    """
+
+    name = "woodbury-lanczos"
+
+    def __init__(self, G: np.ndarray, *, tol: float = 1e-10) -> None:
+        self.tol = tol
+        self.reset(G)
+
+    def reset(self, G: np.ndarray) -> None:
+        from scipy.linalg import cho_factor, cho_solve
+
+        self.G = np.array(G, np.float64)
+        k = self.G.shape[0]
+        factor = cho_factor(self.G, lower=True)  # LinAlgError if not positive definite
+        self.Ginv = cho_solve(factor, np.eye(k))
+        self.Ginv = (self.Ginv + self.Ginv.T) / 2
+        rng = np.random.default_rng(0)
+        self._v_max = rng.standard_normal(k)
+        self._v_min = rng.standard_normal(k)
+        lam_max, self._v_max = self._top(lambda x: self.G @ x, self._v_max)
+        lam_inv, self._v_min = self._top(lambda x: self.Ginv @ x, self._v_min)
+        self.score = self._score(lam_max, lam_inv)
+        self._pending: tuple | None = None
+
+    def _top(self, matvec, v0: np.ndarray) -> tuple[float, np.ndarray]:
+        from scipy.sparse.linalg import LinearOperator, eigsh
+
+        k = v0.size
+        if k <= 2:  # ARPACK needs k > 2; tiny problems are solved directly
+            M = np.column_stack([matvec(e) for e in np.eye(k)])
+            lam, vec = np.linalg.eigh((M + M.T) / 2)
+            return float(lam[-1]), vec[:, -1]
+        op = LinearOperator((k, k), matvec=matvec, dtype=np.float64)
+        lam, vec = eigsh(op, k=1, which="LA", v0=v0, tol=self.tol, ncv=min(k, 20))
+        return float(lam[0]), vec[:, 0]
+
+    @staticmethod
+    def _score(lam_max: float, lam_inv: float) -> Score:
+        if not (lam_inv > 0 and lam_max > 0) or lam_max * lam_inv > 1e30:
+            return (1, math.inf)
+        return (0, float(math.sqrt(lam_max * lam_inv)))
+
+    def propose(self, old_rows: np.ndarray, new_rows: np.ndarray) -> Score:
+        W = np.vstack([new_rows, old_rows])
+        d = np.r_[np.ones(len(new_rows)), -np.ones(len(old_rows))]
+        Y = self.Ginv @ W.T  # (k, 2r)
+        S = np.diag(d) + W @ Y
+        try:
+            Sinv = np.linalg.inv(S)
+        except np.linalg.LinAlgError:
+            self._pending = None
+            return (1, math.inf)
+        G, Ginv = self.G, self.Ginv
+        lam_max, v_max = self._top(lambda x: G @ x + W.T @ (d * (W @ x)), self._v_max)
+        lam_inv, v_min = self._top(lambda x: Ginv @ x - Y @ (Sinv @ (Y.T @ x)), self._v_min)
+        self._pending = (W, d, Y, Sinv, v_max, v_min)
+        return self._score(lam_max, lam_inv)
+
+    def accept(self, score: Score) -> None:
+        assert self._pending is not None
+        W, d, Y, Sinv, v_max, v_min = self._pending
+        self.G = self.G + W.T @ (d[:, None] * W)
+        self.Ginv = self.Ginv - Y @ Sinv @ Y.T
+        self._v_max, self._v_min = v_max, v_min
+        self.score, self._pending = score, None
+
+
+def make_tracker(G: np.ndarray, method: str = "auto", *, dense_max: int = 768):
+    """A kappa tracker for ``G``: ``"dense"``, ``"woodbury"``, or ``"auto"`` (by size and rank)."""
+    if method == "dense" or (method == "auto" and G.shape[0] <= dense_max):
+        return DenseKappa(G)
+    try:
+        return InverseKappa(G)
+    except np.linalg.LinAlgError:
+        if method == "woodbury":
+            raise
+        return DenseKappa(G)  # a singular start: only the dense score can rank it
