@@ -287,3 +287,23 @@ def preview(
         inp, group, png, pairs=pair_list, texel=(ty, tx), exposure=exposure, overwrite=force
     )
     click.echo(f"wrote {png}")
+
+
+def _attach_topic_commands() -> None:
+    """Attach the ``commands`` lists of ``tools/btf_<topic>.py`` modules (e.g. sparse, enlarge).
+
+    Those modules import only ``click`` at top level, so this stays cheap.
+    """
+    import importlib
+    import pkgutil
+
+    import tools
+
+    for info in sorted(pkgutil.iter_modules(tools.__path__), key=lambda i: i.name):
+        if info.name.startswith("btf_") and not info.name.endswith("_cmd"):
+            module = importlib.import_module(f"tools.{info.name}")
+            for cmd in getattr(module, "commands", ()):
+                command.add_command(cmd)
+
+
+_attach_topic_commands()

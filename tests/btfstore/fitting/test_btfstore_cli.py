@@ -136,3 +136,10 @@ def test_user_errors(tmp_path, generated, capsys):
     assert "no Dask scheduler answers" in capsys.readouterr().err
     assert main(["btf", "preview", str(generated), str(tmp_path / "z.png"), "--texel", "9,0"]) == 1
     assert "texel (9, 0) outside 6 x 6" in capsys.readouterr().err
+
+
+def test_btf_help_lists_own_and_attached_commands(capsys):
+    assert main(["btf", "--help"]) == 0
+    out = capsys.readouterr().out
+    for name in ("generate", "compress", "decode", "preview", "fit-basis"):
+        assert name in out
