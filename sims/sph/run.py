@@ -147,6 +147,24 @@ def _write_checkpoint(path: Path, group: str, solver: Solver, frame: int) -> Non
         f.flush()
 
 
+def _is_lock_error(exc: BaseException) -> bool:
+    text = str(exc).lower()
+    return "lock" in text or "resource temporarily unavailable" in text
+
+
+def _while_locked(fn: Callable[[], None], timeout_s: float = 60.0) -> None:
+    """Run ``fn``, retrying while a reader holds the HDF5 file lock."""
+    deadline = _time.monotonic() + timeout_s
+    while True:
+        try:
+            fn()
+            return
+        except (StoreError, OSError) as exc:
+            if not _is_lock_error(exc) or _time.monotonic() > deadline:
+                raise
+            _time.sleep(0.01)
+
+
 def _end_reached(solver: Solver, out: dict[str, Any]) -> bool:
     if solver.step_count >= int(out["steps"]):
         return True
@@ -178,9 +196,14 @@ def _advance(
             bar.update(1)
             if solver.step_count % every == 0 or _end_reached(solver, out):
                 solver.refresh()
-                with store.append(path) as st:
-                    st.append(group, "frame", _frame_arrays(solver))
-                _write_checkpoint(path, group, solver, frames)
+                arrays = _frame_arrays(solver)
+
+                def append_frame(arrays=arrays) -> None:
+                    with store.append(path) as st:
+                        st.append(group, "frame", arrays)
+
+                _while_locked(append_frame)
+                _while_locked(lambda k=frames: _write_checkpoint(path, group, solver, k))
                 frames += 1
                 if on_frame is not None:
                     on_frame(frames, solver)
