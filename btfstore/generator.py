@@ -364,6 +364,7 @@ def generated_btf(
     import json
 
     import dask.array as da
+    from dask.base import tokenize
 
     from formats.schemas import btf
 
@@ -377,7 +378,18 @@ def generated_btf(
         asarray=False,
         lock=False,
         meta=np.empty((0, 0, 0, 0, 0), np.float32),
-        name=f"btf-generate-{material.name}-{json.dumps(material.params, sort_keys=True)}",
+        name="btf-generate-"
+        + tokenize(
+            material.height,
+            material.albedo,
+            material.roughness,
+            material.f0,
+            renderer.lights.theta,
+            renderer.lights.phi,
+            renderer.views.theta,
+            renderer.views.phi,
+            shadows,
+        ),
     )
     return btf.from_numpy(
         data,
