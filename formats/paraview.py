@@ -162,7 +162,6 @@ def export_paraview(
     with open_h5(store_path) as f:
         kind = f[group].attrs.get("cgstore_kind")
         kind = kind.decode() if isinstance(kind, bytes) else str(kind)
-        n_frames = _n_frames(f[group], store_path, group)
     fn = _EXPORTERS.get((kind, fmt))
     if fn is None:
         known = sorted({k for k, _ in _EXPORTERS})
@@ -170,6 +169,8 @@ def export_paraview(
             f"{where(store_path, group)}: no ParaView {fmt} exporter for kind {kind!r} "
             f"(exporters exist for: {', '.join(known)})"
         )
+    with open_h5(store_path) as f:
+        n_frames = _n_frames(f[group], store_path, group)
     idx = parse_frames(frames, n_frames)
     if not idx:
         raise FormatError(f"{where(store_path, group)}: no frames selected to export")
