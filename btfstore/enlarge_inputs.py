@@ -1,0 +1,513 @@
+"""Inputs of BTF enlargement (Steinhausen et al., sec. 3.2): S, its SVD, constraint images C, C_S.
+
+From a stored, spatially complete ``btf`` dataset M (linear RGB) the method
+takes
+
+- the full measurement ``S`` of a small *sample region* (cropped from M,
+  streamed into a store of its own) and its truncated SVD in the paper's
+  logarithmic range reduction (``yuv_log``: log Y, U/Y, V/Y), all channels in
+  one factorisation (rows stack (light, view, channel)):
+  ``S ~ U_S Sigma_S V_S^T`` (Eq. 8), exemplar ``Z = Sigma_S V_S^T`` (Eq. 9);
+- a constraint set ``C`` of images of the whole *target region*, coded the
+  same way: ``"top"`` (top light, top view), ``"random10"`` (top plus nine
+  random (light, view) pairs) or ``"mean"`` (the mean colour image of Eq. 10:
+  the top view averaged over every light, in linear RGB, then coded);
+- ``C_S``, the same images cropped to the sample region, and the constraint
+  matrix ``A`` (rows of ``U_S`` for the constraint images; for the mean
+  image, the mean of the top-view rows over the lights) so that
+  ``A z ~ c`` for a texel's component vector ``z``.
+
+The mean image is averaged in linear RGB (as a photograph under diffuse light
+would be) while ``A`` averages log-coded rows; by Jensen's inequality the two
+differ, which is one cause of the colour shift the paper reports for this
+constraint.
+
+Regions are ``(x0, y0, w, h)`` in texels, as on the command line.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from formats.errors import SchemaError, where
+
+#: Constraint sets of the paper (Table 1 rows).
+CONSTRAINT_KINDS = ("top", "random10", "mean")
+
+
+@dataclass(frozen=True)
+class Region:
+    """A rectangle of texels: columns ``x0:x0+w``, rows ``y0:y0+h``."""
+
+    x0: int
+    y0: int
+    w: int
+    h: int
+
+    @property
+    def ys(self) -> slice:
+        return slice(self.y0, self.y0 + self.h)
+
+    @property
+    def xs(self) -> slice:
+        return slice(self.x0, self.x0 + self.w)
+
+    def inside(self, height: int, width: int) -> bool:
+        """Whether the region lies within a ``height`` x ``width`` texture."""
+        return (
+            self.x0 >= 0
+            and self.y0 >= 0
+            and self.w >= 1
+            and self.h >= 1
+            and self.x0 + self.w <= width
+            and self.y0 + self.h <= height
+        )
+
+    def as_text(self) -> str:
+        return f"{self.x0},{self.y0},{self.w},{self.h}"
+
+
+def parse_region(text: str | Region | tuple[int, int, int, int]) -> Region:
+    """``"x0,y0,w,h"`` (or a 4-tuple) -> :class:`Region`; sizes must be >= 1.
+
+    Examples
+    --------
+    >>> parse_region("8, 0, 16, 16")
+    Region(x0=8, y0=0, w=16, h=16)
+    """
+    if isinstance(text, Region):
+        return text
+    try:
+        values = (
+            [int(v) for v in text.split(",")] if isinstance(text, str) else [int(v) for v in text]
+        )
+    except (TypeError, ValueError):
+        raise SchemaError(f"region must be x0,y0,w,h (integers), got {text!r}") from None
+    if len(values) != 4:
+        raise SchemaError(f"region must have 4 values x0,y0,w,h, got {text!r}")
+    region = Region(*values)
+    if region.w < 1 or region.h < 1 or region.x0 < 0 or region.y0 < 0:
+        raise SchemaError(f"region {text!r}: x0, y0 must be >= 0 and w, h >= 1")
+    return region
+
+
+def check_region(region: Region, height: int, width: int, what: str, location: str) -> None:
+    """Raise :class:`SchemaError` if ``region`` is not inside ``height`` x ``width``."""
+    if not region.inside(height, width):
+        raise SchemaError(
+            f"{location}: {what} x0,y0,w,h={region.as_text()} lies outside the target of "
+            f"{width} x {height} texels (x 0..{width}, y 0..{height}); choose a region "
+            "inside it"
+        )
+
+
+@dataclass
+class SampleSVD:
+    """Truncated SVD of the sample region in coded space (Eq. 8).
+
+    Attributes
+    ----------
+    U
+        (rows, k) eigen-ABRDFs, rows stacking (light, view, channel).
+    S
+        (k,) singular values.
+    V
+        (k, h, w) eigen-textures (unit rows).
+    color_model
+        Configuration of the range reduction (``yuv_log``).
+    """
+
+    U: np.ndarray
+    S: np.ndarray
+    V: np.ndarray
+    color_model: dict[str, Any]
+
+    @property
+    def Z(self) -> np.ndarray:
+        """Exemplar ``Sigma_S V_S^T`` (k, h, w) (Eq. 9)."""
+        return self.S[:, None, None] * self.V
+
+
+@dataclass
+class ConstraintSet:
+    """Constraint images and their rows in the sample basis.
+
+    Attributes
+    ----------
+    kind
+        ``"top"``, ``"random10"`` or ``"mean"``.
+    pairs
+        (light, view) index pairs of the images; for ``"mean"`` the view and
+        ``light = -1`` (all lights).
+    weights
+        (images, light * view) weights of the (light, view) rows forming each
+        image (one-hot for a photograph, ``1 / lights`` on the top view for
+        the mean image).
+    images
+        (images * channel, H, W) coded constraint values over the target.
+    sample_images
+        (images * channel, h, w) the same over the sample region (``C_S``).
+    """
+
+    kind: str
+    pairs: list[tuple[int, int]]
+    weights: np.ndarray
+    images: np.ndarray
+    sample_images: np.ndarray
+
+    def matrix(self, U: np.ndarray, n_channels: int) -> np.ndarray:
+        """``A`` (images * channel, k): weighted rows of ``U`` per image and channel."""
+        n_lv = self.weights.shape[1]
+        k = U.shape[1]
+        Ulv = U.reshape(n_lv, n_channels, k)
+        A = np.einsum("il,lck->ick", self.weights, Ulv)
+        return A.reshape(-1, k)
+
+
+@dataclass
+class EnlargementInputs:
+    """Everything Algorithm 1 needs, plus where it came from."""
+
+    sample: SampleSVD
+    constraints: ConstraintSet
+    A: np.ndarray
+    sample_region: Region
+    target_region: Region
+    n_light: int
+    n_view: int
+    n_channel: int
+    source: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def Z(self) -> np.ndarray:
+        return self.sample.Z
+
+
+def _btf_dataset(path: str | os.PathLike, group: str | None) -> tuple[str, Any]:
+    from formats import store
+
+    group = store.resolve_group(path, group)
+    ds = store.open_dataset(path, group, chunks={})
+    if ds.attrs.get("cgstore_kind") != "btf":
+        kind = ds.attrs.get("cgstore_kind")
+        ds.close()
+        raise SchemaError(f"{where(path, group)}: is a {kind!r} dataset, expected 'btf'")
+    if ds.attrs.get("color_space") != "linear_rgb":
+        space = ds.attrs.get("color_space")
+        ds.close()
+        raise SchemaError(
+            f"{where(path, group)}: color_space {space!r}, expected 'linear_rgb' (enlargement "
+            "range-reduces the data itself)"
+        )
+    return group, ds
+
+
+def btf_extent(path: str | os.PathLike, group: str | None) -> tuple[str, int, int]:
+    """Resolved group and (height, width) of a stored ``btf``."""
+    group, ds = _btf_dataset(path, group)
+    try:
+        return group, int(ds.sizes["y"]), int(ds.sizes["x"])
+    finally:
+        ds.close()
+
+
+def crop_btf(
+    path: str | os.PathLike,
+    group: str | None,
+    region: Region | str,
+    out_path: str | os.PathLike,
+    out_group: str = "btf/sample",
+    *,
+    overwrite: bool = False,
+) -> str:
+    """Stream the texels of ``region`` of a stored ``btf`` into a new store.
+
+    Reads and writes block by block (dask, storage-chunk aligned), so memory
+    is bounded by a block, not by the BTF.
+
+    Returns
+    -------
+    str
+        The group written.
+    """
+    from formats import store
+    from formats.schemas import btf
+
+    region = parse_region(region)
+    group, ds = _btf_dataset(path, group)
+    try:
+        check_region(region, ds.sizes["y"], ds.sizes["x"], "region", where(path, group))
+        sub = ds.isel(y=region.ys, x=region.xs)
+        keep = ("sampling", "device", "image_origin")
+        attrs = {k: ds.attrs[k] for k in keep if k in ds.attrs}
+        crop = btf.from_numpy(
+            sub["reflectance"].data,
+            ds["light_theta"].values,
+            ds["light_phi"].values,
+            ds["view_theta"].values,
+            ds["view_phi"].values,
+            channel=[str(c) for c in ds["channel"].values],
+            color_space="linear_rgb",
+            source_file=f"{os.fspath(path)}:{group} region {region.as_text()}",
+            reader="btfstore.enlarge_inputs.crop_btf",
+            **attrs,
+        )
+        nl, nv = ds.sizes["light"], ds.sizes["view"]
+        with store.create(out_path, overwrite=overwrite) as st:
+            st.write_dataset(
+                out_group,
+                crop,
+                chunks={"light": nl, "view": nv, "y": 1, "x": min(16, region.w)},
+                compression="gzip:1",
+            )
+    finally:
+        ds.close()
+    return "/" + out_group.strip("/")
+
+
+#: Sample matrices up to this size are factorised in memory by ``svd_method="auto"``.
+IN_MEMORY_SVD_BYTES = 256 * 2**20
+
+
+def sample_svd(
+    crop_path: str | os.PathLike,
+    group: str,
+    rank: int,
+    *,
+    method: str = "auto",
+    color_model: str = "yuv_log",
+    **options: Any,
+) -> SampleSVD:
+    """Truncated SVD (Eq. 8) of a stored sample ``btf``, all coded channels in one matrix.
+
+    Parameters
+    ----------
+    crop_path, group
+        The stored sample (linear RGB).
+    rank
+        Components k, capped at ``min(rows, texels)``.
+    method
+        ``"numpy"``: read the matrix and use :func:`numpy.linalg.svd`;
+        ``"empca"`` / ``"merge"``: out of core through
+        :func:`btfstore.compress.compress_btf` (``layout="fmf"``);
+        ``"auto"``: numpy up to :data:`IN_MEMORY_SVD_BYTES`, else EM-PCA.
+    color_model
+        Range reduction (the paper's ``yuv_log``).
+    """
+    from formats.color_models import get_color_model
+    from formats.store import open_h5
+
+    from .compress import compress_btf
+    from .matrix import BTFMatrix
+
+    config = get_color_model(color_model).config()
+    matrix = BTFMatrix(os.fspath(crop_path), group, color_model=config)
+    n, m = matrix.shape
+    if method == "auto":
+        method = "numpy" if 8 * n * m <= IN_MEMORY_SVD_BYTES else "empca"
+    if method == "numpy":
+        _, _, ny, nx = matrix.shape5[1:]
+        B = matrix.read(0, ny)
+        U, S, Vt = np.linalg.svd(B, full_matrices=False)
+        k = int(min(rank, S.size))
+        return SampleSVD(U[:, :k], S[:k], Vt[:k].reshape(k, ny, nx), config)
+    if method not in ("empca", "merge"):
+        raise SchemaError(f"unknown SVD method {method!r}; use auto, numpy, empca or merge")
+    report = compress_btf(
+        crop_path,
+        group,
+        crop_path,
+        "btf_factors/sample",
+        ranks=(int(rank),),
+        method=method,
+        layout="fmf",
+        color_model=config,
+        overwrite=True,
+        factor_dtype="float64",
+        **options,
+    )
+    with open_h5(crop_path) as f:
+        g = f[report.group]
+        k = int(g["rank"][0])
+        U = np.asarray(g["U"][0, :, :k], np.float64)
+        S = np.asarray(g["S"][0, :k], np.float64)
+        V = np.asarray(g["V"][0, :k], np.float64)
+        if "mean" in g:
+            raise SchemaError(f"{where(crop_path, report.group)}: expected an uncentred SVD")
+    return SampleSVD(U, S, V, dict(report.color_model or {"name": "rgb"}))
+
+
+def top_index(theta: np.ndarray) -> int:
+    """Index of the direction closest to the normal (smallest polar angle)."""
+    return int(np.argmin(np.asarray(theta)))
+
+
+def constraint_pairs(
+    kind: str,
+    light_theta: np.ndarray,
+    view_theta: np.ndarray,
+    *,
+    n_random: int = 9,
+    seed: int = 0,
+) -> list[tuple[int, int]]:
+    """(light, view) pairs of a constraint set; ``"mean"`` gives ``[(-1, top_view)]``.
+
+    Examples
+    --------
+    >>> constraint_pairs("top", np.array([0.5, 0.0]), np.array([0.0, 0.3]))
+    [(1, 0)]
+    >>> len(constraint_pairs("random10", np.zeros(4), np.zeros(5), seed=1))
+    10
+    """
+    if kind not in CONSTRAINT_KINDS:
+        raise SchemaError(
+            f"unknown constraint set {kind!r}; choose from {', '.join(CONSTRAINT_KINDS)}"
+        )
+    lt, vt = top_index(light_theta), top_index(view_theta)
+    if kind == "top":
+        return [(lt, vt)]
+    if kind == "mean":
+        return [(-1, vt)]
+    nl, nv = len(light_theta), len(view_theta)
+    others = np.setdiff1d(np.arange(nl * nv), [lt * nv + vt])
+    if others.size < n_random:
+        raise SchemaError(
+            f"random constraints need {n_random} (light, view) pairs besides the top one, "
+            f"the sampling has only {others.size}"
+        )
+    rng = np.random.default_rng(seed)
+    pick = np.sort(rng.choice(others, size=n_random, replace=False))
+    return [(lt, vt)] + [(int(p // nv), int(p % nv)) for p in pick]
+
+
+def read_constraint_images(
+    path: str | os.PathLike,
+    group: str,
+    pairs: list[tuple[int, int]],
+    regions: list[Region],
+    color_model: dict[str, Any],
+) -> list[np.ndarray]:
+    """Coded constraint images over each region, in one streaming pass over the BTF.
+
+    Returns
+    -------
+    list of numpy.ndarray
+        Per region: (images * channel, h, w) float64. A pair with light -1
+        is the mean over every light of that view (Eq. 10, averaged in linear
+        RGB before coding).
+    """
+    from formats.blocks import iter_blocks
+    from formats.color_models import color_model_from_config
+
+    model = color_model_from_config(color_model)
+    _, height, width = btf_extent(path, group)
+    y0 = min(r.y0 for r in regions)
+    y1 = max(r.y0 + r.h for r in regions)
+    linear: np.ndarray | None = None
+    for block in iter_blocks(path, group, "reflectance", "y", start=y0, stop=y1):
+        data = block.data
+        imgs = []
+        for li, vi in pairs:
+            if li < 0:
+                imgs.append(np.asarray(data[:, vi], np.float64).mean(axis=0))
+            else:
+                imgs.append(np.asarray(data[li, vi], np.float64))
+        part = np.stack(imgs)  # (images, channel, by, width)
+        if linear is None:
+            linear = np.empty(part.shape[:2] + (y1 - y0, width), np.float64)
+        linear[:, :, block.start - y0 : block.stop - y0] = part
+    assert linear is not None
+    coded = model.encode(linear, axis=1)
+    out = []
+    for r in regions:
+        img = coded[:, :, r.y0 - y0 : r.y0 - y0 + r.h, r.xs]
+        out.append(np.ascontiguousarray(img.reshape(-1, r.h, r.w)))
+    return out
+
+
+def prepare_inputs(
+    path: str | os.PathLike,
+    group: str | None,
+    sample_region: Region | str,
+    *,
+    constraints: str = "top",
+    target_region: Region | str | None = None,
+    rank: int = 64,
+    work_dir: str | os.PathLike,
+    n_random: int = 9,
+    seed: int = 0,
+    svd_method: str = "auto",
+) -> EnlargementInputs:
+    """Build the inputs of Algorithm 1 from a stored, spatially complete ``btf``.
+
+    Parameters
+    ----------
+    path, group
+        The full measurement M (linear RGB).
+    sample_region
+        ``x0,y0,w,h`` of the completely measured region S.
+    constraints
+        ``"top"``, ``"random10"`` or ``"mean"``.
+    target_region
+        ``x0,y0,w,h`` of the region to reconstruct (the area the constraint
+        photographs cover); default the whole stored BTF.
+    rank
+        Components k of the sample SVD.
+    work_dir
+        Folder for the cropped sample store (``sample.h5``).
+    n_random, seed
+        Random pairs besides the top one for ``"random10"``, and their seed.
+    svd_method
+        ``"auto"``, ``"numpy"``, ``"empca"`` or ``"merge"`` (see :func:`sample_svd`).
+
+    Raises
+    ------
+    SchemaError
+        A region lies outside the stored BTF, or the constraint set is unknown.
+    """
+    group, height, width = btf_extent(path, group)
+    sample_region = parse_region(sample_region)
+    target = Region(0, 0, width, height) if target_region is None else parse_region(target_region)
+    loc = where(path, group)
+    check_region(target, height, width, "target region", loc)
+    check_region(sample_region, height, width, "sample region", loc)
+    _, ds = _btf_dataset(path, group)
+    try:
+        lt, vt = ds["light_theta"].values, ds["view_theta"].values
+        nl, nv, nc = ds.sizes["light"], ds.sizes["view"], ds.sizes["channel"]
+    finally:
+        ds.close()
+    pairs = constraint_pairs(constraints, lt, vt, n_random=n_random, seed=seed)
+    crop_path = os.path.join(os.fspath(work_dir), "sample.h5")
+    crop_group = crop_btf(path, group, sample_region, crop_path, overwrite=True)
+    sample = sample_svd(crop_path, crop_group, rank, method=svd_method)
+    images, sample_images = read_constraint_images(
+        path, group, pairs, [target, sample_region], sample.color_model
+    )
+    weights = np.zeros((len(pairs), nl * nv))
+    for i, (li, vi) in enumerate(pairs):
+        if li < 0:
+            weights[i, np.arange(nl) * nv + vi] = 1.0 / nl
+        else:
+            weights[i, li * nv + vi] = 1.0
+    cset = ConstraintSet(constraints, pairs, weights, images, sample_images)
+    return EnlargementInputs(
+        sample=sample,
+        constraints=cset,
+        A=cset.matrix(sample.U, nc),
+        sample_region=sample_region,
+        target_region=target,
+        n_light=nl,
+        n_view=nv,
+        n_channel=nc,
+        source={
+            "file": os.fspath(path),
+            "group": group,
+            "pairs": json.dumps(pairs),
+        },
+    )

@@ -1,0 +1,118 @@
+"""``cgstore btf enlarge``: complete a large BTF from a fully measured sample region.
+
+Attached to the ``btf`` group by ``tools/btf_cmd.py`` (``commands = [enlarge]``).
+"""
+
+from __future__ import annotations
+
+import click
+
+
+@click.command("enlarge")
+@click.argument("store", type=click.Path(dir_okay=False))
+@click.argument("out", type=click.Path(dir_okay=False))
+@click.option("--group", default=None, help="btf group of STORE (default: its only dataset).")
+@click.option(
+    "--sample-region",
+    required=True,
+    metavar="X0,Y0,W,H",
+    help="Fully measured region S, in texels.",
+)
+@click.option(
+    "--target-region",
+    default=None,
+    metavar="X0,Y0,W,H",
+    help="Region to reconstruct (default: the whole stored BTF).",
+)
+@click.option(
+    "--constraints",
+    type=click.Choice(["top", "random10", "mean"]),
+    default="top",
+    show_default=True,
+    help="Constraint images: top light/top view, top + 9 random pairs, or the mean colour image.",
+)
+@click.option("--rank", default=64, show_default=True, help="Components of the sample SVD.")
+@click.option(
+    "--lam",
+    "lam",
+    default=None,
+    type=float,
+    help="Constraint weight lambda (default 20000 x views / 22801: 20000 for Dome I).",
+)
+@click.option("--neighbourhood", default=8, show_default=True, help="Neighbourhood size [ABRDFs].")
+@click.option("--max-iter", default=8, show_default=True, help="Most EM iterations per level.")
+@click.option("--qp-iter", default=5, show_default=True, help="Most synthesis + QP iterations.")
+@click.option("--seed", default=0, show_default=True, help="Seed of every random choice.")
+@click.option("--out-group", default=None, help="btf_factors group in OUT.")
+@click.option("--force", is_flag=True, help="Replace OUT-GROUP if OUT holds it.")
+@click.option(
+    "--progress/--no-progress",
+    default=None,
+    help="Report every level and iteration on stderr (default: when stderr is a terminal).",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print the run summary as JSON.")
+def enlarge(
+    store: str,
+    out: str,
+    group: str | None,
+    sample_region: str,
+    target_region: str | None,
+    constraints: str,
+    rank: int,
+    lam: float | None,
+    neighbourhood: int,
+    max_iter: int,
+    qp_iter: int,
+    seed: int,
+    out_group: str | None,
+    force: bool,
+    progress: bool | None,
+    as_json: bool,
+) -> None:
+    """Synthesise the BTF of the target region of STORE from its sample region and a few
+    constraint images (Steinhausen et al., Algorithm 1); write btf_factors to OUT."""
+    import json
+    import sys
+
+    from btfstore.enlarge import enlarge_btf
+
+    show = sys.stderr.isatty() if progress is None else progress
+
+    def report(message: str) -> None:
+        click.echo(message, err=True)
+
+    result = enlarge_btf(
+        store,
+        group,
+        sample_region,
+        out,
+        out_group,
+        constraints=constraints,
+        target_region=target_region,
+        rank=rank,
+        lam=lam,
+        neighbourhood=neighbourhood,
+        max_iter=max_iter,
+        max_qp_iter=qp_iter,
+        seed=seed,
+        overwrite=force,
+        progress=report if show else None,
+    )
+    summary = result.summary()
+    if as_json:
+        click.echo(json.dumps(summary, indent=2))
+        return
+    click.echo(
+        f"wrote {result.output}:{result.group} (target {summary['target_region']}, "
+        f"{constraints}, rank {summary['rank']}, lambda {summary['lambda']:g})"
+    )
+    click.echo(
+        f"levels: {', '.join(str(lv['iterations']) for lv in summary['levels'])} iterations; "
+        f"synthesis + QP: {summary['qp_iterations']} "
+        f"({'converged' if summary['qp_converged'] else 'not converged'}); "
+        f"max constraint residual {summary['constraint_residual']:.2e}; "
+        f"{summary['seconds']['total']:.1f} s"
+    )
+
+
+commands = [enlarge]
