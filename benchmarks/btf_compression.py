@@ -121,8 +121,20 @@ def _error_centred(matrix: Any, P: np.ndarray, mean: np.ndarray) -> float:
     return float(np.sqrt(r2 / b2))
 
 
-def run_method(path: str, method: str, k: int, params: dict[str, Any]) -> dict[str, Any]:
-    """Run one method (in a child process) and return its measurements."""
+def run_method(
+    path: str, method: str, k: int, params: dict[str, Any], repeat: int = 1
+) -> dict[str, Any]:
+    """Run one method ``repeat`` times (in a child process); the fastest run is reported."""
+    runs = [_run_once(path, method, k, params) for _ in range(max(1, repeat))]
+    best = min(runs, key=lambda r: r["seconds"])
+    best["rss_peak_mb"] = max(r["rss_peak_mb"] for r in runs)
+    best["rss_delta_mb"] = max(r["rss_delta_mb"] for r in runs)
+    best["runs"] = len(runs)
+    return best
+
+
+def _run_once(path: str, method: str, k: int, params: dict[str, Any]) -> dict[str, Any]:
+    """One timed run of a method."""
     from btfstore.empca import em_step, empca
     from btfstore.errors import projection_error
     from btfstore.matrix import BTFMatrix
@@ -146,7 +158,7 @@ def run_method(path: str, method: str, k: int, params: dict[str, Any]) -> dict[s
     elif method == "gemm_pass":
         C = np.linalg.qr(np.random.default_rng(0).standard_normal((matrix.shape[0], k)))[0]
         for y0, y1 in matrix.block_ranges():
-            em_step(matrix, y0, y1, C)
+            em_step(matrix, y0, y1, (C,))
     elif method == "numpy_svd":
         B = _load(matrix).astype(np.float64)
         _, S, _ = np.linalg.svd(B, full_matrices=False)
@@ -211,8 +223,10 @@ def run_method(path: str, method: str, k: int, params: dict[str, Any]) -> dict[s
 # ----------------------------------------------------------------------------- parent side
 
 
-def _child(path: Path, method: str, k: int, params: dict[str, Any]) -> dict[str, Any]:
-    cmd = [sys.executable, __file__, "--child", json.dumps([str(path), method, k, params])]
+def _child(
+    path: Path, method: str, k: int, params: dict[str, Any], repeat: int = 1
+) -> dict[str, Any]:
+    cmd = [sys.executable, __file__, "--child", json.dumps([str(path), method, k, params, repeat])]
     env = dict(os.environ, OMP_NUM_THREADS=os.environ.get("OMP_NUM_THREADS", "2"))
     proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=6 * 3600)
     if proc.returncode != 0:
@@ -254,13 +268,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--size", type=int, default=None, help="texels per side")
     parser.add_argument("--ks", default=None, help="ranks, e.g. 16,64,128")
     parser.add_argument("--data", default=None, help="stored BTF to use/create")
+    parser.add_argument(
+        "--repeat", type=int, default=None, help="runs per method, fastest kept (quick: 3)"
+    )
     parser.add_argument("--child", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child:
-        path, method, k, params = json.loads(args.child)
-        print(json.dumps(run_method(path, method, k, params)))
+        path, method, k, params, repeat = json.loads(args.child)
+        print(json.dumps(run_method(path, method, k, params, repeat)))
         return 0
 
+    repeat = args.repeat or (3 if args.quick else 1)
     ks = [int(v) for v in (args.ks or ("16,64" if args.quick else "16,64,128")).split(",")]
     RESULTS.mkdir(parents=True, exist_ok=True)
     tag = "quick" if args.quick else "full"
@@ -284,7 +302,7 @@ def main(argv: list[str] | None = None) -> int:
     rows: list[dict[str, Any]] = []
     rows.append({"method": "numpy full SVD (optimum)", "k": "all", **full})
     for label, method, k, params in _plan(ks, args.quick, have_sklearn):
-        r = _child(path, method, k, params)
+        r = _child(path, method, k, params, repeat)
         row = {"method": label, "k": k or "-", **r}
         if "rel_error" in r and k:
             opt = float(np.sqrt(np.sum(S[k:] ** 2) / np.sum(S**2)))
