@@ -295,6 +295,7 @@ def optimise_plan(
     seed: int = 0,
     kappa_method: str = "auto",
     dense_max: int = 768,
+    init: Plan | None = None,
     progress: Callable[[int, float], None] | None = None,
 ) -> Plan:
     """Algorithm 1: random single-sample swaps kept when kappa(M U) does not increase.
@@ -330,6 +331,9 @@ def optimise_plan(
         :mod:`btfstore.kappa_tracking`.
     seed
         Seed of the :class:`numpy.random.Generator`.
+    init
+        Start from this plan instead of a random one (``free`` device; e.g.
+        the pmap7 baseline); its sample count replaces ``n_samples``.
     progress
         Optional ``progress(step, kappa)`` called every 50 steps.
 
@@ -360,9 +364,11 @@ def optimise_plan(
     n_dir = n_light * n_view
     if A.shape[0] != n_dir:
         raise SchemaError(f"basis has {A.shape[0]} direction pairs, expected {n_light} x {n_view}")
+    if init is not None and device != "free":
+        raise SchemaError("a start plan (init) is only supported for the free device")
     if device == "free":
         units = np.arange(n_dir)[:, None]  # (n_units, directions per unit)
-        n_units = int(n_samples)
+        n_units = int(n_samples) if init is None else init.n_samples
     elif device == "dome":
         li = np.arange(n_light) if lights is None else np.asarray(lights, np.int64)
         units = li[None, :] * n_view + np.arange(n_view)[:, None]  # view v -> its lights
@@ -384,7 +390,12 @@ def optimise_plan(
         R = A[units[chosen].ravel()].reshape(-1, k)
         return R.T @ R
 
-    chosen = rng.choice(units.shape[0], size=n_units, replace=False)
+    if init is None:
+        chosen = rng.choice(units.shape[0], size=n_units, replace=False)
+    else:
+        chosen = np.unique(init.direction_index(n_view))
+        if chosen.size != n_units:
+            raise SchemaError("the start plan measures some (light, view) pair twice")
     in_plan = np.zeros(units.shape[0], bool)
     in_plan[chosen] = True
     tracker = make_tracker(gram(chosen), kappa_method, dense_max=dense_max)

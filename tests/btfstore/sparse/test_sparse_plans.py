@@ -140,3 +140,14 @@ def test_plan_on_model_storage_export_and_cross_cluster(tiny_db, tiny_models, tm
 def test_plan_indices_must_match():
     with pytest.raises(SchemaError, match="light indices"):
         Plan([0, 1], [0])
+
+
+def test_algorithm1_can_start_from_the_pmap7_baseline(tiny_models):
+    model = tiny_models[1]
+    pm = plan_for_model(model, device="pmap7")
+    opt = plan_for_model(model, pm.n_samples, steps=200, seed=0, init=pm)
+    assert opt.n_samples == pm.n_samples
+    assert opt.report.initial_kappa == pytest.approx(pm.kappa[0], rel=1e-9)
+    assert opt.kappa[0] <= pm.kappa[0]
+    with pytest.raises(SchemaError, match="only supported for the free device"):
+        plan_for_model(model, pm.n_samples, device="dome", init=pm)

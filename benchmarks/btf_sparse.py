@@ -1,0 +1,595 @@
+"""Sparse BTF reconstruction (den Brok et al.): their Tables 1 and 2 in shape, figures, GEMM time.
+
+On a generated database (``classes x per_class`` procedural materials, the
+last of each class held out for testing) it fits per-cluster ABRDF (p = 1)
+and ABTF (p x p) bases by per-material fits merged per cluster, and reports
+in the log Y channel:
+
+- **Table 1**: relative projection error of each test material on its
+  cluster's basis for 128 ... 2048 basis ABRDFs and 1024 / 2048 ABTFs (capped
+  by what the data supports, the actual rank is printed), with the FMF
+  reference (the test material's own 128 eigen-ABRDFs);
+- **Table 2**: relative reconstruction error from ``n_s`` samples (the pmap7
+  count) with the pmap7 baseline, random samples and Algorithm 1
+  ("optimised"), for ABRDF (``k = 0.75 n_s``, as the paper's 1024 of 1369)
+  and ABTF (``k = 1.5 n_s``, as 2048) models, next to the projection error
+  at that rank (the lower bound);
+- run time and peak RSS of fitting, planning and reconstruction;
+- the performance target: reconstruction time against one GEMM of the same
+  shapes (``U @ C``), ABRDF- and ABTF-wise, on synthetic data of the given
+  shape (``--perf-*``; the issue's target is 151 x 151 directions, 256 x 256
+  texels, 1369 samples, 2048 vectors).
+
+Figures (``results/``): error against sample count (optimised vs random,
+ABRDF vs ABTF), planning time against reconstruction error over the step
+budget of Algorithm 1, and the paper's Figure 4 (ground truth,
+reconstructions, 20x absolute difference) for one (light, view) pair.
+
+    python benchmarks/btf_sparse.py --quick     # CI scale, a few minutes
+    python benchmarks/btf_sparse.py             # Dome I, 32 x 32 texels, long
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from _report import RESULTS, markdown_table, save  # noqa: E402
+
+NAME = "btf_sparse"
+
+
+def _rss_mb() -> float:
+    try:
+        with open("/proc/self/statm") as fh:
+            return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except OSError:
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+class Phase:
+    """Wall time [s] and peak RSS [MB] (sampled every 5 ms) of a block of code."""
+
+    def __init__(self) -> None:
+        self.peak = 0.0
+        self.seconds = 0.0
+        self._stop = threading.Event()
+
+    def _run(self) -> None:
+        while not self._stop.wait(0.005):
+            self.peak = max(self.peak, _rss_mb())
+
+    def __enter__(self) -> Phase:
+        self.peak = _rss_mb()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+        self._t0 = time.perf_counter()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.seconds = time.perf_counter() - self._t0
+        self._stop.set()
+        self._thread.join()
+        self.peak = max(self.peak, _rss_mb())
+
+
+def _pct(x: float | None) -> str | float:
+    return "—" if x is None else round(100.0 * x, 2)
+
+
+# --------------------------------------------------------------------------- experiment
+
+
+def table1_row(cls, entry, abrdf, abtf, ranks, abtf_ranks, fmf_rank) -> dict[str, Any]:
+    from btfstore.matrix import BTFMatrix
+    from btfstore.merge import fit_model
+    from btfstore.sparse_errors import model_projection_error
+
+    row: dict[str, Any] = {"class": cls}
+    B = BTFMatrix(entry.path, entry.group, channels=(0,), color_model=abrdf.color_model)
+    data = B.read(0, B.shape5[3])
+    own = fit_model(data, fmf_rank)
+    row["FMF"] = _pct(np.linalg.norm(data - own.U @ (own.U.T @ data)) / np.linalg.norm(data))
+    for k in ranks:
+        ok = k <= abrdf.ranks[0]
+        row[f"ABRDF {k}"] = _pct(
+            model_projection_error(abrdf, entry.path, entry.group, rank=k) if ok else None
+        )
+    for k in abtf_ranks:
+        kk = min(k, abtf.ranks[0])
+        row[f"ABTF {k}"] = _pct(model_projection_error(abtf, entry.path, entry.group, rank=kk))
+        row[f"ABTF {k} rank"] = kk
+    return row
+
+
+def table2_row(cls, entry, models, ns, steps, seed, timings) -> tuple[dict[str, Any], dict]:
+    from btfstore.sampling_plans import plan_for_model, random_plan
+    from btfstore.sparse_errors import model_projection_error, reconstruction_error
+
+    row: dict[str, Any] = {"class": cls, "samples": ns}
+    plans: dict[str, Any] = {}
+    for label, model, frac in (("ABRDF", models[0], 0.75), ("ABTF", models[1], 1.5)):
+        k = int(min(model.ranks[0], max(1, frac * ns)))
+        m = model.truncated(k)
+        row[f"{label} k"] = k
+        row[f"{label} proj"] = _pct(model_projection_error(m, entry.path, entry.group))
+        pm = plan_for_model(m, device="pmap7")
+        rnd = random_plan(pm.n_samples, n_light=m.n_light, n_view=m.n_view, seed=seed)
+        with Phase() as ph:
+            opt = plan_for_model(m, pm.n_samples, device="free", steps=steps, seed=seed)
+        timings.append(
+            {
+                "class": cls,
+                "model": label,
+                "phase": "plan (Algorithm 1)",
+                "s": ph.seconds,
+                "peak MB": ph.peak,
+                "note": f"{opt.report.steps} steps, {opt.report.kappa_method}",
+            }
+        )
+        opt_pm = plan_for_model(m, pm.n_samples, steps=steps, seed=seed, init=pm)
+        for name, plan in (
+            ("pmap7", pm),
+            ("random", rnd),
+            ("optimised", opt),
+            ("optimised from pmap7", opt_pm),
+        ):
+            from btfstore.sampling_plans import model_kappa
+
+            plan.kappa = model_kappa(m, plan)
+            try:
+                with Phase() as ph:
+                    err = reconstruction_error(m, entry.path, entry.group, plan=plan)
+                row[f"{label} {name}"] = _pct(err)
+                if name == "optimised":
+                    timings.append(
+                        {
+                            "class": cls,
+                            "model": label,
+                            "phase": "reconstruct (error pass)",
+                            "s": ph.seconds,
+                            "peak MB": ph.peak,
+                            "note": f"{plan.n_samples} samples",
+                        }
+                    )
+            except Exception as exc:  # noqa: BLE001 - a rank-deficient plan is a result here
+                row[f"{label} {name}"] = f"fails ({type(exc).__name__})"
+            row[f"{label} {name} kappa"] = plan.kappa[0]
+        plans[label] = (m, pm, opt, rnd)
+    return row, plans
+
+
+def gemm_comparison(n_dir, k, ns, ny, nx, p, block_rows, seed) -> dict[str, Any]:
+    """Reconstruction time vs one GEMM ``U @ C`` of the same shapes (float32, one channel)."""
+    from btfstore.patches import PatchGrid, halo_rows
+    from btfstore.reconstruct import Reconstructor
+    from btfstore.sampling_plans import measured_rows
+
+    rng = np.random.default_rng(seed)
+    rows = n_dir * p * p
+    U = np.linalg.qr(rng.standard_normal((rows, k)).astype(np.float32))[0]
+    dirs = np.sort(rng.choice(n_dir, ns, replace=False))
+    MU = measured_rows(U, dirs, p).astype(np.float64)
+    P = np.linalg.pinv(MU).astype(np.float32)
+    recon = Reconstructor([U], [P], p, n_dir, 1, [float("nan")], [k], None)
+    _ = U @ rng.standard_normal((k, 64)).astype(np.float32)  # warm up BLAS
+    t_rec = t_gemm = 0.0
+    flops_gemm = 0.0
+    for y0 in range(0, ny, block_rows):
+        y1 = min(ny, y0 + block_rows)
+        a, b = halo_rows(y0, y1, ny, p) if p > 1 else (y0, y1)
+        images = rng.standard_normal((ns, 1, b - a, nx)).astype(np.float32)
+        t0 = time.perf_counter()
+        out = recon.coded_block(images)[..., y0 - a : y1 - a, :]
+        t_rec += time.perf_counter() - t0
+        m = PatchGrid(b - a, nx, p, 1).count if p > 1 else (b - a) * nx
+        C = rng.standard_normal((k, m)).astype(np.float32)
+        t0 = time.perf_counter()
+        X = U @ C
+        t_gemm += time.perf_counter() - t0
+        flops_gemm += 2.0 * rows * k * m
+        del out, X
+    return {
+        "model": "ABTF" if p > 1 else "ABRDF",
+        "shape": f"{n_dir} dirs x {ny}x{nx} texels, {ns} samples, k={k}, p={p}",
+        "reconstruct s": t_rec,
+        "GEMM s": t_gemm,
+        "ratio": t_rec / t_gemm if t_gemm > 0 else float("nan"),
+        "GEMM GFLOP": flops_gemm / 1e9,
+        "target ratio": 2.0,
+    }
+
+
+# --------------------------------------------------------------------------- figures
+
+
+def figure_samples(entry, models, counts, steps, seed) -> dict[str, Any]:
+    """Reconstruction error against sample count (optimised and random, ABRDF and ABTF)."""
+    from btfstore.sampling_plans import minimum_samples, plan_for_model, random_plan
+    from btfstore.sparse_errors import reconstruction_error
+
+    out: dict[str, Any] = {}
+    for label, model, frac in (("ABRDF", models[0], 0.75), ("ABTF", models[1], 1.5)):
+        k = int(min(model.ranks[0], max(1, frac * min(counts))))
+        m = model.truncated(k)
+        for ns in counts:
+            if ns < minimum_samples(k, m.patch_size):
+                continue
+            for name in ("optimised", "random"):
+                plan = (
+                    plan_for_model(m, ns, steps=steps, seed=seed)
+                    if name == "optimised"
+                    else random_plan(ns, n_light=m.n_light, n_view=m.n_view, seed=seed)
+                )
+                try:
+                    err = reconstruction_error(m, entry.path, entry.group, plan=plan)
+                except Exception:  # noqa: BLE001
+                    err = float("nan")
+                out.setdefault(f"{label} {name} (k={k})", []).append((ns, err))
+    return out
+
+
+def figure_budget(entry, model, ns, budgets, seed) -> list[dict[str, Any]]:
+    """Planning time against reconstruction error over the step budget of Algorithm 1."""
+    from btfstore.sampling_plans import plan_for_model, random_plan
+    from btfstore.sparse_errors import reconstruction_error
+
+    rows = []
+    for b in budgets:
+        t0 = time.perf_counter()
+        plan = (
+            plan_for_model(model, ns, steps=b, seed=seed)
+            if b
+            else random_plan(ns, n_light=model.n_light, n_view=model.n_view, seed=seed)
+        )
+        seconds = time.perf_counter() - t0
+        try:
+            err = reconstruction_error(model, entry.path, entry.group, plan=plan)
+        except Exception:  # noqa: BLE001
+            err = float("nan")
+        rows.append({"steps": b, "plan s": seconds, "error %": 100 * err})
+    return rows
+
+
+def figure4(entries, plans_by_class, path_png) -> None:
+    """Ground truth, ABRDF pmap7/optimised, ABTF optimised/pmap7, 20x |truth - ABTF optimised|."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from btfstore.preview import tone_map
+    from btfstore.reconstruct import make_reconstructor, reconstruct_rows, stored_measurement
+    from formats import store
+
+    cols = [
+        "ground truth",
+        "ABRDF pmap7",
+        "ABRDF optimised",
+        "ABTF optimised",
+        "ABTF pmap7",
+        "20x |truth - ABTF opt.|",
+    ]
+    fig, axes = plt.subplots(
+        len(entries), len(cols), figsize=(2.2 * len(cols), 2.2 * len(entries)), squeeze=False
+    )
+    for r, (cls, entry) in enumerate(entries):
+        plans = plans_by_class[cls]
+        m0 = plans["ABRDF"][0]
+        li = int(np.argmin(np.abs(m0.light_theta - np.radians(45))))
+        vi = int(np.argmin(np.abs(m0.view_theta - np.radians(20))))
+        ds = store.open_dataset(entry.path, entry.group)
+        truth = np.asarray(ds.reflectance[li, vi].values, np.float64)  # (3, y, x)
+        ds.close()
+        ny = truth.shape[1]
+        images = [truth]
+        for label, which in (("ABRDF", 1), ("ABRDF", 2), ("ABTF", 2), ("ABTF", 1)):
+            m, plan = plans[label][0], plans[label][which]
+            try:
+                rec = make_reconstructor(m, plan)
+                meas = stored_measurement(entry.path, entry.group, m, plan)
+                img = reconstruct_rows(meas, rec, 0, ny)[li, vi].astype(np.float64)
+            except Exception:  # noqa: BLE001
+                img = np.zeros_like(truth)
+            images.append(img)
+        images.append(20 * np.abs(truth - images[3]))
+        for c, img in enumerate(images):
+            ax = axes[r, c]
+            ax.imshow(tone_map(np.moveaxis(img, 0, -1), 1.0), interpolation="nearest")
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if r == 0:
+                ax.set_title(cols[c], fontsize=8)
+            if c == 0:
+                ax.set_ylabel(cls, fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path_png, dpi=110)
+    plt.close(fig)
+
+
+def plot_lines(series: dict[str, list[tuple[float, float]]], xlabel, ylabel, title, path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for name, pts in series.items():
+        if pts:
+            x, y = zip(*pts, strict=True)
+            ax.plot(x, np.asarray(y) * (100 if max(y) < 5 else 1), "o-", label=name)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# --------------------------------------------------------------------------- main
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="CI-scale sizes")
+    ap.add_argument("--classes", default="leather,metal,stone,wood,carpet")
+    ap.add_argument("--per-class", type=int, default=5)
+    ap.add_argument("--size", type=int, default=None, help="texels per side")
+    ap.add_argument("--direction-step", type=int, default=None, help="every n-th Dome I direction")
+    ap.add_argument("--patch", type=int, default=3)
+    ap.add_argument("--material-ranks", default=None, help="per-material ranks, e.g. 200,100,100")
+    ap.add_argument("--steps", type=int, default=None, help="Algorithm 1 step budget")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--blas-threads", type=int, default=1)
+    ap.add_argument("--workdir", default=None, help="where the database is written (temp dir)")
+    ap.add_argument("--perf-directions", type=int, default=None)
+    ap.add_argument("--perf-texels", type=int, default=None)
+    ap.add_argument("--perf-samples", type=int, default=None)
+    ap.add_argument("--perf-rank", type=int, default=None)
+    args = ap.parse_args(argv)
+    q = args.quick
+    size = args.size or (16 if q else 32)
+    step = args.direction_step or (2 if q else 1)
+    ranks_m = [
+        int(r) for r in (args.material_ranks or ("64,32,32" if q else "200,100,100")).split(",")
+    ]
+    steps = args.steps or (400 if q else 2000)
+    perf = {
+        "n_dir": args.perf_directions or (76**2 if q else 151**2),
+        "texels": args.perf_texels or (32 if q else 256),
+        "ns": args.perf_samples or (1225 if q else 1369),
+        "k": args.perf_rank or (512 if q else 2048),
+    }
+    classes = [c.strip() for c in args.classes.split(",") if c.strip()]
+
+    from threadpoolctl import threadpool_limits
+
+    from btfstore.database import generate_database
+    from btfstore.linear_models import fit_cluster
+    from btfstore.sampling import dome1
+
+    threadpool_limits(args.blas_threads)
+    sampling = dome1().subset(np.arange(0, 151, step))
+    work = Path(args.workdir or tempfile.mkdtemp(prefix="btf_sparse_"))
+    work.mkdir(parents=True, exist_ok=True)
+    timings: list[dict[str, Any]] = []
+    print(
+        f"# btf_sparse: {len(classes)} classes x {args.per_class} materials, "
+        f"{len(sampling)}^2 directions, {size}x{size} texels, p={args.patch}",
+        flush=True,
+    )
+    with Phase() as ph:
+        db = generate_database(
+            work / "db.h5",
+            classes,
+            args.per_class,
+            sampling,
+            sampling,
+            size=size,
+            seed=args.seed,
+            overwrite=True,
+        )
+    timings.append(
+        {
+            "class": "all",
+            "model": "-",
+            "phase": "generate database",
+            "s": ph.seconds,
+            "peak MB": ph.peak,
+            "note": f"{len(db)} materials",
+        }
+    )
+    train, test = db.split(1)
+    t1_rows, t2_rows, plans_by_class, fig4_entries = [], [], {}, []
+    models_by_class = {}
+    table1_ranks = [128, 256, 512, 1024, 2048]
+    for cls in classes:
+        members = train.cluster(cls)
+        models = []
+        for p in (1, args.patch):
+            with Phase() as ph:
+                models.append(fit_cluster(members, patch_size=p, rank=2048, material_ranks=ranks_m))
+            timings.append(
+                {
+                    "class": cls,
+                    "model": "ABRDF" if p == 1 else "ABTF",
+                    "phase": "fit",
+                    "s": ph.seconds,
+                    "peak MB": ph.peak,
+                    "note": f"ranks {models[-1].ranks}",
+                }
+            )
+        entry = test.cluster(cls)[0]
+        models_by_class[cls] = (entry, models)
+        fig4_entries.append((cls, entry))
+        t1_rows.append(
+            table1_row(
+                cls,
+                entry,
+                models[0],
+                models[1],
+                table1_ranks,
+                [1024, 2048],
+                min(128, models[0].ranks[0]),
+            )
+        )
+        pm_count = None
+        from btfstore.sampling_plans import pmap_plan
+
+        pm = pmap_plan(sampling.theta, sampling.phi, sampling.theta, sampling.phi)
+        pm_count = pm.n_samples
+        row, plans = table2_row(cls, entry, models, pm_count, steps, args.seed, timings)
+        t2_rows.append(row)
+        plans_by_class[cls] = plans
+        print(f"  {cls}: done ({time.strftime('%H:%M:%S')})", flush=True)
+
+    # timed end-to-end reconstruction into a store (first class, both models)
+    from btfstore.reconstruct import reconstruct, stored_measurement
+
+    cls0 = classes[0]
+    entry0 = models_by_class[cls0][0]
+    for label in ("ABRDF", "ABTF"):
+        m, _, opt, _ = plans_by_class[cls0][label]
+        meas = stored_measurement(entry0.path, entry0.group, m, opt)
+        with Phase() as ph:
+            rep = reconstruct(m, meas, work / f"rec_{label}.h5", plan=opt, overwrite=True)
+        timings.append(
+            {
+                "class": cls0,
+                "model": label,
+                "phase": "reconstruct -> btf store",
+                "s": ph.seconds,
+                "peak MB": ph.peak,
+                "note": f"kappa {rep.kappa[0]:.3g}, residual {rep.residual[0]:.3g}",
+            }
+        )
+
+    # figures
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    structured = next((c for c in ("leather", "stone", "carpet", "gravel") if c in classes), cls0)
+    entry_s, models_s = models_by_class[structured]
+    counts = sorted({int(pm_count * f) for f in (0.25, 0.5, 1.0, 2.0)})
+    samples_series = figure_samples(entry_s, models_s, counts, steps, args.seed)
+    plot_lines(
+        samples_series,
+        "samples",
+        "log Y reconstruction error [%]",
+        f"{structured}: error vs samples",
+        RESULTS / f"{NAME}_samples.png",
+    )
+    k_a = int(min(models_s[0].ranks[0], 0.75 * pm_count))
+    budget_rows = figure_budget(
+        entry_s,
+        models_s[0].truncated(k_a),
+        pm_count,
+        [0, steps // 8, steps // 4, steps // 2, steps],
+        args.seed,
+    )
+    plot_lines(
+        {"ABRDF, Algorithm 1": [(r["plan s"], r["error %"]) for r in budget_rows]},
+        "planning time [s]",
+        "log Y reconstruction error [%]",
+        f"{structured}: time vs error over the step budget",
+        RESULTS / f"{NAME}_time.png",
+    )
+    figure4(fig4_entries, plans_by_class, RESULTS / f"{NAME}_figure4.png")
+
+    # performance: reconstruction vs GEMM of the same shapes
+    perf_rows = []
+    for p in (1, args.patch):
+        side = perf["texels"]
+        k = perf["k"] if p > 1 else min(perf["k"], perf["ns"])
+        perf_rows.append(
+            gemm_comparison(
+                perf["n_dir"], k, perf["ns"], side, side, p, max(1, 8 // p) * 4, args.seed
+            )
+        )
+
+    # report
+    t1_cols = (
+        ["class", "FMF"]
+        + [f"ABRDF {k}" for k in table1_ranks]
+        + ["ABTF 1024", "ABTF 1024 rank", "ABTF 2048", "ABTF 2048 rank"]
+    )
+    names = ["pmap7", "random", "optimised", "optimised from pmap7"]
+    t2_cols = ["class", "samples"] + [
+        f"{m} {c}" for m in ("ABRDF", "ABTF") for c in ["k", "proj"] + names
+    ]
+    k_cols = ["class"] + [f"{m} {c} kappa" for m in ("ABRDF", "ABTF") for c in names]
+    print("\n## Table 1: log Y relative projection errors [%] (FMF: own 128 eigen-ABRDFs)\n")
+    print(markdown_table(t1_rows, t1_cols))
+    print(f"\n## Table 2: log Y relative reconstruction errors [%] from {pm_count} samples\n")
+    print(markdown_table(t2_rows, t2_cols))
+    print("\n## kappa(M U) of the plans (log Y basis)\n")
+    print(markdown_table(t2_rows, k_cols))
+    print("\n## Run time and peak RSS\n")
+    print(markdown_table(timings, ["class", "model", "phase", "s", "peak MB", "note"]))
+    print("\n## Step budget of Algorithm 1 (ABRDF, " + structured + ")\n")
+    print(markdown_table(budget_rows, ["steps", "plan s", "error %"]))
+    print("\n## Reconstruction vs one GEMM of the same shapes (float32, one channel)\n")
+    print(
+        markdown_table(
+            perf_rows,
+            ["model", "shape", "reconstruct s", "GEMM s", "ratio", "GEMM GFLOP", "target ratio"],
+        )
+    )
+
+    def better(row, a, b):
+        x, y = row.get(a), row.get(b)
+        return isinstance(x, float) and isinstance(y, float) and x < y
+
+    verdict = {
+        "ABTF optimised beats ABRDF optimised": [
+            r["class"] for r in t2_rows if better(r, "ABTF optimised", "ABRDF optimised")
+        ],
+        "ABRDF optimised beats pmap7": [
+            r["class"] for r in t2_rows if better(r, "ABRDF optimised", "ABRDF pmap7")
+        ],
+        "ABTF optimised beats pmap7": [
+            r["class"] for r in t2_rows if better(r, "ABTF optimised", "ABTF pmap7")
+        ],
+    }
+    print("\n## Claims\n")
+    for claim, where_true in verdict.items():
+        print(f"- {claim}: {len(where_true)}/{len(t2_rows)} classes ({', '.join(where_true)})")
+    payload = {
+        "config": {
+            "classes": classes,
+            "per_class": args.per_class,
+            "size": size,
+            "directions": len(sampling),
+            "patch": args.patch,
+            "material_ranks": ranks_m,
+            "steps": steps,
+            "quick": q,
+            "blas_threads": args.blas_threads,
+            "perf": perf,
+        },
+        "table1": t1_rows,
+        "table2": t2_rows,
+        "timings": timings,
+        "budget": budget_rows,
+        "samples_series": samples_series,
+        "perf": perf_rows,
+        "claims": verdict,
+    }
+    path = save(NAME + ("_quick" if q else ""), payload)
+    print(f"\nwrote {path} and {NAME}_{{samples,time,figure4}}.png in {RESULTS}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
