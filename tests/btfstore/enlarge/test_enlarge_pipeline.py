@@ -1,0 +1,153 @@
+"""Enlargement inputs (sec. 3.2), Eq. 11 and the pipeline end to end on a stored wood BTF."""
+
+from __future__ import annotations
+
+import json
+
+import h5py
+import numpy as np
+import pytest
+
+from btfstore.enlarge import enlarge_btf, paper_lambda
+from btfstore.enlarge_error import abrdf_rmse_columns, region_rmse
+from btfstore.enlarge_inputs import constraint_pairs, parse_region, prepare_inputs
+from formats.color_models import get_color_model
+from formats.errors import SchemaError
+
+
+def _stored(path):
+    with h5py.File(path) as f:
+        g = f["btf/wood"]
+        return np.asarray(g["reflectance"][...], np.float64), np.asarray(g["light_theta"][...])
+
+
+@pytest.fixture(scope="module")
+def inputs(wood_store, tmp_path_factory):
+    return prepare_inputs(
+        wood_store,
+        "btf/wood",
+        "4,0,16,16",
+        constraints="random10",
+        target_region="16,0,16,16",
+        rank=192,  # full rank of the 8 x 8 x 3 = 192-row matrix: no truncation
+        work_dir=tmp_path_factory.mktemp("inputs"),
+        seed=2,
+    )
+
+
+def test_sample_svd_reproduces_the_coded_crop(wood_store, inputs):
+    refl, _ = _stored(wood_store)
+    coded = get_color_model("yuv_log").encode(refl[..., 0:16, 4:20], axis=2)
+    B = coded.reshape(-1, 256)
+    U = inputs.sample.U
+    np.testing.assert_allclose(U.T @ U, np.eye(U.shape[1]), atol=1e-10)
+    np.testing.assert_allclose(U @ inputs.Z.reshape(U.shape[1], -1), B, atol=1e-9)
+    np.testing.assert_allclose(inputs.sample.S, np.linalg.svd(B, compute_uv=False)[:192])
+
+
+def test_constraint_images_and_rows(wood_store, inputs):
+    refl, lt = _stored(wood_store)
+    model = get_color_model("yuv_log")
+    c = inputs.constraints
+    assert c.pairs[0] == (int(np.argmin(lt)), int(np.argmin(lt))) and len(c.pairs) == 10
+    for i, (li, vi) in enumerate(c.pairs):
+        img = model.encode(refl[li, vi], axis=0)
+        np.testing.assert_allclose(c.images[3 * i : 3 * i + 3], img[:, 0:16, 16:32], atol=1e-12)
+        np.testing.assert_allclose(c.sample_images[3 * i : 3 * i + 3], img[:, 0:16, 4:20])
+    # A z reproduces C_S exactly when the SVD is not truncated
+    Zs = inputs.Z.reshape(inputs.Z.shape[0], -1)
+    np.testing.assert_allclose(inputs.A @ Zs, c.sample_images.reshape(30, -1), atol=1e-9)
+
+
+def test_mean_colour_image_is_averaged_in_linear_rgb(wood_store, tmp_path):
+    refl, lt = _stored(wood_store)
+    inp = prepare_inputs(
+        wood_store, None, "0,0,16,16", constraints="mean", rank=8, work_dir=tmp_path
+    )
+    top = int(np.argmin(lt))
+    expected = get_color_model("yuv_log").encode(refl[:, top].mean(axis=0), axis=0)
+    np.testing.assert_allclose(inp.constraints.images, expected, atol=1e-12)
+    assert inp.constraints.pairs == [(-1, top)]
+    np.testing.assert_allclose(inp.constraints.weights.sum(axis=1), 1.0)
+
+
+def test_regions_outside_the_target_are_rejected(wood_store, tmp_path):
+    with pytest.raises(
+        SchemaError,
+        match=r"sample region x0,y0,w,h=20,0,16,16 lies outside the "
+        r"target of 32 x 16 texels",
+    ):
+        prepare_inputs(wood_store, None, "20,0,16,16", rank=4, work_dir=tmp_path)
+    with pytest.raises(SchemaError, match="target region x0,y0,w,h=0,8,16,16 lies outside"):
+        prepare_inputs(
+            wood_store, None, "0,0,16,16", target_region="0,8,16,16", rank=4, work_dir=tmp_path
+        )
+    with pytest.raises(SchemaError, match="region must have 4 values"):
+        parse_region("1,2,3")
+    with pytest.raises(SchemaError, match="unknown constraint set 'five'"):
+        constraint_pairs("five", np.zeros(3), np.zeros(3))
+
+
+def test_eq11_matches_btfstore_errors_for_one_channel(tmp_path):
+    from btfstore.errors import abrdf_rmse
+    from btfstore.matrix import BTFMatrix
+    from formats import store
+    from formats.schemas import btf
+
+    rng = np.random.default_rng(0)
+    refl = rng.random((3, 2, 1, 4, 5)).astype(np.float32)
+    ds = btf.from_numpy(refl, [0, 0.5, 1], [0] * 3, [0, 0.5], [0, 0], channel=["Y"])
+    path = tmp_path / "one.h5"
+    with store.create(path) as st:
+        st.write_dataset("btf/one", ds)
+    B = refl.reshape(6, 20).astype(np.float64)
+    U, S, Vt = np.linalg.svd(B, full_matrices=False)
+    k = 2
+    approx = (U[:, :k] * S[:k]) @ Vt[:k]
+    ref = abrdf_rmse(BTFMatrix(path, "btf/one"), U[:, :k], S[:k], Vt[:k])
+    assert abrdf_rmse_columns(B, approx) == pytest.approx(float(ref[0]), rel=1e-12)
+
+
+def test_pipeline_writes_decodable_factors_that_meet_the_constraints(wood_store, tmp_path):
+    from formats.btf_decode import decode_factors
+    from formats.store import open_dataset
+
+    out = tmp_path / "enlarged.h5"
+    messages: list[str] = []
+    res = enlarge_btf(
+        wood_store,
+        None,
+        "0,0,16,16",
+        out,
+        constraints="top",
+        target_region="16,0,16,16",
+        rank=16,
+        progress=messages.append,
+    )
+    assert res.lam == pytest.approx(paper_lambda(8, 8))
+    assert any("level 3 (x1, 16x16) iteration 1" in m for m in messages)
+    assert any("synthesis + QP iteration 1" in m for m in messages)
+    inp = res.inputs
+    b = inp.constraints.images.reshape(3, -1)
+    assert np.max(np.abs(inp.A @ res.Z_final.reshape(16, -1) - b)) < 1e-8
+    # decoded like any btf_factors: equals decode(U_S Z~) of the stored (float32) factors
+    with h5py.File(out) as f:
+        g = f[res.group]
+        assert g.attrs["cgstore_kind"] == "btf_factors" and int(g["rank"][0]) == 16
+        params = json.loads(g.attrs["enlargement"])
+    assert params["constraints"] == "top" and params["target_region"] == "16,0,16,16"
+    li, vi = inp.constraints.pairs[0]
+    decoded = decode_factors(out, res.group, lights=[li], views=[vi], dtype=np.float64)[0, 0]
+    coded = get_color_model("yuv_log").encode(decoded, axis=0)
+    ds = open_dataset(out, res.group)  # the cgstore backend decodes it into a lazy btf
+    assert ds.attrs["cgstore_kind"] == "btf" and ds["reflectance"].shape == (8, 8, 3, 16, 16)
+    np.testing.assert_allclose(ds["reflectance"][li, vi].values, decoded, rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(coded, inp.constraints.images, atol=2e-4)
+    # Eq. 11 over the stored reference equals the in-memory computation
+    refl, _ = _stored(wood_store)
+    ref = get_color_model("yuv_log").encode(refl[..., 0:16, 16:32], axis=2).reshape(-1, 256)
+    approx = inp.sample.U @ res.Z_final.reshape(16, -1)
+    e = region_rmse(
+        wood_store, "btf/wood", "16,0,16,16", inp.sample.U, res.Z_final, inp.sample.color_model
+    )
+    assert e == pytest.approx(abrdf_rmse_columns(ref, approx), rel=1e-10)
