@@ -313,19 +313,114 @@ def _load_c3d(path: Path) -> C3DContent:
         )
 
 
+def check_parameters(path: Path, hdr: C3DHeader, *, max_records: int = 20000) -> list[str]:
+    """Walk the parameter section's records and list what is malformed (empty: fine).
+
+    ``ezc3d`` 1.7 crashes the interpreter (segmentation fault) or loops
+    forever on some damaged parameter sections; files with problems here
+    are read with the pure-Python ``c3d`` package instead. Checked: every
+    record's name, the chain of offsets staying inside the section, each
+    parameter's type, dimensions and data fitting its record, and every
+    parameter belonging to a declared group; with analog data,
+    ``ANALOG:SCALE`` and ``ANALOG:OFFSET`` present (ezc3d crashes without).
+    """
+    start = (hdr.parameter_block - 1) * 512
+    end = start + hdr.parameter_blocks * 512
+    with open(path, "rb") as fh:
+        fh.seek(start)
+        sec = fh.read(end - start)
+    order = "<" if hdr.processor in ("intel", "dec") else ">"
+    problems: list[str] = []
+    groups: set[int] = set()
+    group_names: dict[int, str] = {}
+    params: list[tuple[str, int]] = []
+    pos = 4
+    for _ in range(max_records):
+        if pos + 2 > len(sec):
+            problems.append(f"the record chain runs past the section end (byte {start + pos})")
+            break
+        nlen, gid = struct.unpack_from("bb", sec, pos)
+        if nlen == 0 or gid == 0:
+            break
+        n = abs(nlen)
+        name = sec[pos + 2 : pos + 2 + n]
+        if len(name) < n or not all(32 < c < 127 for c in name):
+            problems.append(
+                f"record at byte {start + pos}: name {name[:16]!r} is not printable ASCII"
+            )
+            break
+        off_pos = pos + 2 + n
+        if off_pos + 2 > len(sec):
+            problems.append(f"record {name.decode()!r} is cut by the section end")
+            break
+        (offset,) = struct.unpack_from(order + "h", sec, off_pos)
+        body_end = len(sec) if offset == 0 else off_pos + offset
+        if offset != 0 and (offset < 2 or body_end > len(sec)):
+            problems.append(f"record {name.decode()!r}: offset {offset} leaves the section")
+            break
+        body = sec[off_pos + 2 : body_end]
+        label = name.decode()
+        if gid < 0:
+            groups.add(-gid)
+            group_names[-gid] = label
+            if not body or 1 + body[0] > len(body):
+                problems.append(f"group {label!r}: description longer than its record")
+        else:
+            params.append((label, gid))
+            if len(body) < 2:
+                problems.append(f"parameter {label!r}: record too short")
+            else:
+                typ, ndim = struct.unpack_from("bB", body, 0)
+                dims = list(body[2 : 2 + ndim])
+                size = abs(typ) * int(np.prod(dims)) if dims else abs(typ)
+                if typ not in (-1, 1, 2, 4):
+                    problems.append(f"parameter {label!r}: unknown data type {typ}")
+                elif ndim > 7 or 2 + ndim + size + 1 > len(body):
+                    problems.append(
+                        f"parameter {label!r}: {ndim} dimensions {dims} do not fit its record"
+                    )
+                elif offset != 0 and 2 + ndim + size + 1 + body[2 + ndim + size] > len(body):
+                    problems.append(f"parameter {label!r}: description longer than its record")
+        if offset == 0:
+            break
+        pos = body_end
+    else:
+        problems.append(f"more than {max_records} parameter records")
+    orphans = sorted({label for label, gid in params if gid not in groups})
+    if orphans:
+        problems.append(f"parameters without a group: {', '.join(orphans[:5])}")
+    analog = [g for g, n in group_names.items() if n == "ANALOG"]
+    if hdr.analog_per_frame_total > 0 and analog:
+        have = {label for label, gid in params if gid == analog[0]}
+        missing = [n for n in ("SCALE", "OFFSET") if n not in have]
+        if missing:  # ezc3d 1.7 crashes (SIGSEGV) scaling analog data without them
+            problems.append(f"ANALOG:{' and ANALOG:'.join(missing)} missing")
+    return problems
+
+
 def load_c3d(path: Path, *, backend: str = "auto") -> C3DContent:
     """Read the content of a checked C3D file with ``ezc3d`` or the ``c3d`` fallback.
 
     Parameters
     ----------
     backend
-        ``"auto"`` (ezc3d, then c3d for what ezc3d refuses), ``"ezc3d"`` or ``"c3d"``.
+        ``"auto"`` (ezc3d, then c3d for what ezc3d refuses: MIPS files,
+        malformed parameter sections, ezc3d errors), ``"ezc3d"`` or ``"c3d"``.
     """
     hdr = read_header(path)
     if backend not in ("auto", "ezc3d", "c3d"):
         raise FormatError(f"C3D backend {backend!r}: expected auto, ezc3d or c3d")
     errors = []
-    if backend in ("auto", "ezc3d") and not (backend == "auto" and hdr.processor == "mips"):
+    damaged = check_parameters(path, hdr)
+    if damaged and backend == "ezc3d":
+        raise FormatError(
+            f"{path}: malformed C3D parameter section ({'; '.join(damaged[:3])}); ezc3d would "
+            "crash on it, read it with backend='c3d' (or 'auto')"
+        )
+    if damaged:
+        errors.append(f"parameter section: {'; '.join(damaged[:3])}")
+    use_ezc3d = not damaged and not (backend == "auto" and hdr.processor == "mips")
+    if backend in ("auto", "ezc3d") and use_ezc3d:
         try:
             return _load_ezc3d(path)
         except ImportError:

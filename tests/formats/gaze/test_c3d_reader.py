@@ -234,3 +234,65 @@ def test_c3d_writer_needs_markers(tmp_path):
     p.write_text("time,eye_pitch\n0,1\n0.1,2\n")
     with pytest.raises(FormatError, match="found 0 datasets with marker_position"):
         registry.write(tmp_path / "x.c3d", {"/gaze/e": read_gaze_table(p)})
+
+
+def test_malformed_parameter_section_is_read_by_the_c3d_package(tmp_path):
+    """ezc3d 1.7 loops forever or crashes (SIGSEGV) on damaged parameter records."""
+    raw = bytearray(INTEL.read_bytes())
+    assert raw[3083:3087] == b"USED"  # a USED parameter; byte 3093 is its description length
+    raw[3093] = 239  # a description far longer than its record
+    bad = tmp_path / "desc.c3d"
+    bad.write_bytes(bytes(raw))
+    with pytest.raises(FormatError, match=r"description longer than its record\); ezc3d would"):
+        c3d_reader.read_c3d_trial(bad, backend="ezc3d")
+    ds = c3d_reader.read_c3d_trial(bad)
+    assert "c3d 0" in ds.attrs["reader"]
+    ref = c3d_reader.read_c3d_trial(INTEL)
+    np.testing.assert_allclose(ds.marker_position.values, ref.marker_position.values, atol=1e-6)
+
+
+def test_damaged_record_name_gives_a_format_error(tmp_path):
+    raw = bytearray(INTEL.read_bytes())
+    raw[2831] = 0x9B
+    bad = tmp_path / "name.c3d"
+    bad.write_bytes(bytes(raw))
+    with pytest.raises(FormatError, match="cannot be read as C3D .*is not printable ASCII"):
+        c3d_reader.read_c3d_trial(bad)
+
+
+def test_corrupted_parameter_sections_never_crash_or_hang(tmp_path):
+    """Seeded corruptions of real files' parameter sections: a dataset or a FormatError.
+
+    Run in a child process: before the parameter checks, ezc3d crashed the
+    interpreter (SIGSEGV) or looped forever on several of these.
+    """
+    rng = np.random.default_rng(7)
+    paths = []
+    for i in range(24):
+        raw = bytearray((INTEL, DEC, PIG)[i % 3].read_bytes())
+        blocks = raw[512 + 2]
+        for _ in range(int(rng.integers(1, 6))):
+            raw[int(rng.integers(516, 512 * (1 + blocks)))] = int(rng.integers(0, 256))
+        p = tmp_path / f"c{i}.c3d"
+        p.write_bytes(bytes(raw))
+        paths.append(str(p))
+    code = (
+        "import sys\n"
+        "from formats.readers.c3d import read_c3d_trial\n"
+        "from formats.errors import FormatError\n"
+        "for p in sys.argv[1:]:\n"
+        "    try:\n"
+        "        read_c3d_trial(p); print('ok', flush=True)\n"
+        "    except FormatError:\n"
+        "        print('FormatError', flush=True)\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code, *paths],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=Path(__file__).resolve().parents[3],
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    lines = out.stdout.split()
+    assert len(lines) == len(paths) and set(lines) <= {"ok", "FormatError"}
