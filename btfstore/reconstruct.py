@@ -289,6 +289,7 @@ class StoredMeasurement:
     view: tuple[int, ...]
     color_model: dict[str, Any] | None
     shape: tuple[int, int]  # (ny, nx)
+    color_space: str = "linear_rgb"
 
     def read(self, y0: int, y1: int) -> np.ndarray:
         """(n_s, channels, y1 - y0, nx) coded float64 images of texel rows ``y0:y1``."""
@@ -388,7 +389,7 @@ def stored_measurement(
                 f"{_space_of(config)!r} values of linear RGB data"
             )
         config = None
-    return StoredMeasurement(path, group, found["light"], found["view"], config, shape)
+    return StoredMeasurement(path, group, found["light"], found["view"], config, shape, space)
 
 
 def _space_of(config: dict[str, Any]) -> str:
@@ -593,14 +594,18 @@ def reconstruct(
         raise SchemaError(f"unknown output {output!r}; use 'btf' or 'btf_factors'")
     data = _lazy_rows(runner, fn, measurement, recon, ranges, shape_of, extra, progress)
     angles = (model.light_theta, model.light_phi, model.view_theta, model.view_phi)
-    space = _space_of(config) if config is not None else "linear_rgb"
+    space = (
+        _space_of(config)
+        if config is not None
+        else getattr(measurement, "color_space", "linear_rgb")
+    )
     if output == "btf":
         decoded = decode and config is not None
         ds = btf.from_numpy(
             data,
             *angles,
             channel=("R", "G", "B") if decoded and nc == 3 else coded_names,
-            color_space="linear_rgb" if decoded or config is None else space,
+            color_space="linear_rgb" if decoded else space,
             sampling=model.sampling,
             reader="btfstore.reconstruct",
             source_file=_source_name(measurement),

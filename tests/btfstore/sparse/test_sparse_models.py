@@ -114,3 +114,23 @@ def test_mixed_samplings_are_refused(tmp_path, tiny_db):
     entries = [tiny_db.entries[0], MaterialEntry(str(path), "/btf/o", "leather")]
     with pytest.raises(SchemaError, match="direction sampling differs"):
         fit_cluster(entries, rank=4, material_ranks=[2])
+
+
+def test_fit_on_a_local_cluster_matches_in_process(tiny_db):
+    from distributed import Client, LocalCluster
+
+    members = tiny_db.split(1)[0].cluster("wood")
+    a = fit_cluster(members, patch_size=3, rank=8, material_ranks=[4], rows_per_block=3)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False) as cluster:
+        with Client(cluster) as client:
+            b = fit_cluster(
+                members,
+                patch_size=3,
+                rank=8,
+                material_ranks=[4],
+                rows_per_block=3,
+                scheduler=client,
+            )
+    for ma, mb in zip(a.bases, b.bases, strict=True):
+        np.testing.assert_allclose(mb.S, ma.S, rtol=1e-12)
+        np.testing.assert_allclose(np.abs(mb.U.T @ ma.U).diagonal(), 1, atol=1e-8)

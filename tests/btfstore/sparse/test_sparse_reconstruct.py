@@ -186,3 +186,31 @@ def test_error_functions_against_in_memory_references(tiny_db, tiny_models):
         got = reconstruction_error(model, entry.path, entry.group, plan=plan)
         assert got == pytest.approx(ref, rel=1e-5)
         assert got >= model_projection_error(model, entry.path, entry.group) * (1 - 1e-9)
+
+
+def test_measurement_of_only_the_planned_images(tmp_path, tiny_db, tiny_models):
+    """A btf holding just the pmap7 lights x views (the images taken) reconstructs the same."""
+    model = tiny_models[3]
+    plan = pmap_plan(model.light_theta, model.light_phi, model.view_theta, model.view_phi)
+    plan.kappa = [0.0]
+    _, test = tiny_db.split(1)
+    entry = test.cluster("wood")[0]
+    full = stored_measurement(entry.path, entry.group, model, plan)
+    li, vi = np.unique(plan.light), np.unique(plan.view)
+    ds = store.open_dataset(entry.path, entry.group)
+    sparse = btf.from_numpy(
+        np.asarray(ds.reflectance.values[li][:, vi]),
+        ds.light_theta.values[li],
+        ds.light_phi.values[li],
+        ds.view_theta.values[vi],
+        ds.view_phi.values[vi],
+    )
+    ds.close()
+    with store.create(tmp_path / "sparse.h5") as st:
+        st.write_dataset("btf/taken", sparse)
+    meas = stored_measurement(tmp_path / "sparse.h5", None, model, plan)
+    assert len(set(meas.light)) == li.size and max(meas.light) < li.size
+    np.testing.assert_array_equal(meas.read(0, 8), full.read(0, 8))
+    a = reconstruct(model, meas, tmp_path / "a.h5", plan=plan)
+    b = reconstruct(model, full, tmp_path / "b.h5", plan=plan)
+    assert a.residual == pytest.approx(b.residual, rel=1e-12)
