@@ -137,9 +137,15 @@ def _latency_at(n: int, base: dict, q: dict, w: dict, repeats: int, rng) -> list
         x = np.tile(v, (reps,) + (1,) * (v.ndim - 1))[:n]
         x = x + rng.normal(0, 1e-3, x.shape).astype(np.float32) * (np.abs(x) > 0)
         data[k] = np.ascontiguousarray(x, dtype=np.float32)
+    data["nhog16"] = data["nhog"].astype(np.float16)
+    q = {**q, "nhog16": q["nhog"]}
     cases = {
         "NHOG canberra": dict(desc="nhog", metric="canberra", weights=None),
         "VA-NHOG canberra (T=0.3)": dict(desc="nhog", metric="canberra", weights=w["nhog"]),
+        "NHOG canberra, float16 index": dict(desc="nhog16", metric="canberra", weights=None),
+        "VA-NHOG canberra, float16 index": dict(
+            desc="nhog16", metric="canberra", weights=w["nhog"]
+        ),
         "VA-GIST sqeuclidean": dict(desc="gist", metric="sqeuclidean", weights=w["gist"]),
         "SP-SIFT intersection": dict(desc="spsift", metric="intersection", weights=None),
     }

@@ -346,8 +346,9 @@ def _search_blocks(
     best_s = np.full((q.shape[0], k), np.inf)
     best_i = np.full((q.shape[0], k), -1, dtype=np.int64)
     for start, data in blocks:
-        x = _as3d(np.asarray(data), q.shape[1]) if metric != "intersection" else data
-        x = x.reshape(x.shape[0], q.shape[1], -1) if metric != "intersection" else x
+        x = np.asarray(data)
+        if metric != "intersection":  # (images, cells, features) whatever the stored layout
+            x = x.reshape(x.shape[0], q.shape[1], -1)
         sc = block_scores(x, q, w, metric, method=method)
         idx = np.arange(start, start + sc.shape[1], dtype=np.int64)
         if exclude is not None:

@@ -155,3 +155,31 @@ def test_query_sharded_on_a_cluster_equals_local(tmp_path, capsys):
             == 0
         )
     assert capsys.readouterr().out == local
+
+
+def test_query_with_an_unreadable_image(tmp_path, capsys):
+    tree = make_tree(tmp_path / "pacs", domains=("photo",), labels=("dog",), n=1)
+    out = tmp_path / "ix.h5"
+    assert (
+        main(
+            [
+                "index",
+                "build",
+                str(tree),
+                str(out),
+                "--descriptors",
+                "nhog",
+                "--saliency",
+                "spectral",
+                "--workers",
+                "1",
+            ]
+        )
+        == 0
+    )
+    bad = tmp_path / "bad.jpg"
+    bad.write_bytes(b"GIF89a nonsense")
+    capsys.readouterr()
+    assert main(["index", "query", str(out), str(bad)]) == 1
+    err = capsys.readouterr().err
+    assert "bad.jpg: not a decodable image" in err and len(err.strip().splitlines()) == 1

@@ -99,3 +99,26 @@ def test_evaluate_errors(tiny_index):
         evaluate_index(out, query_domains=("cartoon",))
     with pytest.raises(StoreError, match="no descriptor for sift"):
         evaluate_index(out, methods=("sift",))
+
+
+def test_distractors_are_never_relevant_nor_queries(tmp_path, tiny_params):
+    from dataclasses import replace
+
+    from conftest import make_tree
+
+    from retrieval.index import build_index
+
+    tree = make_tree(tmp_path / "tree", domains=("photo",), labels=("dog",), n=3)
+    noise = make_tree(tmp_path / "noise", domains=("photo",), labels=("dog",), n=6)
+    for f in sorted((noise / "photo" / "dog").iterdir())[:3]:
+        f.unlink()  # keep 3 other dog photos, used as unlabelled distractors
+    out = tmp_path / "ix.h5"
+    params = replace(tiny_params, descriptors=("gist",))
+    build_index([tree], out, params=params, distractors=[noise], workers=1)
+    _, a = read_index(out)
+    assert sorted(a["domain"].tolist()) == ["distractor"] * 3 + ["photo"] * 3
+    rows = evaluate_index(out, ks=(2, 5), methods=("gist",))
+    assert [r.query_domain for r in rows] == ["photo"] and rows[0].n_queries == 3
+    # 2 relevant per query; at k = 5 both are among the 5 other images
+    assert rows[0].precision[5] == pytest.approx(2 / 5)
+    assert rows[0].average_precision[5] <= 1.0
