@@ -34,6 +34,7 @@ def step_bodies(
     body_state: np.ndarray,
     dt: float,
     spacing: float,
+    dim: int = 3,
 ) -> None:
     """Advance every rigid body by ``dt`` (s), in place.
 
@@ -50,6 +51,8 @@ def step_bodies(
     spacing
         Particle spacing (m); each particle adds ``m spacing^2 / 6`` of its own
         inertia so one-particle and flat bodies stay invertible.
+    dim
+        2: motion stays in the x-z plane (rotation about y only); 1: no rotation.
     """
     for b in range(body_state.shape[0]):
         sel = np.flatnonzero(body == b)
@@ -71,6 +74,12 @@ def step_bodies(
         omega = body_state[b, 3:]
         rhs = torque - np.cross(omega, inertia @ omega)
         omega = omega + dt * np.linalg.lstsq(inertia, rhs, rcond=None)[0]
+        if dim == 2:
+            vel[1] = 0.0
+            omega[[0, 2]] = 0.0
+        elif dim == 1:
+            vel[1:] = 0.0
+            omega[:] = 0.0
         body_state[b, :3] = vel
         body_state[b, 3:] = omega
         rot = _rotation(omega * dt)

@@ -413,7 +413,9 @@ class Solver:
                 s.v[self.asleep] = 0.0
             s.x[fluid] += dt * s.v[fluid]
             if cfg.rigid and self.body_state.shape[0]:
-                step_bodies(s.x, s.v, self.accel, s.mass, s.body, self.body_state, dt, cfg.spacing)
+                step_bodies(
+                    s.x, s.v, self.accel, s.mass, s.body, self.body_state, dt, cfg.spacing, cfg.dim
+                )
             for k in range(3):
                 if self._box[k] > 0:
                     s.x[:, k] = self._box_origin[k] + np.mod(

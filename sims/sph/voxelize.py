@@ -62,5 +62,15 @@ def read_triangles(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
 
 
 def inside_mesh(points: np.ndarray, verts: np.ndarray, tris: np.ndarray) -> np.ndarray:
-    """Boolean mask of the ``points`` (n, 3) inside the closed mesh."""
-    return winding_numbers(np.ascontiguousarray(points, np.float64), verts, tris) > 0.5
+    """Boolean mask of the ``points`` (n, 3) inside the closed mesh.
+
+    Only points inside the mesh's bounding box are evaluated.
+    """
+    points = np.asarray(points, np.float64)
+    lo, hi = verts.min(axis=0), verts.max(axis=0)
+    box = np.all((points >= lo) & (points <= hi), axis=1)
+    out = np.zeros(len(points), bool)
+    if box.any():
+        w = winding_numbers(np.ascontiguousarray(points[box]), verts, tris)
+        out[box] = w > 0.5
+    return out

@@ -1,0 +1,285 @@
+"""Ice-melting models: rigid floating ice, Fig. 11 submersion, hair dryer, sleeping, meshes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sims.sph.scenes import build_scene
+from sims.sph.solver import Solver
+from sims.sph.state import AIR, ICE, WATER
+
+FAST = 1e5  # conductivities x 1e5: seconds of melting in a few hundred steps
+
+
+def _fast_materials(**extra):
+    return {
+        "sound_speed": 20.0,
+        "ice": {"conductivity": 2.22 * FAST},
+        "water": {"conductivity": 0.6 * FAST},
+        "air": {"conductivity": 0.026 * FAST},
+        **extra,
+    }
+
+
+def test_rigid_ice_floats_on_water_and_stays_rigid():
+    sc = {
+        "name": "float",
+        "dim": 2,
+        "spacing": 0.01,
+        "domain": {"lo": [0, 0, 0], "hi": [0.24, 0, 0.24], "open_top": True},
+        "materials": {"sound_speed": 20.0, "ice": {"rest_density": 917.0}},
+        "bodies": [
+            {
+                "name": "w",
+                "phase": "water",
+                "lo": [0, 0, 0],
+                "hi": [0.3, 0, 0.15],
+                "temperature": 20.0,
+            },
+            {
+                "name": "ice",
+                "phase": "ice",
+                "lo": [0.1, 0, 0.16],
+                "hi": [0.2, 0, 0.2],
+                "temperature": -5.0,
+                "rigid": True,
+            },
+        ],
+        "solver": {"pressure_clamp": "all", "artificial_viscosity": 0.1, "heat": False},
+    }
+    b = build_scene(sc)
+    sol = Solver(b.state, b.materials, b.settings)
+    ice = b.state.body >= 0
+    x0 = b.state.x[ice].copy()
+    d0 = np.linalg.norm(x0[:, None] - x0[None], axis=-1)
+    while sol.time < 0.6:
+        sol.step()
+    xi = sol.state.x[ice]
+    d = np.linalg.norm(xi[:, None] - xi[None], axis=-1)
+    assert np.abs(d - d0).max() < 1e-9  # rigid
+    water = sol.state.phase == WATER
+    surface = np.sort(sol.state.x[water, 2])[-30:].mean() + 0.005
+    bottom, top = xi[:, 2].min() - 0.005, xi[:, 2].max() + 0.005
+    submerged = (surface - bottom) / (top - bottom)
+    assert top > surface  # floats, part of it above the water
+    assert 0.5 < submerged < 1.0, submerged  # Archimedes: 917 / 1000 at infinite resolution
+    assert abs(sol.body_state[0, 2]) < 0.1  # settled, not sinking
+
+
+def test_submerged_part_of_ice_melts_faster_than_the_part_in_air():
+    """The paper's Fig. 11 experiment: water and air at the same temperature."""
+    sc = {
+        "name": "sub",
+        "dim": 2,
+        "spacing": 0.01,
+        "domain": {"lo": [0, 0, 0], "hi": [0.2, 0, 0.2]},
+        "air": {"fill": True, "temperature": 20.0},
+        "materials": _fast_materials(),
+        "bodies": [
+            {
+                "name": "ice",
+                "phase": "ice",
+                "lo": [0.08, 0, 0.04],
+                "hi": [0.12, 0, 0.16],
+                "temperature": -1.0,
+            },
+            {
+                "name": "w1",
+                "phase": "water",
+                "lo": [0, 0, 0],
+                "hi": [0.2, 0, 0.0399],
+                "temperature": 20.0,
+            },
+            {
+                "name": "w2",
+                "phase": "water",
+                "lo": [0, 0, 0.04],
+                "hi": [0.0799, 0, 0.1],
+                "temperature": 20.0,
+            },
+            {
+                "name": "w3",
+                "phase": "water",
+                "lo": [0.1201, 0, 0.04],
+                "hi": [0.2, 0, 0.1],
+                "temperature": 20.0,
+            },
+        ],
+        "solver": {"artificial_viscosity": 0.1},
+    }
+    b = build_scene(sc)
+    sol = Solver(b.state, b.materials, b.settings)
+    ice = b.state.phase == ICE
+    z = b.state.x[:, 2]
+    low, up = ice & (z < 0.1), ice & (z > 0.1)
+    for _ in range(300):
+        sol.step()
+    melt = np.clip(sol.state.e / b.materials.latent_heat, 0, 1)
+    assert melt[low].mean() > 0.2
+    assert melt[low].mean() > 5 * melt[up].mean()
+
+
+def _dryer_scene(with_source):
+    src = [
+        {
+            "position": [0.0, 0, 0.1],
+            "direction": [1, 0, 0],
+            "half_angle_deg": 25,
+            "range": 0.05,
+            "temperature": 80.0,
+            "speed": 1.0,
+        }
+    ]
+    return {
+        "name": "dryer",
+        "dim": 2,
+        "spacing": 0.01,
+        "domain": {"lo": [0, 0, 0], "hi": [0.3, 0, 0.2]},
+        "air": {"fill": True, "temperature": 0.0},
+        "materials": _fast_materials(),
+        "bodies": [
+            {
+                "name": "i1",
+                "phase": "ice",
+                "lo": [0.1, 0, 0.06],
+                "hi": [0.13, 0, 0.14],
+                "temperature": -1.0,
+            },
+            {
+                "name": "i2",
+                "phase": "ice",
+                "lo": [0.18, 0, 0.06],
+                "hi": [0.21, 0, 0.14],
+                "temperature": -1.0,
+            },
+        ],
+        "sources": src if with_source else [],
+        "ambient": {"temperature": 0.0, "width": 0.02, "rate": 20.0},
+        "solver": {"artificial_viscosity": 0.1},
+    }
+
+
+def test_hair_dryer_heats_the_icicle_it_points_at_first():
+    out = {}
+    for with_source in (True, False):
+        b = build_scene(_dryer_scene(with_source))
+        sol = Solver(b.state, b.materials, b.settings)
+        x, ph = b.state.x, b.state.phase
+        first, second = (ph == ICE) & (x[:, 0] < 0.15), (ph == ICE) & (x[:, 0] > 0.15)
+        for _ in range(300):
+            sol.step()
+        air = sol.state.phase == AIR
+        out[with_source] = (
+            sol.state.e[first].mean(),
+            sol.state.e[second].mean(),
+            sol.state.temperature[air].max(),
+        )
+    (e1, e2, tmax), (f1, f2, _) = out[True], out[False]
+    assert tmax > 20.0  # the emitter heated the air in its cone
+    assert e1 > e2 + 300.0  # J/kg: the first icicle got the warm stream
+    assert e1 > f1 + 300.0  # and more than without the dryer
+    assert abs(e2 - f2) < 0.2 * abs(e1 - f1)  # the second one barely noticed (yet)
+
+
+def test_sleeping_far_particles_leaves_the_melting_unchanged():
+    def run(sleeping):
+        sc = {
+            "name": "sleep",
+            "dim": 2,
+            "spacing": 0.01,
+            "domain": {"lo": [0, 0, 0], "hi": [0.4, 0, 0.2]},
+            "air": {"fill": True, "temperature": 20.0},
+            "materials": _fast_materials(),
+            "bodies": [
+                {
+                    "name": "ice",
+                    "phase": "ice",
+                    "lo": [0.05, 0, 0.0],
+                    "hi": [0.09, 0, 0.04],
+                    "temperature": -1.0,
+                }
+            ],
+            "solver": {"dynamics": False, "sleeping": sleeping, "sleep_temp_eps": 1e-3},
+        }
+        b = build_scene(sc)
+        sol = Solver(b.state, b.materials, b.settings)
+        asleep = []
+        for _ in range(400):
+            sol.step()
+            asleep.append(sol.asleep.mean())
+        return sol.state.e[sol.state.phase != 3].copy(), float(np.mean(asleep))
+
+    e_awake, _ = run(False)
+    e_sleep, asleep = run(True)
+    assert asleep > 0.3  # far air at ambient temperature slept
+    # stated tolerance: enthalpies agree to 1e-4 of the latent heat
+    assert np.abs(e_sleep - e_awake).max() < 1e-4 * 334000.0
+
+
+def test_closed_mesh_is_voxelised_like_the_analytic_shape(tmp_path):
+    import meshio
+
+    # a closed cube 0.04 m, triangulated, and an icosphere-like sphere of radius 0.03
+    v = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], float) * 0.04
+    v += 0.02
+    faces = [
+        [0, 1, 3],
+        [0, 3, 2],
+        [4, 6, 7],
+        [4, 7, 5],
+        [0, 4, 5],
+        [0, 5, 1],
+        [2, 3, 7],
+        [2, 7, 6],
+        [0, 2, 6],
+        [0, 6, 4],
+        [1, 5, 7],
+        [1, 7, 3],
+    ]
+    meshio.write(tmp_path / "cube.stl", meshio.Mesh(v, [("triangle", np.array(faces))]))
+    import pyvista as pv
+
+    sphere = pv.Sphere(
+        radius=0.03, center=(0.04, 0.04, 0.04), theta_resolution=24, phi_resolution=40
+    ).triangulate()
+    meshio.write(
+        tmp_path / "sphere.obj",
+        meshio.Mesh(
+            np.asarray(sphere.points),
+            [("triangle", np.asarray(sphere.faces).reshape(-1, 4)[:, 1:])],
+        ),
+    )
+
+    def count(body):
+        sc = {
+            "name": "m",
+            "dim": 3,
+            "spacing": 0.005,
+            "domain": {"lo": [0, 0, 0], "hi": [0.08, 0.08, 0.08], "walls": False},
+            "bodies": [body],
+        }
+        return int((build_scene(sc).state.phase == ICE).sum())
+
+    mesh_cube = count({"name": "c", "shape": "mesh", "file": str(tmp_path / "cube.stl")})
+    box = count({"name": "c", "shape": "box", "lo": [0.02] * 3, "hi": [0.06] * 3})
+    assert mesh_cube == box == 8**3
+    mesh_sphere = count({"name": "s", "shape": "mesh", "file": str(tmp_path / "sphere.obj")})
+    ball = count({"name": "s", "shape": "sphere", "center": [0.04] * 3, "radius": 0.03})
+    assert abs(mesh_sphere - ball) <= 0.03 * ball
+    assert abs(ball * 0.005**3 - 4 / 3 * np.pi * 0.03**3) < 0.05 * 4 / 3 * np.pi * 0.03**3
+
+
+@pytest.mark.parametrize("bad", ["nothing.stl"])
+def test_unreadable_mesh_is_a_format_error(tmp_path, bad):
+    from formats.errors import FormatError
+
+    (tmp_path / bad).write_text("solid nothing\nendsolid\n")
+    sc = {
+        "name": "m",
+        "dim": 3,
+        "spacing": 0.01,
+        "bodies": [{"name": "x", "shape": "mesh", "file": str(tmp_path / bad)}],
+    }
+    with pytest.raises(FormatError, match="nothing.stl"):
+        build_scene(sc)
