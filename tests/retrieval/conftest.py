@@ -65,3 +65,14 @@ def tiny_index(tmp_path_factory, tiny_params) -> tuple[Path, Path]:
     report = build_index([tree], out, params=tiny_params, workers=1)
     assert report.indexed == 12 and not report.failed
     return tree, out
+
+
+@pytest.fixture(scope="session")
+def local_cluster():
+    """A real ``distributed.LocalCluster`` with 2 worker processes, shared by the tests."""
+    from distributed import LocalCluster
+
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        yield cluster

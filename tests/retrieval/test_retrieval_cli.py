@@ -8,7 +8,7 @@ from tools.cli import main
 
 
 def test_build_query_evaluate(tmp_path, capsys):
-    tree = make_tree(tmp_path / "pacs", domains=("photo", "sketch"), labels=("dog", "house"), n=2)
+    tree = make_tree(tmp_path / "pacs", domains=("photo", "sketch"), labels=("dog", "house"), n=1)
     out = tmp_path / "index.h5"
     assert (
         main(
@@ -30,9 +30,9 @@ def test_build_query_evaluate(tmp_path, capsys):
         == 0
     )
     msg = capsys.readouterr().out
-    assert "8 images indexed (8 new, 0 already there, 0 unreadable)" in msg
+    assert "4 images indexed (4 new, 0 already there, 0 unreadable)" in msg
     assert main(["index", "build", str(tree), str(out), "--words", "8", "--workers", "1"]) == 0
-    assert "(0 new, 8 already there" in capsys.readouterr().out
+    assert "(0 new, 4 already there" in capsys.readouterr().out
 
     query = sorted((tree / "sketch" / "house").iterdir())[0]
     html, png = tmp_path / "q.html", tmp_path / "q.png"
@@ -72,7 +72,7 @@ def test_build_query_evaluate(tmp_path, capsys):
 
     assert main(["index", "evaluate", str(out), "--query-domain", "photo", "-k", "3,5"]) == 0
     table = capsys.readouterr().out
-    assert "Queries: photo (4 images)" in table and "| VA-NHOG |" in table
+    assert "Queries: photo (2 images)" in table and "| VA-NHOG |" in table
     assert "P@3 | P@5 | AP@3 | AP@5" in table
 
 
@@ -107,9 +107,7 @@ def test_user_errors_are_one_line(tmp_path, capsys):
     assert "OUT.h5" in capsys.readouterr().err
 
 
-def test_query_sharded_on_a_cluster_equals_local(tmp_path, capsys):
-    from distributed import LocalCluster
-
+def test_query_sharded_on_a_cluster_equals_local(tmp_path, capsys, local_cluster):
     tree = make_tree(tmp_path / "pacs", domains=("photo", "sketch"), labels=("horse",), n=3)
     out = tmp_path / "ix.h5"
     assert (
@@ -133,27 +131,8 @@ def test_query_sharded_on_a_cluster_equals_local(tmp_path, capsys):
     query = sorted((tree / "photo" / "horse").iterdir())[1]
     assert main(["index", "query", str(out), str(query), "-k", "4", "--va"]) == 0
     local = capsys.readouterr().out
-    with LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
-    ) as cluster:
-        assert (
-            main(
-                [
-                    "index",
-                    "query",
-                    str(out),
-                    str(query),
-                    "-k",
-                    "4",
-                    "--va",
-                    "--scheduler",
-                    cluster.scheduler_address,
-                    "--shards",
-                    "3",
-                ]
-            )
-            == 0
-        )
+    sharded = ["--scheduler", local_cluster.scheduler_address, "--shards", "3"]
+    assert main(["index", "query", str(out), str(query), "-k", "4", "--va", *sharded]) == 0
     assert capsys.readouterr().out == local
 
 

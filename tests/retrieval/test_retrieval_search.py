@@ -149,17 +149,12 @@ def test_store_streaming_equals_brute_force(store_with_nhog):
     assert ((part.indices >= 100) & (part.indices < 300)).all()
 
 
-def test_sharded_search_on_a_local_cluster(store_with_nhog):
-    from distributed import Client, LocalCluster
+def test_sharded_search_on_a_local_cluster(store_with_nhog, local_cluster):
+    from distributed import Client
 
     path, q, db, w = store_with_nhog
     ref_s, ref_i = brute(q, db, w, "sqeuclidean")
-    with (
-        LocalCluster(
-            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
-        ) as cluster,
-        Client(cluster) as client,
-    ):
+    with Client(local_cluster) as client:
         res = search_sharded(
             path,
             "descriptors",
