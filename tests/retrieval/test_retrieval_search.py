@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from retrieval.search import merge_topk, search, search_sharded, search_store, select_topk
 
@@ -180,3 +182,24 @@ def test_bad_metric_and_weights():
         search(q, db, metric="cosine")
     with pytest.raises(ValueError, match="expected 12 cells per query, got 5"):
         search(q, db, metric="canberra", weights=np.ones((5, 5)))
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    scores=st.lists(st.integers(0, 6), min_size=1, max_size=40),
+    cuts=st.lists(st.integers(0, 40), max_size=4),
+    k=st.integers(1, 12),
+)
+def test_merging_partial_topk_lists_equals_the_global_topk(scores, cuts, k):
+    """Any split of the images into shards, merged, gives the global top-k (ties by index)."""
+    s = np.array([scores], dtype=np.float64)  # few distinct values: many ties
+    idx = np.arange(s.shape[1])
+    edges = sorted({0, s.shape[1], *[min(c, s.shape[1]) for c in cuts]})
+    parts = [
+        select_topk(s[:, a:b], idx[a:b], k) for a, b in zip(edges[:-1], edges[1:], strict=True)
+    ]
+    ms, mi = merge_topk(parts, k)
+    order = np.lexsort((idx, s[0]))[:k]
+    np.testing.assert_array_equal(mi[0, : order.size], order)
+    np.testing.assert_array_equal(ms[0, : order.size], s[0, order])
+    assert (mi[0, order.size :] == -1).all()
