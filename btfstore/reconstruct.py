@@ -34,94 +34,39 @@ from typing import Any
 
 import numpy as np
 
-from formats.errors import NumericalError, SchemaError, where
+from formats.errors import NumericalError, SchemaError
 
+from .measurements import ArrayMeasurement, StoredMeasurement, _space_of, stored_measurement
 from .patches import PatchGrid, blend_patches, extract_patches, halo_rows
 from .sampling_plans import MAX_KAPPA, Plan, check_sample_count, measured_rows
+from .sparse_solve import (
+    DEFAULT_RCOND,
+    LstsqResult,
+    duplicate_samples,
+    lstsq,
+    pseudo_inverse,
+)
+
+__all__ = [
+    "DEFAULT_RCOND",
+    "ArrayMeasurement",
+    "LstsqResult",
+    "ReconstructionReport",
+    "Reconstructor",
+    "StoredMeasurement",
+    "coefficient_rows",
+    "duplicate_samples",
+    "lstsq",
+    "make_reconstructor",
+    "pseudo_inverse",
+    "reconstruct",
+    "reconstruct_rows",
+    "residual_rows",
+    "stored_measurement",
+]
+
 
 #: Default relative cut-off of singular values in the least-squares solve.
-DEFAULT_RCOND = 1e-10
-
-
-@dataclass
-class LstsqResult:
-    """A least-squares solve ``min ||A X - B||_F``.
-
-    Attributes
-    ----------
-    X
-        (k, m) solution.
-    kappa
-        ``s_max / s_min`` of ``A``.
-    rank
-        Singular values kept (above ``rcond * s_max``).
-    residual
-        ``||A X - B||_F / ||B||_F`` (0 for an all-zero ``B``).
-    """
-
-    X: np.ndarray
-    kappa: float
-    rank: int
-    residual: float
-
-
-def pseudo_inverse(
-    A: np.ndarray, *, rcond: float = DEFAULT_RCOND, max_kappa: float = MAX_KAPPA, what: str = "M U"
-) -> tuple[np.ndarray, float, int]:
-    """``(A^+, kappa(A), rank)`` from an SVD with an explicit relative cut-off ``rcond``.
-
-    Raises
-    ------
-    NumericalError
-        ``kappa(A) > max_kappa`` (rank-deficient or nearly so), or ``A`` has
-        fewer rows than columns.
-    """
-    A = np.asarray(A)
-    if A.shape[0] < A.shape[1]:
-        raise NumericalError(
-            f"{what}: {A.shape[0]} rows cannot determine {A.shape[1]} coefficients"
-        )
-    W, s, Vt = np.linalg.svd(A.astype(np.float64, copy=False), full_matrices=False)
-    if not np.all(np.isfinite(s)):
-        raise NumericalError(f"{what}: holds NaN or Inf")
-    kappa = float(s[0] / s[-1]) if s[-1] > 0 else math.inf
-    if not kappa <= max_kappa:
-        raise NumericalError(
-            f"{what}: kappa = {kappa:.3g} exceeds {max_kappa:.3g}: the plan has duplicated or "
-            "nearly collinear rows and cannot determine the basis coefficients; optimise the "
-            "plan (`cgstore btf plan`), add samples or lower the rank"
-        )
-    keep = s > rcond * s[0]
-    P = (Vt[keep].T / s[keep][None, :]) @ W[:, keep].T
-    return P, kappa, int(np.count_nonzero(keep))
-
-
-def lstsq(
-    A: np.ndarray, B: np.ndarray, *, rcond: float = DEFAULT_RCOND, max_kappa: float = MAX_KAPPA
-) -> LstsqResult:
-    """Stable least squares by SVD with explicit ``rcond``; kappa and residual reported.
-
-    Examples
-    --------
-    >>> A = np.vander(np.linspace(0, 1, 6), 3)
-    >>> r = lstsq(A, A @ np.array([[1.0], [2.0], [3.0]]))
-    >>> np.round(r.X.ravel(), 8).tolist(), r.rank
-    ([1.0, 2.0, 3.0], 3)
-    """
-    P, kappa, rank = pseudo_inverse(A, rcond=rcond, max_kappa=max_kappa)
-    B64 = np.asarray(B, np.float64)
-    X = P @ B64
-    nb = float(np.linalg.norm(B64))
-    res = float(np.linalg.norm(A @ X - B64) / nb) if nb > 0 else 0.0
-    return LstsqResult(X, kappa, rank, res)
-
-
-def duplicate_samples(plan: Plan) -> list[tuple[int, int]]:
-    """(light, view) pairs measured more than once."""
-    pairs, counts = np.unique(np.stack([plan.light, plan.view], 1), axis=0, return_counts=True)
-    return [tuple(int(v) for v in p) for p in pairs[counts > 1]]
-
-
 @dataclass
 class Reconstructor:
     """Per-channel operators of a sparse reconstruction (picklable, sent to Dask workers).
@@ -264,138 +209,6 @@ def make_reconstructor(
     return Reconstructor(
         Us, Ps, p, model.n_light, model.n_view, kappas, ranks, model.color_model, sample_dirs=dirs
     )
-
-
-# --------------------------------------------------------------------------- measurements
-
-
-@dataclass(frozen=True)
-class StoredMeasurement:
-    """The plan's images read from a stored ``btf`` (a full BTF or one holding those directions).
-
-    Attributes
-    ----------
-    path, group
-        The store and its ``btf`` group.
-    light, view
-        (n_s,) indices into the stored light and view dims, in plan order.
-    color_model
-        Range reduction to apply to linear data (``None``: use as stored).
-    """
-
-    path: str
-    group: str
-    light: tuple[int, ...]
-    view: tuple[int, ...]
-    color_model: dict[str, Any] | None
-    shape: tuple[int, int]  # (ny, nx)
-    color_space: str = "linear_rgb"
-
-    def read(self, y0: int, y1: int) -> np.ndarray:
-        """(n_s, channels, y1 - y0, nx) coded float64 images of texel rows ``y0:y1``."""
-        from formats.store import open_h5
-
-        light = np.asarray(self.light)
-        view = np.asarray(self.view)
-        with open_h5(self.path) as f:
-            dset = f[self.group]["reflectance"]
-            nc, nx = dset.shape[2], dset.shape[4]
-            out = np.empty((light.size, nc, y1 - y0, nx), np.float64)
-            for li in np.unique(light):
-                idx = np.nonzero(light == li)[0]
-                views = view[idx]
-                order = np.argsort(views)
-                block = dset[int(li), views[order].tolist(), :, y0:y1, :]
-                out[idx[order]] = block
-        if not np.all(np.isfinite(out)):
-            raise NumericalError(
-                f"{where(self.path, self.group, 'reflectance')}: measured images of rows "
-                f"{y0}:{y1} hold NaN or Inf"
-            )
-        if self.color_model is not None:
-            from formats.color_models import color_model_from_config
-
-            out = color_model_from_config(self.color_model).encode(out, axis=1)
-        return out
-
-
-@dataclass(frozen=True)
-class ArrayMeasurement:
-    """The plan's images held in memory: (n_s, channels, ny, nx), linear or coded."""
-
-    images: np.ndarray
-    color_model: dict[str, Any] | None
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        return (int(self.images.shape[2]), int(self.images.shape[3]))
-
-    def read(self, y0: int, y1: int) -> np.ndarray:
-        out = np.asarray(self.images[:, :, y0:y1], np.float64)
-        if not np.all(np.isfinite(out)):
-            raise NumericalError(f"measured images of rows {y0}:{y1} hold NaN or Inf")
-        if self.color_model is not None:
-            from formats.color_models import color_model_from_config
-
-            out = color_model_from_config(self.color_model).encode(out, axis=1)
-        return out
-
-
-def stored_measurement(
-    path: str | os.PathLike, group: str | None, model: Any, plan: Plan, *, atol_rad: float = 1e-4
-) -> StoredMeasurement:
-    """Locate the plan's (light, view) directions in a stored ``btf`` by their angles.
-
-    Raises
-    ------
-    SchemaError
-        A planned direction is not in the store (within ``atol_rad``), or the
-        data's colour space does not match the basis.
-    """
-    from formats import store
-
-    from .sampling import Sampling, angular_distance, nearest_directions
-
-    path = os.fspath(path)
-    group = store.resolve_group(path, group)
-    ds = store.open_dataset(path, group)
-    try:
-        space = str(ds.attrs.get("color_space"))
-        found = {}
-        for kind in ("light", "view"):
-            have = Sampling(kind, ds[f"{kind}_theta"].values, ds[f"{kind}_phi"].values)
-            idx = getattr(plan, kind)
-            want = Sampling(
-                kind, getattr(model, f"{kind}_theta")[idx], getattr(model, f"{kind}_phi")[idx]
-            )
-            near = nearest_directions(have, want.theta, want.phi)
-            err = angular_distance(have.subset(near), want)
-            if np.any(err > atol_rad):
-                bad = int(np.argmax(err))
-                raise SchemaError(
-                    f"{where(path, group)}: planned {kind} direction (theta "
-                    f"{np.degrees(want.theta[bad]):.2f} deg, phi {np.degrees(want.phi[bad]):.2f} "
-                    f"deg) is not measured (nearest is {np.degrees(err[bad]):.2f} deg away)"
-                )
-            found[kind] = tuple(int(i) for i in near)
-        shape = (int(ds.sizes["y"]), int(ds.sizes["x"]))
-    finally:
-        ds.close()
-    config = model.color_model
-    if space != "linear_rgb":
-        if config is not None and space != _space_of(config):
-            raise SchemaError(
-                f"{where(path, group)}: measurement is in {space!r}, the basis models "
-                f"{_space_of(config)!r} values of linear RGB data"
-            )
-        config = None
-    return StoredMeasurement(path, group, found["light"], found["view"], config, shape, space)
-
-
-def _space_of(config: dict[str, Any]) -> str:
-    from formats.color_models import color_model_from_config
-
-    return color_model_from_config(config).color_space
 
 
 # --------------------------------------------------------------------------- blocks

@@ -10,7 +10,7 @@ MODULES = [
     "btfstore.patches",
     "btfstore.linear_models",
     "btfstore.sampling_plans",
-    "btfstore.reconstruct",
+    "btfstore.sparse_solve",
     "btfstore.sparse_errors",
 ]
 
