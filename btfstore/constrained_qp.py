@@ -162,7 +162,7 @@ def alternate_synthesis_and_qp(
     *,
     alpha: float = 1.0,
     beta: float = 1.0,
-    tol: float = 1e-3,
+    tol: float = 1e-2,
     max_iter: int = 5,
     progress: Callable[[str], None] | None = None,
 ) -> AlternationResult:

@@ -38,7 +38,7 @@ import numpy as np
 from formats.errors import SchemaError
 
 from .constrained_qp import AlternationResult, alternate_synthesis_and_qp
-from .enlarge_inputs import EnlargementInputs, Region, prepare_inputs
+from .enlarge_inputs import EnlargementInputs, Region, SampleSVD, prepare_inputs
 from .statistical_synthesis import statistical_synthesis
 from .texture_optimisation import (
     PAPER_LAMBDA,
@@ -194,7 +194,7 @@ def enlarge_btf(
     n_components: int | None = 32,
     alpha: float = 1.0,
     beta: float = 1.0,
-    tol: float = 1e-3,
+    tol: float = 1e-2,
     max_qp_iter: int = 5,
     pyramid_height: int | None = None,
     matched_scales: int | None = None,
@@ -203,6 +203,7 @@ def enlarge_btf(
     svd_method: str = "auto",
     work_dir: str | os.PathLike | None = None,
     overwrite: bool = False,
+    sample: SampleSVD | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> EnlargementResult:
     """Enlarge the sample region of a stored BTF to the target region (Algorithm 1).
@@ -245,6 +246,10 @@ def enlarge_btf(
         Folder for the cropped sample (default a temporary folder).
     overwrite
         Replace ``out_group`` if ``out_path`` holds it.
+    sample
+        Precomputed SVD of the sample region (see
+        :func:`btfstore.enlarge_inputs.prepare_inputs`), e.g. shared by the
+        three constraint sets of an experiment.
     progress
         Optional ``progress(message)`` per stage, level and iteration.
 
@@ -267,6 +272,7 @@ def enlarge_btf(
             n_random=n_random,
             seed=seed,
             svd_method=svd_method,
+            sample=sample,
         )
     seconds["inputs"] = time.perf_counter() - t0
     k = inputs.sample.S.size

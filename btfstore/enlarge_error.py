@@ -41,15 +41,15 @@ def _column_sums(
     group: str,
     region: Region,
     U: np.ndarray,
-    Z: np.ndarray,
+    Zs: list[np.ndarray],
     color_model: dict[str, Any],
     max_bytes: int,
-) -> tuple[float, int]:
+) -> tuple[np.ndarray, int]:
     from formats.blocks import iter_blocks
     from formats.color_models import color_model_from_config
 
     model = color_model_from_config(color_model)
-    total, count = 0.0, 0
+    totals, count = np.zeros(len(Zs)), 0
     for block in iter_blocks(
         path,
         group,
@@ -64,17 +64,17 @@ def _column_sums(
         nl, nv, nc, by, bx = data.shape
         ref = data.reshape(nl * nv * nc, by * bx)
         rows = slice(block.start - region.y0, block.stop - region.y0)
-        approx = U @ Z[:, rows].reshape(Z.shape[0], -1)
-        diff = ref - approx
-        col = np.sqrt(np.mean(diff * diff, axis=0))
-        if not np.isfinite(col).all():
-            raise NumericalError(
-                f"{where(path, group, 'reflectance')}: ABRDF RMSE is not finite in texel rows "
-                f"{block.start}:{block.stop}"
-            )
-        total += float(col.sum())
-        count += col.size
-    return total, count
+        for i, Z in enumerate(Zs):
+            diff = ref - U @ Z[:, rows].reshape(Z.shape[0], -1)
+            col = np.sqrt(np.mean(diff * diff, axis=0))
+            if not np.isfinite(col).all():
+                raise NumericalError(
+                    f"{where(path, group, 'reflectance')}: ABRDF RMSE is not finite in texel "
+                    f"rows {block.start}:{block.stop}"
+                )
+            totals[i] += float(col.sum())
+        count += by * bx
+    return totals, count
 
 
 def region_rmse(
@@ -82,11 +82,11 @@ def region_rmse(
     group: str,
     region: Region | str,
     U: np.ndarray,
-    Z: np.ndarray,
+    Z: np.ndarray | list[np.ndarray],
     color_model: dict[str, Any],
     *,
     max_bytes: int = 64 * 2**20,
-) -> float:
+) -> Any:
     """Eq. 11 of ``U @ Z`` against the stored BTF in ``region``, one pass over its blocks.
 
     Parameters
@@ -98,25 +98,30 @@ def region_rmse(
     U
         (rows, k) basis, rows stacking (light, view, channel).
     Z
-        (k, h, w) Sigma V^T.
+        (k, h, w) Sigma V^T, or a list of them (all scored in the same pass).
+    color_model
+        Configuration of the range reduction of the rows of ``U``.
+
+    Returns
+    -------
+    float or list of float
+        One error per ``Z``.
     """
     from .enlarge_inputs import btf_extent
 
     region = parse_region(region)
     group, height, width = btf_extent(path, group)
     check_region(region, height, width, "error region", where(path, group))
-    if Z.shape[1:] != (region.h, region.w):
-        raise ValueError(f"ABRDF RMSE: Z is {Z.shape[1:]}, the region {(region.h, region.w)}")
-    total, count = _column_sums(
-        path,
-        group,
-        region,
-        np.asarray(U, np.float64),
-        np.asarray(Z, np.float64),
-        color_model,
-        max_bytes,
+    many = isinstance(Z, list | tuple)
+    Zs = [np.asarray(z, np.float64) for z in (Z if many else [Z])]
+    for z in Zs:
+        if z.shape[1:] != (region.h, region.w):
+            raise ValueError(f"ABRDF RMSE: Z is {z.shape[1:]}, the region {(region.h, region.w)}")
+    totals, count = _column_sums(
+        path, group, region, np.asarray(U, np.float64), Zs, color_model, max_bytes
     )
-    return total / max(count, 1)
+    values = [float(t) / max(count, 1) for t in totals]
+    return values if many else values[0]
 
 
 def reference_error(

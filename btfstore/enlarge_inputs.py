@@ -295,7 +295,8 @@ def sample_svd(
         ``"numpy"``: read the matrix and use :func:`numpy.linalg.svd`;
         ``"empca"`` / ``"merge"``: out of core through
         :func:`btfstore.compress.compress_btf` (``layout="fmf"``);
-        ``"auto"``: numpy up to :data:`IN_MEMORY_SVD_BYTES`, else EM-PCA.
+        ``"auto"``: numpy up to :data:`IN_MEMORY_SVD_BYTES`, else eigenspace
+        merging (one pass over the data).
     color_model
         Range reduction (the paper's ``yuv_log``).
     """
@@ -309,7 +310,7 @@ def sample_svd(
     matrix = BTFMatrix(os.fspath(crop_path), group, color_model=config)
     n, m = matrix.shape
     if method == "auto":
-        method = "numpy" if 8 * n * m <= IN_MEMORY_SVD_BYTES else "empca"
+        method = "numpy" if 8 * n * m <= IN_MEMORY_SVD_BYTES else "merge"
     if method == "numpy":
         _, _, ny, nx = matrix.shape5[1:]
         B = matrix.read(0, ny)
@@ -442,6 +443,7 @@ def prepare_inputs(
     n_random: int = 9,
     seed: int = 0,
     svd_method: str = "auto",
+    sample: SampleSVD | None = None,
 ) -> EnlargementInputs:
     """Build the inputs of Algorithm 1 from a stored, spatially complete ``btf``.
 
@@ -464,6 +466,9 @@ def prepare_inputs(
         Random pairs besides the top one for ``"random10"``, and their seed.
     svd_method
         ``"auto"``, ``"numpy"``, ``"empca"`` or ``"merge"`` (see :func:`sample_svd`).
+    sample
+        A precomputed SVD of the same sample region (e.g. shared by runs with
+        different constraint sets); ``rank`` and ``svd_method`` are then unused.
 
     Raises
     ------
@@ -483,9 +488,15 @@ def prepare_inputs(
     finally:
         ds.close()
     pairs = constraint_pairs(constraints, lt, vt, n_random=n_random, seed=seed)
-    crop_path = os.path.join(os.fspath(work_dir), "sample.h5")
-    crop_group = crop_btf(path, group, sample_region, crop_path, overwrite=True)
-    sample = sample_svd(crop_path, crop_group, rank, method=svd_method)
+    if sample is None:
+        crop_path = os.path.join(os.fspath(work_dir), "sample.h5")
+        crop_group = crop_btf(path, group, sample_region, crop_path, overwrite=True)
+        sample = sample_svd(crop_path, crop_group, rank, method=svd_method)
+    elif sample.V.shape[1:] != (sample_region.h, sample_region.w):
+        raise SchemaError(
+            f"{loc}: the given sample SVD is {sample.V.shape[1]} x {sample.V.shape[2]} texels, "
+            f"the sample region {sample_region.h} x {sample_region.w}"
+        )
     images, sample_images = read_constraint_images(
         path, group, pairs, [target, sample_region], sample.color_model
     )

@@ -151,3 +151,32 @@ def test_pipeline_writes_decodable_factors_that_meet_the_constraints(wood_store,
         wood_store, "btf/wood", "16,0,16,16", inp.sample.U, res.Z_final, inp.sample.color_model
     )
     assert e == pytest.approx(abrdf_rmse_columns(ref, approx), rel=1e-10)
+
+
+def test_a_shared_sample_svd_gives_the_same_inputs(wood_store, inputs, tmp_path):
+    again = prepare_inputs(
+        wood_store,
+        "btf/wood",
+        "4,0,16,16",
+        constraints="random10",
+        target_region="16,0,16,16",
+        work_dir=tmp_path,
+        seed=2,
+        sample=inputs.sample,
+    )
+    np.testing.assert_array_equal(again.A, inputs.A)
+    np.testing.assert_array_equal(again.constraints.images, inputs.constraints.images)
+    with pytest.raises(
+        SchemaError, match="given sample SVD is 16 x 16 texels, the sample region 8 x 8"
+    ):
+        prepare_inputs(wood_store, None, "0,0,8,8", work_dir=tmp_path, sample=inputs.sample)
+
+
+def test_several_results_are_scored_in_one_pass(wood_store, inputs):
+    rng = np.random.default_rng(0)
+    Zs = [inputs.Z + rng.standard_normal(inputs.Z.shape) for _ in range(2)]
+    U, cm = inputs.sample.U, inputs.sample.color_model
+    many = region_rmse(wood_store, "btf/wood", "4,0,16,16", U, Zs, cm, max_bytes=50_000)
+    singles = [region_rmse(wood_store, "btf/wood", "4,0,16,16", U, z, cm) for z in Zs]
+    np.testing.assert_allclose(many, singles, rtol=1e-12)
+    assert region_rmse(wood_store, "btf/wood", "4,0,16,16", U, inputs.Z, cm) < 1e-9
