@@ -133,12 +133,14 @@ def gist(
         img = np.pad(img, b, mode="symmetric")
     h, w = img.shape
     bank = gabor_bank(h, w, tuple(orientations_per_scale))
-    spec = np.fft.fft2(img)
+    import scipy.fft
+
+    spec = scipy.fft.fft2(img)
     n_sc, n_or = len(orientations_per_scale), orientations_per_scale[0]
+    energy = np.abs(scipy.fft.ifft2(spec[None] * bank, axes=(-2, -1), overwrite_x=True))
+    if b:
+        energy = energy[:, b : h - b, b : w - b]
     out = np.empty((grid * grid, n_sc, n_or))
     for k in range(bank.shape[0]):
-        energy = np.abs(np.fft.ifft2(spec * bank[k]))
-        if b:
-            energy = energy[b : h - b, b : w - b]
-        out[:, k // n_or, k % n_or] = _block_means(energy, grid).ravel()
+        out[:, k // n_or, k % n_or] = _block_means(energy[k], grid).ravel()
     return out
