@@ -204,7 +204,9 @@ def run(
     t0 = time.perf_counter()
     crop_btf(store_path, GROUP, target, work / "target.h5", overwrite=True)
     ref = sample_svd(work / "target.h5", "btf/sample", cfg["rank"])
-    e_ref = region_rmse(store_path, GROUP, target, ref.U, ref.Z, ref.color_model)
+    e_ref, ref_bias = region_rmse(
+        store_path, GROUP, target, ref.U, ref.Z, ref.color_model, with_bias=True
+    )
     t_ref = time.perf_counter() - t0
 
     model = color_model_from_config(ref.color_model)
@@ -243,13 +245,14 @@ def run(
         )
         wall = time.perf_counter() - t0
         U = res.inputs.sample.U
-        errs = region_rmse(
+        errs, bias = region_rmse(
             store_path,
             GROUP,
             target,
             U,
             [res.Z_texture, res.Z_synthesis, res.Z_final],
             res.inputs.sample.color_model,
+            with_bias=True,
         )
         s = res.seconds
         row = {
@@ -259,6 +262,9 @@ def run(
             "(2) TO+SS": errs[1],
             "(3) QP": errs[2],
             "E_ref": e_ref,
+            "bias logY (3)": float(bias[2, 0]),
+            "bias U/Y (3)": float(bias[2, 1]),
+            "bias V/Y (3)": float(bias[2, 2]),
             "constraint images s": s["inputs"],
             "TO s": s["texture_optimisation"],
             "SS+QP s": s["synthesis_and_qp"],
@@ -289,6 +295,7 @@ def run(
         "lambda": details["top"]["lambda"],
         "generate_s": t_generate,
         "reference_s": t_ref,
+        "reference_bias": ref_bias.tolist(),
         "sample_svd_s": t_sample,
         "rows": rows,
         "details": details,
@@ -339,6 +346,10 @@ def main(argv: list[str] | None = None) -> int:
             f"lambda {out['lambda']:.1f}",
             "Average ABRDF RMSE (Eq. 11, log range-reduced space):",
             markdown_table(out["rows"], cols),
+            "Mean signed error of the final result per coded channel (brightness / colour shift):",
+            markdown_table(
+                out["rows"], ["constraints", "bias logY (3)", "bias U/Y (3)", "bias V/Y (3)"]
+            ),
             "Run times [s] (generation " + f"{out['generate_s']:.1f} s, sample crop + SVD "
             f"{out['sample_svd_s']:.1f} s (shared), E_ref {out['reference_s']:.1f} s, whole "
             f"benchmark {out['total_s']:.1f} s):",

@@ -44,12 +44,13 @@ def _column_sums(
     Zs: list[np.ndarray],
     color_model: dict[str, Any],
     max_bytes: int,
-) -> tuple[np.ndarray, int]:
+) -> tuple[np.ndarray, int, np.ndarray]:
     from formats.blocks import iter_blocks
     from formats.color_models import color_model_from_config
 
     model = color_model_from_config(color_model)
     totals, count = np.zeros(len(Zs)), 0
+    bias: np.ndarray | None = None
     for block in iter_blocks(
         path,
         group,
@@ -73,8 +74,13 @@ def _column_sums(
                     f"rows {block.start}:{block.stop}"
                 )
             totals[i] += float(col.sum())
+            if bias is None:
+                bias = np.zeros((len(Zs), nc))
+            bias[i] -= diff.reshape(-1, nc, by * bx).sum(axis=(0, 2))
         count += by * bx
-    return totals, count
+    n_rows = U.shape[0]
+    assert bias is not None
+    return totals, count, bias / max(count * n_rows // bias.shape[1], 1)
 
 
 def region_rmse(
@@ -86,6 +92,7 @@ def region_rmse(
     color_model: dict[str, Any],
     *,
     max_bytes: int = 64 * 2**20,
+    with_bias: bool = False,
 ) -> Any:
     """Eq. 11 of ``U @ Z`` against the stored BTF in ``region``, one pass over its blocks.
 
@@ -102,10 +109,15 @@ def region_rmse(
     color_model
         Configuration of the range reduction of the rows of ``U``.
 
+    with_bias
+        Also return the mean signed error ``mean(M~ - M)`` per coded channel
+        (e.g. log Y, U/Y, V/Y: a brightness or colour shift).
+
     Returns
     -------
     float or list of float
-        One error per ``Z``.
+        One error per ``Z``; with ``with_bias`` a pair (errors, bias) with
+        bias (channel,) or (len(Z), channel).
     """
     from .enlarge_inputs import btf_extent
 
@@ -117,10 +129,12 @@ def region_rmse(
     for z in Zs:
         if z.shape[1:] != (region.h, region.w):
             raise ValueError(f"ABRDF RMSE: Z is {z.shape[1:]}, the region {(region.h, region.w)}")
-    totals, count = _column_sums(
+    totals, count, bias = _column_sums(
         path, group, region, np.asarray(U, np.float64), Zs, color_model, max_bytes
     )
     values = [float(t) / max(count, 1) for t in totals]
+    if with_bias:
+        return (values, bias) if many else (values[0], bias[0])
     return values if many else values[0]
 
 

@@ -180,3 +180,15 @@ def test_several_results_are_scored_in_one_pass(wood_store, inputs):
     singles = [region_rmse(wood_store, "btf/wood", "4,0,16,16", U, z, cm) for z in Zs]
     np.testing.assert_allclose(many, singles, rtol=1e-12)
     assert region_rmse(wood_store, "btf/wood", "4,0,16,16", U, inputs.Z, cm) < 1e-9
+
+
+def test_bias_is_the_mean_signed_error_per_channel(wood_store, inputs):
+    rng = np.random.default_rng(1)
+    delta = rng.standard_normal(inputs.Z.shape)
+    U, cm = inputs.sample.U, inputs.sample.color_model
+    err, bias = region_rmse(
+        wood_store, "btf/wood", "4,0,16,16", U, inputs.Z + delta, cm, with_bias=True
+    )
+    shift = (U @ delta.reshape(delta.shape[0], -1)).reshape(-1, 3, 256)
+    np.testing.assert_allclose(bias, shift.mean(axis=(0, 2)), atol=1e-9)
+    assert err == pytest.approx(abrdf_rmse_columns(np.zeros((192, 256)), shift.reshape(192, 256)))
