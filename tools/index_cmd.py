@@ -10,7 +10,7 @@ command = click.Group(
 
 
 @command.command("build")
-@click.argument("paths", nargs=-1, required=True, type=click.Path())
+@click.argument("paths", nargs=-1, required=True, type=click.Path(), metavar="IMAGES... OUT.h5")
 @click.option(
     "--descriptors",
     default="spsift,gist,nhog",
