@@ -28,6 +28,7 @@ When the obstacle geometry of a cycle is known (``theta_G``, distance
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -62,6 +63,8 @@ PARAMETER_UNITS = {
     "alpha": "1",
     "beta": "m rad-1",
     "distance": "m",
+    "head_offset": "rad",
+    "eye_offset": "rad",
 }
 
 
@@ -441,7 +444,9 @@ def to_dataset(
             result.table(),
             {
                 "long_name": "fitted model parameters (angles rad, times s)",
-                "parameter_units": str({n: PARAMETER_UNITS.get(n, "rad") for n in result.names}),
+                "parameter_units": json.dumps(
+                    {n: PARAMETER_UNITS.get(n, "rad") for n in result.names}
+                ),
             },
         ),
         fit_rmse_head=(("cycle",), result.rmse_head_deg, {"units": "degree"}),
