@@ -165,6 +165,28 @@ def write_renders(
     plt.close(fig)
 
 
+def plot_time_error(path: Path, rows: list[dict[str, Any]], e_ref: float) -> None:
+    """Error of stages (1)-(3) against the time to reach them, one line per constraint set."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 3.8))
+    for row in rows:
+        errs = [row["(1) TO"], row["(2) TO+SS"], row["(3) QP"]]
+        ax.plot(row["stage times s"], errs, marker="o", label=row["constraints"])
+        for t, e, name in zip(row["stage times s"], errs, ("1", "2", "3"), strict=True):
+            ax.annotate(name, (t, e), textcoords="offset points", xytext=(3, 3), fontsize=8)
+    ax.axhline(e_ref, color="k", ls=":", label="E_ref (rank-k truth)")
+    ax.set_xlabel("time to reach the stage [s] (sample SVD + inputs + TO (+ SS/QP))")
+    ax.set_ylabel("average ABRDF RMSE (Eq. 11)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
 # --------------------------------------------------------------------------- the run
 
 
@@ -255,6 +277,12 @@ def run(
             with_bias=True,
         )
         s = res.seconds
+        t_stage1 = t_sample + s["inputs"] + s["texture_optimisation"]
+        stage_times = [
+            t_stage1,
+            t_stage1 + res.alternation.synthesis_seconds[0],
+            t_stage1 + s["synthesis_and_qp"],
+        ]
         row = {
             "constraints": kind,
             "images": len(res.inputs.constraints.pairs),
@@ -270,10 +298,20 @@ def run(
             "SS+QP s": s["synthesis_and_qp"],
             "total s": wall,
             "QP iters": len(res.alternation.changes),
+            "stage times s": stage_times,
         }
         rows.append(row)
         details[kind] = res.summary()
         print(markdown_table([row], list(row)), file=sys.stderr)
+        if kind == "top":
+            for label, Zs in (("top (1) TO", res.Z_texture), ("top (2) TO+SS", res.Z_synthesis)):
+                panels.append(
+                    (
+                        label,
+                        render_flat(U, Zs, flat_pair, n_view, model),
+                        render_cylinder(U, Zs, dirs, dirs, model),
+                    )
+                )
         panels.append(
             (
                 f"{kind} (3)",
@@ -285,6 +323,7 @@ def run(
     png = RESULTS / f"btf_enlarge_{setting}.png"
     RESULTS.mkdir(parents=True, exist_ok=True)
     write_renders(png, panels, exposure)
+    plot_time_error(RESULTS / f"btf_enlarge_{setting}_time_error.png", rows, e_ref)
     return {
         "setting": setting,
         "texture": [ny, nx],
@@ -301,6 +340,7 @@ def run(
         "details": details,
         "paper_wood": PAPER_WOOD,
         "png": str(png),
+        "time_error_png": str(RESULTS / f"btf_enlarge_{setting}_time_error.png"),
     }
 
 
@@ -356,7 +396,7 @@ def main(argv: list[str] | None = None) -> int:
             markdown_table(out["rows"], times),
             "Paper, Table 1 (c) wood (measured wood, Dome I, 128 x 128):",
             markdown_table(paper, cols[:1] + cols[2:]),
-            f"Renders: {out['png']}",
+            f"Renders: {out['png']}; time vs error: {out['time_error_png']}",
         ]
     )
     print(text)

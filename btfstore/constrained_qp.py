@@ -28,6 +28,7 @@ point nearest to ``x0``.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -144,6 +145,8 @@ class AlternationResult:
         ``max |A z - b|`` after each QP.
     converged
         Whether the change fell below ``tol``.
+    synthesis_seconds, qp_seconds
+        Wall time of each statistical synthesis and each QP solve [s].
     """
 
     Z: np.ndarray
@@ -152,6 +155,8 @@ class AlternationResult:
     changes: list[float] = field(default_factory=list)
     residuals: list[float] = field(default_factory=list)
     converged: bool = False
+    synthesis_seconds: list[float] = field(default_factory=list)
+    qp_seconds: list[float] = field(default_factory=list)
 
 
 def alternate_synthesis_and_qp(
@@ -194,8 +199,11 @@ def alternate_synthesis_and_qp(
     bf = b.reshape(b.shape[0], -1)
     result: AlternationResult | None = None
     for it in range(max_iter):
+        t0 = time.perf_counter()
         Rs = synthesise(R)
+        t1 = time.perf_counter()
         sol = solve_equality_qp(A, bf, R.reshape(k, -1), Rs.reshape(k, -1), alpha=alpha, beta=beta)
+        t2 = time.perf_counter()
         new = sol.x.reshape(k, H, W)
         change = float(np.linalg.norm(new - R) / max(np.linalg.norm(R), 1e-300))
         residual = constraint_residual(A, bf, sol.x)
@@ -203,6 +211,8 @@ def alternate_synthesis_and_qp(
             result = AlternationResult(new, Rs, Rs)
         result.Z, result.Z_last_synthesis = new, Rs
         result.changes.append(change)
+        result.synthesis_seconds.append(t1 - t0)
+        result.qp_seconds.append(t2 - t1)
         result.residuals.append(residual)
         if progress is not None:
             progress(

@@ -115,6 +115,8 @@ class EnlargementResult:
             "qp_converged": self.alternation.converged,
             "qp_changes": self.alternation.changes,
             "constraint_residual": self.alternation.residuals[-1],
+            "synthesis_seconds": self.alternation.synthesis_seconds,
+            "qp_seconds": self.alternation.qp_seconds,
             "seconds": self.seconds,
             "output": self.output,
             "group": self.group,
