@@ -28,11 +28,14 @@ def test_enlarge_command_writes_factors_and_reports_progress(wood_store, tmp_pat
             "--progress",
             "--max-iter",
             "3",
+            "--qp-iter",
+            "2",
         ],
     )
     assert result.exit_code == 0, result.output
     assert "texture optimisation level 1" in result.output  # stderr is mixed in by CliRunner
     assert "wrote" in result.output and "mean" in result.output
+    assert "synthesis + QP iteration 2" in result.output
     values = decode_factors(out, "btf_factors/wood_enlarged_mean", lights=[0], views=[0])
     assert values.shape == (1, 1, 3, 16, 32) and np.isfinite(values).all()
     assert commands == [enlarge]

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.linalg import null_space
 
 from btfstore.constrained_qp import (
@@ -97,3 +99,25 @@ def test_alternation_rejects_constraint_images_of_the_wrong_size():
     A, b, _, _ = _problem(m=3, k=5, P=12)
     with pytest.raises(SchemaError, match="constraint images are 4 x 3 texels, the synthesised"):
         alternate_synthesis_and_qp(np.zeros((5, 3, 4)), A, b.reshape(3, 4, 3), lambda R: R)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    m=st.integers(1, 6),
+    extra=st.integers(0, 10),
+    alpha=st.floats(0.0, 5.0),
+    beta=st.floats(0.1, 5.0),
+    seed=st.integers(0, 2**31 - 1),
+)
+def test_kkt_conditions_hold_for_random_problems(m, extra, alpha, beta, seed):
+    rng = np.random.default_rng(seed)
+    k = m + extra
+    A = rng.standard_normal((m, k))
+    b = rng.standard_normal((m, 3))
+    b1, b2 = rng.standard_normal((k, 3)), rng.standard_normal((k, 3))
+    sol = solve_equality_qp(A, b, b1, b2, alpha=alpha, beta=beta)
+    scale = 1.0 + np.abs(b).max() + np.abs(b1).max() + np.abs(b2).max()
+    # primal feasibility and stationarity Q x + c + A^T nu = 0
+    assert constraint_residual(A, b, sol.x) < 1e-8 * scale * np.linalg.cond(A)
+    grad = 2 * (alpha + beta) * sol.x - 2 * (alpha * b1 + beta * b2) + A.T @ sol.nu
+    assert np.abs(grad).max() < 1e-8 * scale * np.linalg.cond(A) ** 2

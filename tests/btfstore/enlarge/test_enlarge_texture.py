@@ -51,7 +51,7 @@ def test_a_shifted_target_is_copied_from_the_right_place():
     big_C = _smooth(rng, (3, 24, 24))
     Z, C_S = big_Z[:, :, :20], big_C[:, :, :20]
     target_C = big_C[:, :, 4:]
-    out = texture_optimisation(Z, C_S, target_C, levels=(1.0,), n_components=None, step=1)
+    out = texture_optimisation(Z, C_S, target_C, levels=(1.0,), n_components=32, step=1)
     # columns 0..8 of the target are covered only by neighbourhoods inside the overlap
     np.testing.assert_allclose(out.Z[:, :, :9], big_Z[:, :, 4:13], atol=1e-9)
 
