@@ -24,7 +24,9 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit, prange
+from llvmlite import ir
+from numba import njit, prange, types
+from numba.extending import intrinsic
 
 _TINY = np.float32(np.finfo(np.float32).tiny)
 
@@ -44,6 +46,18 @@ class TopK:
 
 
 # --------------------------------------------------------------------------- numba kernels
+
+
+@intrinsic
+def half_bits_to_float32(typingctx, bits):  # pragma: no cover - compiled
+    """float32 value of float16 bits (``uint16``): LLVM ``fpext half``, i.e. F16C vcvtph2ps."""
+    if bits != types.uint16:
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.fpext(builder.bitcast(args[0], ir.HalfType()), ir.FloatType())
+
+    return types.float32(types.uint16), codegen
 
 
 #: Features per accumulation chunk of the kernels (float32 partial sums, float64 total).
@@ -103,8 +117,8 @@ def sqeuclidean_kernel(x, q, wf, active, chunk, out):  # pragma: no cover - comp
 
 
 @njit(parallel=True, fastmath=True, cache=True)
-def canberra_kernel_f16(x, q, wf, active, chunk, lut, out):  # pragma: no cover - compiled
-    """:func:`canberra_kernel` on float16 rows given as ``uint16`` bits (``lut`` decodes)."""
+def canberra_kernel_f16(x, q, wf, active, chunk, out):  # pragma: no cover - compiled
+    """:func:`canberra_kernel` on float16 rows given as ``uint16`` bits (decoded in registers)."""
     n = x.shape[1]
     for b in prange(x.shape[0]):
         xb = x[b]
@@ -120,14 +134,14 @@ def canberra_kernel_f16(x, q, wf, active, chunk, lut, out):  # pragma: no cover 
                 s = np.float32(0.0)
                 for i in range(s0, s1):
                     a = qj[i]
-                    v = lut[xb[i]]
+                    v = half_bits_to_float32(xb[i])
                     s += wj[i] * (abs(a - v) / max(abs(a) + abs(v), _TINY))
                 acc += s
             out[j, b] = acc
 
 
 @njit(parallel=True, fastmath=True, cache=True)
-def sqeuclidean_kernel_f16(x, q, wf, active, chunk, lut, out):  # pragma: no cover - compiled
+def sqeuclidean_kernel_f16(x, q, wf, active, chunk, out):  # pragma: no cover - compiled
     """:func:`sqeuclidean_kernel` on float16 rows given as ``uint16`` bits."""
     n = x.shape[1]
     for b in prange(x.shape[0]):
@@ -143,31 +157,20 @@ def sqeuclidean_kernel_f16(x, q, wf, active, chunk, lut, out):  # pragma: no cov
                 s1 = min(s0 + chunk, n)
                 s = np.float32(0.0)
                 for i in range(s0, s1):
-                    d = qj[i] - lut[xb[i]]
+                    d = qj[i] - half_bits_to_float32(xb[i])
                     s += wj[i] * (d * d)
                 acc += s
             out[j, b] = acc
 
 
 @njit(parallel=True, cache=True)
-def half_to_float32(x, lut):  # pragma: no cover - compiled
+def half_to_float32(x):  # pragma: no cover - compiled
     """Decode (rows, F) float16 bits (``uint16``) to float32 in parallel (numpy's cast is slow)."""
     out = np.empty(x.shape, dtype=np.float32)
     for b in prange(x.shape[0]):
         for i in range(x.shape[1]):
-            out[b, i] = lut[x[b, i]]
+            out[b, i] = half_bits_to_float32(x[b, i])
     return out
-
-
-_HALF_LUT: np.ndarray | None = None
-
-
-def half_lut() -> np.ndarray:
-    """The 65536 float32 values of every float16 bit pattern."""
-    global _HALF_LUT
-    if _HALF_LUT is None:
-        _HALF_LUT = np.arange(65536, dtype=np.uint16).view(np.float16).astype(np.float32)
-    return _HALF_LUT
 
 
 def _feature_weights(weights: np.ndarray, n_features: int) -> tuple[np.ndarray, np.ndarray, int]:
@@ -230,7 +233,7 @@ def block_scores(
         ``"numba"``, ``"blas"`` (sqeuclidean only) or ``"auto"`` (BLAS from 4 queries on).
     """
     half = np.asarray(block).dtype == np.float16
-    if half:  # keep float16 in memory; decode in the kernels through a lookup table
+    if half:  # keep float16 in memory; the kernels decode it in registers
         x = np.ascontiguousarray(block).view(np.uint16)
     else:
         x = np.ascontiguousarray(block, dtype=np.float32)
@@ -239,7 +242,7 @@ def block_scores(
     qflat = queries.reshape(queries.shape[0], -1)
     out = np.empty((queries.shape[0], nb))
     if metric == "intersection":
-        intersection_kernel(half_to_float32(flat, half_lut()) if half else flat, qflat, out)
+        intersection_kernel(half_to_float32(flat) if half else flat, qflat, out)
         return out
     if metric not in ("canberra", "sqeuclidean"):
         raise ValueError(
@@ -251,15 +254,15 @@ def block_scores(
     if not use_blas:
         wf, active, chunk = _feature_weights(weights, x.shape[2])
         if metric == "canberra" and half:
-            canberra_kernel_f16(flat, qflat, wf, active, chunk, half_lut(), out)
+            canberra_kernel_f16(flat, qflat, wf, active, chunk, out)
         elif metric == "canberra":
             canberra_kernel(flat, qflat, wf, active, chunk, out)
         elif half:
-            sqeuclidean_kernel_f16(flat, qflat, wf, active, chunk, half_lut(), out)
+            sqeuclidean_kernel_f16(flat, qflat, wf, active, chunk, out)
         else:
             sqeuclidean_kernel(flat, qflat, wf, active, chunk, out)
         return out
-    x64 = (half_to_float32(flat, half_lut()) if half else flat).astype(np.float64)
+    x64 = (half_to_float32(flat) if half else flat).astype(np.float64)
     x64 = x64.reshape(x.shape)
     q64 = queries.astype(np.float64)
     cell_norms = np.einsum("bcf,bcf->bc", x64, x64)

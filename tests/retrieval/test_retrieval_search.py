@@ -74,15 +74,14 @@ def test_float16_database_and_exclusion(metric, method):
     np.testing.assert_array_equal(res.indices, ref_i[:, 1:5])  # rank 0 is the query itself
 
 
-def test_half_lookup_table_decodes_every_float16():
-    from retrieval.search import half_lut, half_to_float32
+def test_every_float16_decodes_exactly():
+    from retrieval.search import half_to_float32
 
-    bits = np.arange(65536, dtype=np.uint16)
-    finite = np.isfinite(bits.view(np.float16))
+    bits = np.arange(65536, dtype=np.uint16)  # zeros, subnormals, normals, inf, nan
     ref = bits.view(np.float16).astype(np.float32)
-    np.testing.assert_array_equal(half_lut()[finite], ref[finite])
-    got = half_to_float32(bits[finite].reshape(1, -1), half_lut())
-    np.testing.assert_array_equal(got[0], ref[finite])
+    got = half_to_float32(bits.reshape(4, -1)).ravel()
+    np.testing.assert_array_equal(got, ref)  # NaN == NaN position-wise here
+    assert np.array_equal(np.signbit(got), np.signbit(ref))
 
 
 def test_float16_intersection():
