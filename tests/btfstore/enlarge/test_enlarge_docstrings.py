@@ -11,6 +11,7 @@ MODULES = [
     "btfstore.enlarge",
     "btfstore.enlarge_inputs",
     "btfstore.enlarge_error",
+    "btfstore.enlarge_constraints",
     "btfstore.patch_search",
     "btfstore.texture_optimisation",
     "btfstore.statistical_synthesis",
