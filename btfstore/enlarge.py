@@ -275,6 +275,7 @@ def enlarge_btf(
             seed=seed,
             svd_method=svd_method,
             sample=sample,
+            progress=progress,
         )
     seconds["inputs"] = time.perf_counter() - t0
     k = inputs.sample.S.size

@@ -325,6 +325,7 @@ def prepare_inputs(
     seed: int = 0,
     svd_method: str = "auto",
     sample: SampleSVD | None = None,
+    progress: Any = None,
 ) -> EnlargementInputs:
     """Build the inputs of Algorithm 1 from a stored, spatially complete ``btf``.
 
@@ -350,6 +351,8 @@ def prepare_inputs(
     sample
         A precomputed SVD of the same sample region (e.g. shared by runs with
         different constraint sets); ``rank`` and ``svd_method`` are then unused.
+    progress
+        Optional ``progress(message)`` before each step.
 
     Raises
     ------
@@ -369,15 +372,19 @@ def prepare_inputs(
     finally:
         ds.close()
     pairs = constraint_pairs(constraints, lt, vt, n_random=n_random, seed=seed)
+    say = progress or (lambda message: None)
     if sample is None:
         crop_path = os.path.join(os.fspath(work_dir), "sample.h5")
+        say(f"cropping the sample region {sample_region.as_text()}")
         crop_group = crop_btf(path, group, sample_region, crop_path, overwrite=True)
+        say(f"rank-{rank} SVD of the sample ({svd_method})")
         sample = sample_svd(crop_path, crop_group, rank, method=svd_method)
     elif sample.V.shape[1:] != (sample_region.h, sample_region.w):
         raise SchemaError(
             f"{loc}: the given sample SVD is {sample.V.shape[1]} x {sample.V.shape[2]} texels, "
             f"the sample region {sample_region.h} x {sample_region.w}"
         )
+    say(f"reading {len(pairs)} constraint image(s) ({constraints})")
     images, sample_images = read_constraint_images(
         path, group, pairs, [target, sample_region], sample.color_model
     )

@@ -127,6 +127,7 @@ def test_pipeline_writes_decodable_factors_that_meet_the_constraints(wood_store,
     assert res.lam == pytest.approx(paper_lambda(8, 8))
     assert any("level 3 (x1, 16x16) iteration 1" in m for m in messages)
     assert any("synthesis + QP iteration 1" in m for m in messages)
+    assert messages[0] == "cropping the sample region 0,0,16,16"
     inp = res.inputs
     b = inp.constraints.images.reshape(3, -1)
     assert np.max(np.abs(inp.A @ res.Z_final.reshape(16, -1) - b)) < 1e-8
