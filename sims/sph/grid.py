@@ -90,11 +90,15 @@ def _counting_sort(cid, ncells):
 
 
 @njit(cache=True, parallel=True)
-def _scan(x, cid, cell_start, order, ncell, box, radius, start, index, count_only):
+def _scan(x, cid, cell_start, order, ncell, box, radius, start, index, count_only, active):
     n = x.shape[0]
     r2max = radius * radius
     nx, ny, nz = ncell[0], ncell[1], ncell[2]
     for i in prange(n):
+        if not active[i]:
+            if count_only:
+                start[i + 1] = 0
+            continue
         c = cid[i]
         cx = c % nx
         cy = (c // nx) % ny
@@ -133,6 +137,64 @@ def _scan(x, cid, cell_start, order, ncell, box, radius, start, index, count_onl
             start[i + 1] = m
 
 
+@njit(cache=True, parallel=True)
+def _scan_capped(x, cid, cell_start, order, ncell, box, radius, cap, buf, counts, active):
+    """One pass into a fixed (n, cap) buffer; counts may exceed cap (then the caller redoes)."""
+    n = x.shape[0]
+    r2max = radius * radius
+    nx, ny, nz = ncell[0], ncell[1], ncell[2]
+    for i in prange(n):
+        counts[i] = 0
+        if not active[i]:
+            continue
+        c = cid[i]
+        cx = c % nx
+        cy = (c // nx) % ny
+        cz = c // (nx * ny)
+        m = 0
+        xi0 = x[i, 0]
+        xi1 = x[i, 1]
+        xi2 = x[i, 2]
+        for dz in range(-1, 2):
+            z = cz + dz
+            if box[2] > 0.0:
+                z = (z + nz) % nz
+            elif z < 0 or z >= nz:
+                continue
+            for dy in range(-1, 2):
+                y = cy + dy
+                if box[1] > 0.0:
+                    y = (y + ny) % ny
+                elif y < 0 or y >= ny:
+                    continue
+                row = (z * ny + y) * nx
+                for dx in range(-1, 2):
+                    xx = cx + dx
+                    if box[0] > 0.0:
+                        xx = (xx + nx) % nx
+                    elif xx < 0 or xx >= nx:
+                        continue
+                    cc = row + xx
+                    for s in range(cell_start[cc], cell_start[cc + 1]):
+                        j = order[s]
+                        d0 = min_image(xi0 - x[j, 0], box[0])
+                        d1 = min_image(xi1 - x[j, 1], box[1])
+                        d2 = min_image(xi2 - x[j, 2], box[2])
+                        if d0 * d0 + d1 * d1 + d2 * d2 < r2max:
+                            if m < cap:
+                                buf[i, m] = j
+                            m += 1
+        counts[i] = m
+
+
+@njit(cache=True, parallel=True)
+def _compact(buf, counts, start, index):
+    for i in prange(counts.shape[0]):
+        s0 = start[i]
+        for k in range(counts[i]):
+            index[s0 + k] = buf[i, k]
+
+
 def grid_layout(
     x: np.ndarray, radius: float, box: np.ndarray, box_origin: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -167,6 +229,8 @@ def build_neighbours(
     radius: float,
     box: np.ndarray | None = None,
     box_origin: np.ndarray | None = None,
+    active: np.ndarray | None = None,
+    capacity: int | None = None,
 ) -> Neighbours:
     """Neighbour lists of every particle within ``radius`` (m), itself included.
 
@@ -180,6 +244,12 @@ def build_neighbours(
         (3,) periods of periodic axes in m (0 for a non-periodic axis).
     box_origin
         (3,) lower corner of the periodic box, m.
+    active
+        (n,) bool: only these particles get lists (all particles can be
+        neighbours); static walls need none.
+    capacity
+        Expected maximum neighbour count: one pass into an (n, capacity)
+        buffer instead of count + fill passes (falls back when exceeded).
 
     Examples
     --------
@@ -196,10 +266,23 @@ def build_neighbours(
     cid = _cell_of(x, origin, cell, ncell, box)
     cell_start, order = _counting_sort(cid, int(np.prod(ncell)))
     n = x.shape[0]
+    act = np.ones(n, np.bool_) if active is None else np.ascontiguousarray(active, np.bool_)
+    if capacity:
+        buf = np.empty((n, int(capacity)), np.int32)
+        counts = np.empty(n, np.int64)
+        _scan_capped(
+            x, cid, cell_start, order, ncell, box, float(radius), int(capacity), buf, counts, act
+        )
+        if n == 0 or counts.max() <= capacity:
+            start = np.zeros(n + 1, np.int64)
+            np.cumsum(counts, out=start[1:])
+            index = np.empty(int(start[-1]), np.int32)
+            _compact(buf, counts, start, index)
+            return Neighbours(start, index, float(radius))
     start = np.zeros(n + 1, np.int64)
     dummy = np.empty(0, np.int32)
-    _scan(x, cid, cell_start, order, ncell, box, float(radius), start, dummy, True)
+    _scan(x, cid, cell_start, order, ncell, box, float(radius), start, dummy, True, act)
     start = np.cumsum(start)
     index = np.empty(int(start[-1]), np.int32)
-    _scan(x, cid, cell_start, order, ncell, box, float(radius), start, index, False)
+    _scan(x, cid, cell_start, order, ncell, box, float(radius), start, index, False, act)
     return Neighbours(start, index, float(radius))

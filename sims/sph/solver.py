@@ -182,6 +182,7 @@ class Solver:
         self._sig_f = cubic_sigma(settings.h_force, settings.dim)
         self._sig_h = cubic_sigma(settings.h_heat, settings.dim)
         self._radius = max(settings.h_force, settings.h_heat)
+        self._capacity: int | None = None
         n = state.n
         self.accel = np.zeros((n, 3))
         self.heat_rate = np.zeros(n)
@@ -208,7 +209,17 @@ class Solver:
         )
 
     def _neighbours(self) -> Neighbours:
-        self.nb = build_neighbours(self.state.x, self._radius, self._box, self._box_origin)
+        self.nb = build_neighbours(
+            self.state.x,
+            self._radius,
+            self._box,
+            self._box_origin,
+            self.state.phase != SOLID,
+            capacity=self._capacity,
+        )
+        counts = np.diff(self.nb.start)
+        # next step's buffer: 25 % above this step's largest list
+        self._capacity = int(counts.max() * 1.25) + 4 if counts.size else None
         return self.nb
 
     def rest_density(self) -> np.ndarray:

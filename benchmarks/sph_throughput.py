@@ -1,0 +1,302 @@
+"""SPH throughput: WCSPH dam break in cgstore vs SPlisHSPlasH and PySPH; melting; sleeping.
+
+Usage::
+
+    python benchmarks/sph_throughput.py --quick          # ~3k fluid particles, 30 steps
+    python benchmarks/sph_throughput.py                  # ~60k fluid particles, 100 steps
+
+The dam break is the Koshizuka & Oka column (L = 0.146 m, 1 x 2 x 1 L of water,
+tank 4 x 3 x 1 L), water only, fixed dt = 1e-4 s. cgstore runs it in-process;
+SPlisHSPlasH (``pysplishsplash``, WCSPH = method 0, Akinci boundaries) runs in
+a subprocess with the system ``libGLdispatch.so.0`` preloaded (its import
+segfaults otherwise on Debian); PySPH (``pysph run dam_break_3d``) where it
+installs. Reported: fluid particle-steps per second and per CPU-second
+(``time.process_time`` of the solver process, all threads). Then the full
+ice-melting model (ice cube in warm air, heat + air model) at several particle
+counts (steps/s, peak RSS) and the sleeping speed-up of a heat-dominated scene.
+Writes ``benchmarks/results/sph_throughput.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "results"
+sys.path.insert(0, str(ROOT))
+
+L = 0.146
+DT = 1e-4
+
+_SPLASH = r"""
+import json, os, sys, time, tempfile
+import pysplishsplash as sph
+L, r, nsteps, dt = %(L)r, %(r)d, %(steps)d, %(dt)r
+dx = L / r
+d = tempfile.mkdtemp()
+box = os.path.join(os.path.dirname(sys.executable), "data/models/UnitBox.obj")
+scene = {"Configuration": {"particleRadius": dx / 2, "simulationMethod": 0,
+         "gravitation": [0, -9.81, 0], "timeStepSize": dt, "cflMethod": 0,
+         "boundaryHandlingMethod": 0, "enableVTKExport": False, "enablePartioExport": False,
+         "WCSPH": {"stiffness": 50000, "exponent": 7}},
+         "Materials": [{"id": "Fluid", "density0": 1000, "viscosityMethod": 1, "viscosity": 0.01}],
+         "RigidBodies": [{"geometryFile": box, "translation": [2 * L, 1.5 * L, 0.5 * L],
+                          "scale": [4 * L, 3 * L, L], "isDynamic": False, "isWall": True,
+                          "mapInvert": True, "mapThickness": 0.0, "mapResolution": [40, 30, 15]}],
+         "FluidBlocks": [{"denseMode": 0, "start": [0, 0, 0], "end": [L, 2 * L, L]}]}
+p = os.path.join(d, "db.json")
+json.dump(scene, open(p, "w"))
+base = sph.Exec.SimulatorBase()
+base.init(["x", "--no-gui", "--no-cache", "--stopAt", str((nsteps + 5.5) * dt),
+           "--output-dir", d, p], "bench")
+base.initSimulation()
+n = sph.Simulation.getCurrent().getFluidModel(0).numActiveParticles()
+marks = []
+base.setTimeStepCB(lambda: marks.append((time.perf_counter(), time.process_time())))
+base.runSimulation()
+(w0, c0), (w1, c1) = marks[4], marks[-1]
+print("RESULT " + json.dumps({"fluid": n, "steps": len(marks) - 5, "wall_s": w1 - w0,
+                              "cpu_s": c1 - c0}))
+base.cleanup()
+"""
+
+
+def run_cgstore_dam_break(resolution: int, steps: int) -> dict:
+    from sims.sph.scenes import build_scene, dam_break
+    from sims.sph.solver import Solver
+
+    sc = dam_break(column_width_m=L, resolution=resolution, dim=3)
+    sc["solver"]["dt"] = DT
+    b = build_scene(sc)
+    sol = Solver(b.state, b.materials, b.settings)
+    for _ in range(5):  # warm-up (numba compilation is cached; this excludes it anyway)
+        sol.step()
+    w0, c0 = time.perf_counter(), time.process_time()
+    for _ in range(steps):
+        sol.step()
+    w, c = time.perf_counter() - w0, time.process_time() - c0
+    fluid = int((b.state.phase == 1).sum())
+    return {
+        "method": "cgstore WCSPH (numba)",
+        "fluid": fluid,
+        "boundary": int((b.state.phase == 3).sum()),
+        "steps": steps,
+        "wall_s": w,
+        "cpu_s": c,
+        "threads": sol._threads(),
+    }
+
+
+def run_splishsplash(resolution: int, steps: int) -> dict:
+    env = dict(os.environ)
+    env["LD_PRELOAD"] = "/usr/lib/x86_64-linux-gnu/libGLdispatch.so.0"
+    code = _SPLASH % {"L": L, "r": resolution, "steps": steps, "dt": DT}
+    try:
+        out = subprocess.run(
+            [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=3600
+        )
+    except subprocess.TimeoutExpired:
+        return {"method": "SPlisHSPlasH WCSPH", "error": "timed out"}
+    for line in out.stdout.splitlines():
+        if line.startswith("RESULT "):
+            r = json.loads(line[7:])
+            return {"method": "SPlisHSPlasH WCSPH", **r}
+    tail = (out.stderr or out.stdout)[-300:]
+    return {"method": "SPlisHSPlasH WCSPH", "error": f"rc {out.returncode}: {tail}"}
+
+
+def run_pysph(steps: int) -> dict:
+    try:
+        import pysph  # noqa: F401
+    except ImportError as exc:
+        return {"method": "PySPH dam_break_3d", "error": f"not installed ({exc})"}
+    with tempfile.TemporaryDirectory() as d:
+        cmd = [
+            "pysph",
+            "run",
+            "dam_break_3d",
+            "--max-steps",
+            str(steps),
+            "--disable-output",
+            "-d",
+            d,
+            "--timestep",
+            str(DT),
+        ]
+        w0 = time.perf_counter()
+        out = subprocess.run(cmd, capture_output=True, text=True, timeout=3600)
+        w = time.perf_counter() - w0
+        if out.returncode:
+            return {"method": "PySPH dam_break_3d", "error": out.stderr[-300:]}
+        return {"method": "PySPH dam_break_3d (incl. start-up)", "steps": steps, "wall_s": w}
+
+
+def _melting_child(target: int, steps: int) -> dict:
+    from sims.sph.scenes import build_scene, ice_cube_warm_air
+    from sims.sph.solver import Solver
+
+    # the tank is 0.24 m wide: choose the spacing that gives ~target particles
+    spacing = 0.24 / round(target ** (1 / 3))
+    b = build_scene(ice_cube_warm_air(spacing=spacing))
+    sol = Solver(b.state, b.materials, b.settings)
+    sol.step()
+    w0 = time.perf_counter()
+    for _ in range(steps):
+        sol.step()
+    w = time.perf_counter() - w0
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return {
+        "particles": b.state.n,
+        "steps": steps,
+        "wall_s": w,
+        "steps_per_s": steps / w,
+        "peak_rss_mb": rss,
+    }
+
+
+def run_melting(target: int, steps: int) -> dict:
+    code = (
+        f"import sys, json; sys.path.insert(0, {str(ROOT)!r}); "
+        "from benchmarks.sph_throughput import _melting_child; "
+        f"print('RESULT ' + json.dumps(_melting_child({target}, {steps})))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=3600, cwd=ROOT
+    )
+    for line in out.stdout.splitlines():
+        if line.startswith("RESULT "):
+            return {"target": target, **json.loads(line[7:])}
+    return {"target": target, "error": out.stderr[-300:]}
+
+
+def run_sleeping(steps: int) -> dict:
+    import numpy as np
+
+    from sims.sph.scenes import build_scene
+    from sims.sph.solver import Solver
+
+    res = {}
+    for sleeping in (False, True):
+        sc = {
+            "name": "sleep",
+            "dim": 3,
+            "spacing": 0.01,
+            "domain": {"lo": [0, 0, 0], "hi": [0.3, 0.2, 0.2]},
+            "air": {"fill": True, "temperature": 20.0},
+            "materials": {
+                "ice": {"conductivity": 2.22e5},
+                "air": {"conductivity": 2.6e3},
+                "water": {"conductivity": 0.6e5},
+            },
+            "bodies": [
+                {
+                    "name": "ice",
+                    "phase": "ice",
+                    "lo": [0.02, 0.02, 0.0],
+                    "hi": [0.06, 0.06, 0.04],
+                    "temperature": -1.0,
+                }
+            ],
+            "solver": {"dynamics": False, "sleeping": sleeping, "sleep_temp_eps": 1e-3},
+        }
+        b = build_scene(sc)
+        sol = Solver(b.state, b.materials, b.settings)
+        sol.step()
+        w0 = time.perf_counter()
+        asleep = []
+        for _ in range(steps):
+            sol.step()
+            asleep.append(float(sol.asleep.mean()))
+        res[sleeping] = (time.perf_counter() - w0, sol.state.e.copy(), float(np.mean(asleep)))
+    (w_off, e_off, _), (w_on, e_on, frac) = res[False], res[True]
+    return {
+        "particles": int(len(e_on)),
+        "steps": steps,
+        "awake_s": w_off,
+        "sleeping_s": w_on,
+        "speedup": w_off / w_on,
+        "asleep_fraction": frac,
+        "max_enthalpy_diff_of_latent": float(np.abs(e_on - e_off).max() / 334000.0),
+    }
+
+
+def _table(rows, cols):
+    def fmt(v):
+        return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    lines += ["| " + " | ".join(fmt(r.get(c, "")) for c in cols) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="small sizes (seconds)")
+    ap.add_argument("--resolution", type=int, help="particles across the column width")
+    ap.add_argument("--steps", type=int)
+    ap.add_argument("--skip-peers", action="store_true")
+    args = ap.parse_args(argv)
+    res = args.resolution or (12 if args.quick else 31)
+    steps = args.steps or (30 if args.quick else 100)
+    rows = [run_cgstore_dam_break(res, steps)]
+    if not args.skip_peers:
+        rows.append(run_splishsplash(res, steps))
+        rows.append(run_pysph(steps))
+    for r in rows:
+        if "fluid" in r and "wall_s" in r:
+            r["fluid_steps_per_s"] = r["fluid"] * r["steps"] / r["wall_s"]
+            if r.get("cpu_s"):
+                r["fluid_steps_per_cpu_s"] = r["fluid"] * r["steps"] / r["cpu_s"]
+    print(f"## WCSPH dam break, {steps} steps, fixed dt {DT} s\n")
+    print(
+        _table(
+            rows,
+            [
+                "method",
+                "fluid",
+                "boundary",
+                "steps",
+                "wall_s",
+                "cpu_s",
+                "fluid_steps_per_s",
+                "fluid_steps_per_cpu_s",
+                "error",
+            ],
+        )
+    )
+    sizes = [5_000] if args.quick else [50_000, 260_000, 1_000_000]
+    melt = [run_melting(t, 5 if args.quick else 20) for t in sizes]
+    print("\n## Full ice-melting model (ice cube in warm air)\n")
+    print(_table(melt, ["target", "particles", "steps", "steps_per_s", "peak_rss_mb", "error"]))
+    sleep = run_sleeping(50 if args.quick else 300)
+    print("\n## Sleeping (heat-only, far air at ambient)\n")
+    print(_table([sleep], list(sleep)))
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    out = RESULTS / "sph_throughput.json"
+    out.write_text(
+        json.dumps(
+            {
+                "machine": {"python": platform.python_version(), "cpus": os.cpu_count()},
+                "dam_break": rows,
+                "melting": melt,
+                "sleeping": sleep,
+            },
+            indent=2,
+            default=str,
+        )
+    )
+    print(f"\nwrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
