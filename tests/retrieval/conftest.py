@@ -13,24 +13,7 @@ ROOT = Path(__file__).resolve().parents[2]
 if str(ROOT) not in sys.path[:1]:
     sys.path.insert(0, str(ROOT))
 
-PACS = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "images" / "pacs_subset"
-
-
-def pacs_files(domain: str, label: str, n: int) -> list[Path]:
-    files = sorted((PACS / domain / label).iterdir())[:n]
-    if len(files) < n:
-        raise RuntimeError(f"PACS subset missing: expected {n} images in {PACS / domain / label}")
-    return files
-
-
-def make_tree(root: Path, domains=("photo", "sketch"), labels=("dog", "house"), n=2) -> Path:
-    """``root/domain/label/file`` symlinks to real PACS images."""
-    for d in domains:
-        for lab in labels:
-            (root / d / lab).mkdir(parents=True, exist_ok=True)
-            for f in pacs_files(d, lab, n):
-                (root / d / lab / f.name).symlink_to(f.resolve())
-    return root
+from retrieval_trees import PACS, make_tree  # noqa: E402
 
 
 @pytest.fixture(scope="session")

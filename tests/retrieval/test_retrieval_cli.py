@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from conftest import make_tree
+from retrieval_trees import make_tree
 
 from tools.cli import main
 

@@ -104,7 +104,7 @@ def test_evaluate_errors(tiny_index):
 def test_distractors_are_never_relevant_nor_queries(tmp_path, tiny_params):
     from dataclasses import replace
 
-    from conftest import make_tree
+    from retrieval_trees import make_tree
 
     from retrieval.index import build_index
 

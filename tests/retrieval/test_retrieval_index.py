@@ -9,7 +9,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import xarray as xr
-from conftest import make_tree, pacs_files
+from retrieval_trees import make_tree, pacs_files
 
 from formats.errors import StoreError
 from retrieval.describe import Parameters
