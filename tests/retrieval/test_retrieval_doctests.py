@@ -17,6 +17,7 @@ MODULES = [
     "retrieval.sift_pyramid",
     "retrieval.similarity",
     "retrieval.search",
+    "retrieval.kernels",
     "retrieval.evaluate",
 ]
 

@@ -75,7 +75,7 @@ def test_float16_database_and_exclusion(metric, method):
 
 
 def test_every_float16_decodes_exactly():
-    from retrieval.search import half_to_float32
+    from retrieval.kernels import half_to_float32
 
     bits = np.arange(65536, dtype=np.uint16)  # zeros, subnormals, normals, inf, nan
     ref = bits.view(np.float16).astype(np.float32)
