@@ -138,7 +138,7 @@ def _scan(x, cid, cell_start, order, ncell, box, radius, start, index, count_onl
 
 
 @njit(cache=True, parallel=True)
-def _scan_capped(x, cid, cell_start, order, ncell, box, radius, cap, buf, counts, active):
+def _scan_capped(x, xs, cid, cell_start, order, ncell, box, radius, cap, buf, counts, active):
     """One pass into a fixed (n, cap) buffer; counts may exceed cap (then the caller redoes)."""
     n = x.shape[0]
     r2max = radius * radius
@@ -176,13 +176,13 @@ def _scan_capped(x, cid, cell_start, order, ncell, box, radius, cap, buf, counts
                         continue
                     cc = row + xx
                     for s in range(cell_start[cc], cell_start[cc + 1]):
-                        j = order[s]
-                        d0 = min_image(xi0 - x[j, 0], box[0])
-                        d1 = min_image(xi1 - x[j, 1], box[1])
-                        d2 = min_image(xi2 - x[j, 2], box[2])
+                        # xs is x in cell order: contiguous reads in the inner loop
+                        d0 = min_image(xi0 - xs[s, 0], box[0])
+                        d1 = min_image(xi1 - xs[s, 1], box[1])
+                        d2 = min_image(xi2 - xs[s, 2], box[2])
                         if d0 * d0 + d1 * d1 + d2 * d2 < r2max:
                             if m < cap:
-                                buf[i, m] = j
+                                buf[i, m] = order[s]
                             m += 1
         counts[i] = m
 
@@ -270,8 +270,20 @@ def build_neighbours(
     if capacity:
         buf = np.empty((n, int(capacity)), np.int32)
         counts = np.empty(n, np.int64)
+        xs = np.ascontiguousarray(x[order])  # positions in cell order
         _scan_capped(
-            x, cid, cell_start, order, ncell, box, float(radius), int(capacity), buf, counts, act
+            x,
+            xs,
+            cid,
+            cell_start,
+            order,
+            ncell,
+            box,
+            float(radius),
+            int(capacity),
+            buf,
+            counts,
+            act,
         )
         if n == 0 or counts.max() <= capacity:
             start = np.zeros(n + 1, np.int64)

@@ -122,22 +122,104 @@ _QUANTITIES = ("position", "velocity", "specific enthalpy", "acceleration")
 
 @njit(cache=True)
 def _first_bad(x, v, e, a):
-    n = x.shape[0]
-    bad = np.full(n, 4, np.int8)
-    for i in range(n):
+    """First particle with a non-finite value and which (0 x, 1 v, 2 e, 3 a); (-1, 4) if none."""
+    for i in range(x.shape[0]):
+        q = 4
         for k in range(3):
             if not np.isfinite(x[i, k]):
-                bad[i] = 0
-            elif not np.isfinite(v[i, k]) and bad[i] > 1:
-                bad[i] = 1
-            elif not np.isfinite(a[i, k]) and bad[i] > 3:
-                bad[i] = 3
-        if not np.isfinite(e[i]) and bad[i] > 2:
-            bad[i] = 2
-    for i in range(n):
-        if bad[i] < 4:
-            return i, bad[i]
+                q = 0
+            elif q > 1 and not np.isfinite(v[i, k]):
+                q = 1
+            elif q > 3 and not np.isfinite(a[i, k]):
+                q = 3
+        if q > 2 and not np.isfinite(e[i]):
+            q = 2
+        if q < 4:
+            return i, q
     return -1, 4
+
+
+@njit(cache=True)
+def _material_arrays(phase, temp, rest_density, sound_speed, theta, rd, c):
+    for i in range(phase.shape[0]):
+        ph = phase[i]
+        r = rest_density[ph]
+        if ph == AIR and theta != 0.0:
+            den = 1.0 + temp[i] * theta
+            if den < 1e-3:
+                den = 1e-3
+            r = r / den
+        rd[i] = r
+        c[i] = sound_speed[ph]
+
+
+@njit(cache=True)
+def _density_violations(rho, rd, phase, interface, lo, hi):
+    count = 0
+    first = -1
+    for i in range(rho.shape[0]):
+        if phase[i] == SOLID or interface[i]:
+            continue
+        ratio = rho[i] / rd[i] if rd[i] > 0.0 else 0.0
+        if ratio < lo or ratio > hi:
+            if first < 0:
+                first = i
+            count += 1
+    return count, first
+
+
+@njit(cache=True)
+def _fastest(v, a, dt, mob):
+    best = -1
+    vmax = 0.0
+    for i in range(v.shape[0]):
+        if not mob[i]:
+            continue
+        s2 = 0.0
+        for k in range(3):
+            u = v[i, k] + dt * a[i, k]
+            s2 += u * u
+        if s2 > vmax or best < 0:
+            vmax = s2
+            best = i
+    return best, np.sqrt(vmax)
+
+
+@njit(cache=True)
+def _extremes(v, a, mob, asleep, phase):
+    """Max squared speed and acceleration of awake mobile particles, and phases present."""
+    v2 = 0.0
+    a2 = 0.0
+    present = np.zeros(4, np.bool_)
+    any_mobile = False
+    for i in range(v.shape[0]):
+        if phase[i] != SOLID:
+            present[phase[i]] = True
+        if not mob[i] or asleep[i]:
+            continue
+        any_mobile = True
+        s2 = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2]
+        q2 = a[i, 0] * a[i, 0] + a[i, 1] * a[i, 1] + a[i, 2] * a[i, 2]
+        if s2 > v2:
+            v2 = s2
+        if q2 > a2:
+            a2 = q2
+    return v2, a2, present, any_mobile
+
+
+@njit(cache=True)
+def _kick_drift(x, v, a, dt, move, asleep, sleeping):
+    for i in range(x.shape[0]):
+        if not move[i]:
+            continue
+        if sleeping and asleep[i]:
+            v[i, 0] = 0.0
+            v[i, 1] = 0.0
+            v[i, 2] = 0.0
+            continue
+        for k in range(3):
+            v[i, k] += dt * a[i, k]
+            x[i, k] += dt * v[i, k]
 
 
 class Solver:
@@ -225,19 +307,36 @@ class Solver:
     def rest_density(self) -> np.ndarray:
         """Per-particle rest density (kg/m^3) including Eq. 7 for air."""
         s = self.state
-        rd = self.mat.rest_density[s.phase]
-        air = s.phase == AIR
-        if air.any() and self.mat.air_theta:
-            rd = rd.copy()
-            denom = np.maximum(1.0 + s.temperature[air] * self.mat.air_theta, 1e-3)
-            rd[air] = rd[air] / denom
+        rd = np.empty(s.n)
+        c = np.empty(s.n)
+        _material_arrays(
+            s.phase,
+            s.temperature,
+            self.mat.rest_density,
+            self.mat.sound_speed,
+            float(self.mat.air_theta),
+            rd,
+            c,
+        )
         return rd
 
     def _density(self) -> None:
         s = self.state
-        self._rd = self.rest_density()
-        c = self.mat.sound_speed[s.phase]
-        self._c = c
+        n = s.n
+        if getattr(self, "_rd", None) is None or self._rd.shape != (n,):
+            self._rd = np.empty(n)
+            self._c = np.empty(n)
+            self._k = np.empty(n)
+        _material_arrays(
+            s.phase,
+            s.temperature,
+            self.mat.rest_density,
+            self.mat.sound_speed,
+            float(self.mat.air_theta),
+            self._rd,
+            self._c,
+        )
+        np.multiply(self._c, self._c, out=self._k)
         density_pressure(
             s.x,
             self._box,
@@ -247,7 +346,7 @@ class Solver:
             s.phase,
             self._rd,
             s.boundary_volume,
-            c * c,
+            self._k,
             self.cfg.h_force,
             self._sig_f,
             CLAMPS[self.cfg.pressure_clamp],
@@ -259,16 +358,16 @@ class Solver:
     def _check_density(self) -> None:
         s = self.state
         lo, hi = self.cfg.density_window
-        ratio = s.rho / np.maximum(self._rd, 1e-300)
-        check = (s.phase != SOLID) & ~self.interface
-        bad = np.flatnonzero(check & ((ratio < lo) | (ratio > hi)))
-        if bad.size:
-            i = int(bad[0])
+        count, i = _density_violations(
+            s.rho, self._rd, s.phase, self.interface, float(lo), float(hi)
+        )
+        if count:
+            ratio = s.rho[i] / self._rd[i]
             raise NumericalError(
                 f"step {self.step_count}, t={self.time:.6g} s: particle {i} "
                 f"(phase {PHASE_NAMES[int(s.phase[i])]}) has density {s.rho[i]:.6g} kg/m^3 = "
-                f"{ratio[i]:.3g} x rest density, outside the window [{lo}, {hi}] "
-                f"({bad.size} particles outside); reduce the time step or raise the sound speed"
+                f"{ratio:.3g} x rest density, outside the window [{lo}, {hi}] "
+                f"({count} particles outside); reduce the time step or raise the sound speed"
             )
 
     def mobile(self) -> np.ndarray:
@@ -292,15 +391,13 @@ class Solver:
     def _check_speed(self, dt: float, mob: np.ndarray) -> None:
         """Refuse a step in which a particle would cross a whole kernel support."""
         s = self.state
-        speed = np.sqrt(((s.v + dt * self.accel) ** 2).sum(axis=1))
-        speed[~mob] = 0.0
-        i = int(np.argmax(speed)) if len(speed) else 0
-        if len(speed) and speed[i] * dt > self.cfg.h_force:
+        i, speed = _fastest(s.v, self.accel, dt, mob)
+        if i >= 0 and speed * dt > self.cfg.h_force:
             raise NumericalError(
                 f"step {self.step_count}, t={self.time:.6g} s: particle {i} "
-                f"(phase {PHASE_NAMES[int(s.phase[i])]}) would move {speed[i] * dt:.3g} m in one "
+                f"(phase {PHASE_NAMES[int(s.phase[i])]}) would move {speed * dt:.3g} m in one "
                 f"step, more than the support radius h_F = {self.cfg.h_force:.3g} m "
-                f"(velocity {speed[i]:.3g} m/s, dt {dt:.3g} s): the simulation is unstable; "
+                f"(velocity {speed:.3g} m/s, dt {dt:.3g} s): the simulation is unstable; "
                 "use a smaller (or the adaptive) time step"
             )
 
@@ -310,12 +407,11 @@ class Solver:
             self.last_limit = "fixed"
             return float(self.cfg.dt_fixed)
         s = self.state
-        mob = self.mobile() & ~self.asleep
-        present = np.unique(s.phase[s.phase != SOLID])
+        v2, a2, mask, any_mobile = _extremes(s.v, self.accel, self.mobile(), self.asleep, s.phase)
+        present = np.flatnonzero(mask)
         nu = self.mat.viscosity[present] / np.maximum(self.mat.rest_density[present], 1e-300)
         alpha = self.mat.diffusivity()[present] if self.cfg.heat else np.zeros(1)
-        speed = float(np.sqrt((s.v[mob] ** 2).sum(axis=1).max())) if mob.any() else 0.0
-        acc = float(np.sqrt((self.accel[mob] ** 2).sum(axis=1).max())) if mob.any() else 0.0
+        speed, acc = float(np.sqrt(v2)), float(np.sqrt(a2))
         cmax = float(self.mat.sound_speed[present].max()) if present.size else 0.0
         dt, self.last_limit = time_step(
             h_force=self.cfg.h_force,
@@ -326,7 +422,7 @@ class Solver:
             nu_max=float(nu.max()) if nu.size else 0.0,
             alpha_max=float(alpha.max()) if alpha.size else 0.0,
             limits=self.cfg.limits,
-            dynamics=self.cfg.dynamics and bool(mob.any()),
+            dynamics=self.cfg.dynamics and bool(any_mobile),
             dim=self.cfg.dim,
         )
         return dt
@@ -419,10 +515,7 @@ class Solver:
         if cfg.dynamics:
             self._check_speed(dt, mob)
             fluid = mob & (s.body < 0) if cfg.rigid else mob
-            s.v[fluid] += dt * self.accel[fluid]
-            if cfg.sleeping:
-                s.v[self.asleep] = 0.0
-            s.x[fluid] += dt * s.v[fluid]
+            _kick_drift(s.x, s.v, self.accel, dt, fluid, self.asleep, cfg.sleeping)
             if cfg.rigid and self.body_state.shape[0]:
                 step_bodies(
                     s.x, s.v, self.accel, s.mass, s.body, self.body_state, dt, cfg.spacing, cfg.dim
