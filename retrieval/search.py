@@ -19,8 +19,9 @@ float32 block by block.
 
 from __future__ import annotations
 
+import contextlib
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -61,6 +62,26 @@ def _as3d(a: np.ndarray, n_cells: int | None) -> np.ndarray:
     return a.reshape(a.shape[0], a.shape[1], -1)
 
 
+#: Below this many (query, feature, image) terms a block runs on one thread: starting the
+#: parallel region costs more than it saves (and much more on a contended machine).
+SERIAL_BELOW = 4_000_000
+
+
+@contextlib.contextmanager
+def _threads_for(work: int) -> Iterator[None]:
+    import numba
+
+    if work >= SERIAL_BELOW or numba.get_num_threads() == 1:
+        yield
+        return
+    before = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(before)
+
+
 def block_scores(
     block: np.ndarray,
     queries: np.ndarray,
@@ -84,6 +105,13 @@ def block_scores(
     method
         ``"numba"``, ``"blas"`` (sqeuclidean only) or ``"auto"`` (BLAS from 4 queries on).
     """
+    with _threads_for(int(np.asarray(block).size) * int(queries.shape[0])):
+        return _block_scores(block, queries, weights, metric, method)
+
+
+def _block_scores(
+    block: np.ndarray, queries: np.ndarray, weights: np.ndarray, metric: str, method: str
+) -> np.ndarray:
     half = np.asarray(block).dtype == np.float16
     if half:  # keep float16 in memory; the kernels decode it in registers
         x = np.ascontiguousarray(block).view(np.uint16)
