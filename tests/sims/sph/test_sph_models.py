@@ -283,3 +283,62 @@ def test_unreadable_mesh_is_a_format_error(tmp_path, bad):
     }
     with pytest.raises(FormatError, match="nothing.stl"):
         build_scene(sc)
+
+
+def test_with_convection_the_lower_part_of_the_ice_keeps_more_volume():
+    """The paper's Fig. 10 observation, at a coarse 2-D size (ambient walls at 40 degC)."""
+
+    def lower_melt(convection):
+        sc = {
+            "name": "conv",
+            "dim": 2,
+            "spacing": 0.01,
+            "domain": {"lo": [0, 0, 0], "hi": [0.2, 0, 0.24]},
+            "air": {"fill": True, "temperature": 40.0},
+            "materials": {
+                "sound_speed": 20.0,
+                "air_theta": 0.005 if convection else 0.0,
+                "buoyancy_sigma": 0.5 if convection else 0.0,
+                "ice": {"conductivity": 2.22e4},
+                "water": {"conductivity": 0.6e4},
+                "air": {"conductivity": 0.026e5},
+            },
+            "bodies": [
+                {
+                    "name": "ice",
+                    "phase": "ice",
+                    "lo": [0.08, 0, 0.04],
+                    "hi": [0.12, 0, 0.2],
+                    "temperature": -1.0,
+                }
+            ],
+            "ambient": {"temperature": 40.0, "width": 0.03, "rate": 50.0},
+            "solver": {"artificial_viscosity": 0.1},
+        }
+        b = build_scene(sc)
+        sol = Solver(b.state, b.materials, b.settings)
+        lower = (b.state.phase == ICE) & (b.state.x[:, 2] < 0.12)
+        while sol.time < 0.5:
+            sol.step()
+        return float(np.clip(sol.state.e[lower] / b.materials.latent_heat, 0, 1).mean())
+
+    off, on = lower_melt(False), lower_melt(True)
+    assert off > 0.05  # it melts
+    assert on < 0.95 * off, (on, off)
+
+
+def test_parallel_step_equals_the_serial_one_bit_for_bit():
+    from sims.sph.scenes import dam_break
+
+    def run(threads, parallel_min):
+        b = build_scene(dam_break(resolution=8))
+        b.settings.threads = threads
+        b.settings.parallel_min_particles = parallel_min
+        sol = Solver(b.state, b.materials, b.settings)
+        for _ in range(30):
+            sol.step()
+        return sol.state.x.copy(), sol.state.v.copy()
+
+    xs, vs = run(1, 10**9)
+    xp, vp = run(2, 0)
+    assert np.array_equal(xs, xp) and np.array_equal(vs, vp)
