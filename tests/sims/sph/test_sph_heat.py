@@ -202,3 +202,21 @@ def test_stefan_problem_matches_neumann_solution():
     assert np.any((frac > 0.05) & (frac < 0.95))
     t = temperature_from_enthalpy(sol.state.e, sol.state.phase, mat)
     assert np.all(t[xs > 0] <= 10.0 + 1e-9)
+
+
+def test_phase_changes_through_the_latent_band_with_hysteresis():
+    from sims.sph.phase import melt_fraction, update_phases
+
+    mat = Materials.default()
+    lat = mat.latent_heat
+    e = np.array([-10.0, 0.5 * lat, lat, 0.5 * lat, 0.0, 1e-9 + lat])
+    phase = np.array([ICE, ICE, ICE, WATER, WATER, WATER], np.int8)
+    body = np.array([0, 0, 0, -1, -1, -1], np.int32)
+    assert update_phases(e, phase, body, lat) == 2
+    # half-melted ice stays ice (and in its body); fully melted ice is water and leaves it
+    assert phase.tolist() == [ICE, ICE, WATER, WATER, ICE, WATER]
+    assert body.tolist() == [0, 0, -1, -1, -1, -1]
+    t = temperature_from_enthalpy(e, phase, mat)
+    assert t[1] == 0.0 and t[3] == 0.0 and t[0] < 0  # the band sits at 0 degC
+    mf = melt_fraction(e, phase, mat)
+    np.testing.assert_allclose(mf, [0, 0.5, 1, 0.5, 0, 1])

@@ -237,7 +237,7 @@ def test_closed_mesh_is_voxelised_like_the_analytic_shape(tmp_path):
         [1, 5, 7],
         [1, 7, 3],
     ]
-    meshio.write(tmp_path / "cube.stl", meshio.Mesh(v, [("triangle", np.array(faces))]))
+    meshio.write(tmp_path / "cube.obj", meshio.Mesh(v, [("triangle", np.array(faces))]))
     import pyvista as pv
 
     sphere = pv.Sphere(
@@ -261,7 +261,7 @@ def test_closed_mesh_is_voxelised_like_the_analytic_shape(tmp_path):
         }
         return int((build_scene(sc).state.phase == ICE).sum())
 
-    mesh_cube = count({"name": "c", "shape": "mesh", "file": str(tmp_path / "cube.stl")})
+    mesh_cube = count({"name": "c", "shape": "mesh", "file": str(tmp_path / "cube.obj")})
     box = count({"name": "c", "shape": "box", "lo": [0.02] * 3, "hi": [0.06] * 3})
     assert mesh_cube == box == 8**3
     mesh_sphere = count({"name": "s", "shape": "mesh", "file": str(tmp_path / "sphere.obj")})
