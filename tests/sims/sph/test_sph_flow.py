@@ -199,3 +199,32 @@ def test_scene_files_json_and_toml_load_with_defaults(tmp_path):
         load_scene(tmp_path / "c.json")
     with pytest.raises(FormatError, match="not a built-in scene"):
         load_scene(tmp_path / "missing.json")
+
+
+def test_time_step_takes_the_tightest_of_its_limits():
+    from sims.sph.timestep import TimeStepLimits, time_step
+
+    lim = TimeStepLimits()
+    base = dict(
+        h_force=0.02,
+        h_heat=0.02,
+        sound_speed_max=10.0,
+        speed_max=0.0,
+        accel_max=9.81,
+        nu_max=1e-6,
+        alpha_max=1e-7,
+        limits=lim,
+    )
+    dt, name = time_step(**base)
+    assert name == "acoustic" and dt == pytest.approx(0.4 * 0.02 / 10.0)
+    dt, name = time_step(**{**base, "nu_max": 1.0})  # very viscous
+    assert name == "viscous" and dt == pytest.approx(0.125 * 0.02**2 / 1.0)
+    dt, name = time_step(**{**base, "alpha_max": 1.0, "dim": 2})  # very diffusive (air)
+    assert name == "heat" and dt == pytest.approx(0.1 * 0.02**2 / (2 * 1.0))
+    dt, name = time_step(**{**base, "accel_max": 1e6})
+    assert name == "force" and dt == pytest.approx(0.25 * math.sqrt(0.02 / 1e6))
+    dt, name = time_step(**{**base, "dynamics": False})
+    assert name == "heat"
+    b = build_scene(_column(dt=1e-4))
+    sol = Solver(b.state, b.materials, b.settings)
+    assert sol.step() == 1e-4 and sol.last_limit == "fixed"
