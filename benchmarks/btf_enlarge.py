@@ -30,6 +30,10 @@ ratio (``20000 * views / 22801``) for the reduced quick sampling.
     python benchmarks/btf_enlarge.py --quick
     python benchmarks/btf_enlarge.py --setting 128 --store-dir /big/disk   # not run yet
 
+``--directions-step N`` keeps every N-th Dome I direction (e.g. ``--setting 128
+--directions-step 10``: the 128 x 128 regions and rank 64 of the paper's
+setting with 16 x 16 directions, a medium-size check of the synthesis).
+
 The generation of the 128 setting's store is not part of the method: with
 ``--store-dir`` it is done once and reused (its time is then reported as 0).
 """
@@ -191,7 +195,12 @@ def plot_time_error(path: Path, rows: list[dict[str, Any]], e_ref: float) -> Non
 
 
 def run(
-    setting: str, work: Path, *, seed: int = 0, store_dir: Path | None = None
+    setting: str,
+    work: Path,
+    *,
+    seed: int = 0,
+    store_dir: Path | None = None,
+    directions_step: int = 1,
 ) -> dict[str, Any]:
     from btfstore import generator, sampling
     from btfstore.enlarge import enlarge_btf
@@ -202,12 +211,14 @@ def run(
 
     cfg = SETTINGS[setting]
     dirs = sampling.dome1()
-    if cfg["directions"] is not None:
+    if directions_step > 1:
+        dirs = dirs.subset(np.arange(0, len(dirs), directions_step))
+    elif cfg["directions"] is not None:
         dirs = dirs.subset(cfg["directions"])
     ny, nx = cfg["size"]
     sample = parse_region(cfg["sample"])
     target = parse_region(cfg["target"] or f"0,0,{nx},{ny}")
-    store_path = (store_dir or work) / f"wood_{setting}_seed{seed}.h5"
+    store_path = (store_dir or work) / f"wood_{setting}_{len(dirs)}dirs_seed{seed}.h5"
     t_generate = 0.0
     if store_dir is None or not store_path.exists():
         # grain period 1.5 sample widths: larger than the sample region
@@ -320,10 +331,11 @@ def run(
             )
         )
     exposure = 1.0 / max(float(np.percentile(panels[0][1], 95)), 1e-6)
-    png = RESULTS / f"btf_enlarge_{setting}.png"
+    tag = setting if directions_step == 1 else f"{setting}_step{directions_step}"
+    png = RESULTS / f"btf_enlarge_{tag}.png"
     RESULTS.mkdir(parents=True, exist_ok=True)
     write_renders(png, panels, exposure)
-    plot_time_error(RESULTS / f"btf_enlarge_{setting}_time_error.png", rows, e_ref)
+    plot_time_error(RESULTS / f"btf_enlarge_{tag}_time_error.png", rows, e_ref)
     return {
         "setting": setting,
         "texture": [ny, nx],
@@ -340,7 +352,7 @@ def run(
         "details": details,
         "paper_wood": PAPER_WOOD,
         "png": str(png),
-        "time_error_png": str(RESULTS / f"btf_enlarge_{setting}_time_error.png"),
+        "time_error_png": str(RESULTS / f"btf_enlarge_{tag}_time_error.png"),
     }
 
 
@@ -349,6 +361,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="small setting (a few minutes)")
     parser.add_argument("--setting", choices=["128", "512"], default="128")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--directions-step",
+        type=int,
+        default=1,
+        help="use every N-th Dome I direction (1: all 151; --quick uses 10)",
+    )
     parser.add_argument("--work-dir", default=None, help="folder for temporary stores")
     parser.add_argument(
         "--store-dir",
@@ -358,12 +376,19 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     setting = "quick" if args.quick else args.setting
+    tag = setting if args.directions_step == 1 else f"{setting}_step{args.directions_step}"
     with tempfile.TemporaryDirectory(dir=args.work_dir) as tmp:
         t0 = time.perf_counter()
         store_dir = Path(args.store_dir) if args.store_dir else None
         if store_dir is not None:
             store_dir.mkdir(parents=True, exist_ok=True)
-        out = run(setting, Path(tmp), seed=args.seed, store_dir=store_dir)
+        out = run(
+            setting,
+            Path(tmp),
+            seed=args.seed,
+            store_dir=store_dir,
+            directions_step=args.directions_step,
+        )
         out["total_s"] = time.perf_counter() - t0
     cols = ["constraints", "images", "(1) TO", "(2) TO+SS", "(3) QP", "E_ref"]
     times = ["constraints", "constraint images s", "TO s", "SS+QP s", "total s", "QP iters"]
@@ -400,8 +425,8 @@ def main(argv: list[str] | None = None) -> int:
         ]
     )
     print(text)
-    save(f"btf_enlarge_{setting}", out)
-    (RESULTS / f"btf_enlarge_{setting}.md").write_text(text + "\n")
+    save(f"btf_enlarge_{tag}", out)
+    (RESULTS / f"btf_enlarge_{tag}.md").write_text(text + "\n")
     return 0
 
 

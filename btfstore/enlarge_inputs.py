@@ -193,11 +193,13 @@ def crop_btf(
     out_group: str = "btf/sample",
     *,
     overwrite: bool = False,
+    max_block_bytes: int = 64 * 2**20,
 ) -> str:
     """Stream the texels of ``region`` of a stored ``btf`` into a new store.
 
-    Reads and writes block by block (dask, storage-chunk aligned), so memory
-    is bounded by a block, not by the BTF.
+    Reads and writes block by block (dask blocks of whole texel rows of the
+    region, at most about ``max_block_bytes``), so memory is bounded by a
+    block, not by the BTF.
 
     Returns
     -------
@@ -214,8 +216,12 @@ def crop_btf(
         sub = ds.isel(y=region.ys, x=region.xs)
         keep = ("sampling", "device", "image_origin")
         attrs = {k: ds.attrs[k] for k in keep if k in ds.attrs}
+        data = sub["reflectance"].data
+        nl, nv, nc = ds.sizes["light"], ds.sizes["view"], ds.sizes["channel"]
+        rows = max(1, min(region.h, max_block_bytes // (4 * nl * nv * nc * region.w)))
+        data = data.rechunk((nl, nv, nc, rows, region.w))  # few large tasks, not one per chunk
         crop = btf.from_numpy(
-            sub["reflectance"].data,
+            data,
             ds["light_theta"].values,
             ds["light_phi"].values,
             ds["view_theta"].values,
@@ -226,7 +232,6 @@ def crop_btf(
             reader="btfstore.enlarge_inputs.crop_btf",
             **attrs,
         )
-        nl, nv = ds.sizes["light"], ds.sizes["view"]
         with store.create(out_path, overwrite=overwrite) as st:
             st.write_dataset(
                 out_group,
