@@ -106,22 +106,36 @@ def run_splishsplash(resolution: int, steps: int) -> dict:
         )
     except subprocess.TimeoutExpired:
         return {"method": "SPlisHSPlasH WCSPH", "error": "timed out"}
+    bnd = [ln for ln in out.stdout.splitlines() if "Number of boundary particles" in ln]
     for line in out.stdout.splitlines():
         if line.startswith("RESULT "):
             r = json.loads(line[7:])
+            if bnd:
+                r["boundary"] = int(bnd[0].split(":")[-1])
             return {"method": "SPlisHSPlasH WCSPH", **r}
     tail = (out.stderr or out.stdout)[-300:]
     return {"method": "SPlisHSPlasH WCSPH", "error": f"rc {out.returncode}: {tail}"}
 
 
-def run_pysph(steps: int) -> dict:
+def run_pysph(steps: int, target_fluid: int) -> dict:
+    """PySPH's own ``dam_break_3d`` example (WCSPH, with its obstacle), serial, fixed dt.
+
+    Its spacing is chosen for about ``target_fluid`` fluid particles; the time is
+    PySPH's own "Run took" (after its code generation and compilation), single
+    threaded, so CPU time = wall time.
+    """
+    import re
+    import shutil
+
     try:
         import pysph  # noqa: F401
     except ImportError as exc:
         return {"method": "PySPH dam_break_3d", "error": f"not installed ({exc})"}
+    exe = shutil.which("pysph") or str(Path(sys.executable).with_name("pysph"))
+    dx = 0.04 * (9360 / target_fluid) ** (1 / 3)  # 9360 fluid particles at dx = 0.04
     with tempfile.TemporaryDirectory() as d:
         cmd = [
-            "pysph",
+            exe,
             "run",
             "dam_break_3d",
             "--max-steps",
@@ -131,13 +145,27 @@ def run_pysph(steps: int) -> dict:
             d,
             "--timestep",
             str(DT),
+            "--dx",
+            f"{dx:.5f}",
+            "--n-damp",
+            "0",
         ]
-        w0 = time.perf_counter()
         out = subprocess.run(cmd, capture_output=True, text=True, timeout=3600)
-        w = time.perf_counter() - w0
-        if out.returncode:
-            return {"method": "PySPH dam_break_3d", "error": out.stderr[-300:]}
-        return {"method": "PySPH dam_break_3d (incl. start-up)", "steps": steps, "wall_s": w}
+    text = out.stdout + out.stderr
+    took = re.search(r"Run took: ([0-9.eE+-]+) secs", text)
+    fluid = re.search(r"fluid: (\d+)", text)
+    if out.returncode or not took or not fluid:
+        return {"method": "PySPH dam_break_3d", "error": text[-300:]}
+    w = float(took.group(1))
+    bnd = re.search(r"boundary: (\d+)", text)
+    return {
+        "method": "PySPH dam_break_3d (serial)",
+        "fluid": int(fluid.group(1)),
+        "boundary": int(bnd.group(1)) if bnd else "",
+        "steps": steps,
+        "wall_s": w,
+        "cpu_s": w,
+    }
 
 
 def _melting_child(target: int, steps: int) -> dict:
@@ -250,7 +278,7 @@ def main(argv=None) -> int:
     rows = [run_cgstore_dam_break(res, steps)]
     if not args.skip_peers:
         rows.append(run_splishsplash(res, steps))
-        rows.append(run_pysph(steps))
+        rows.append(run_pysph(steps, rows[0]["fluid"]))
     for r in rows:
         if "fluid" in r and "wall_s" in r:
             r["fluid_steps_per_s"] = r["fluid"] * r["steps"] / r["wall_s"]
