@@ -14,7 +14,12 @@ optimum (from numpy's full SVD, run in the same benchmark) of:
   mean, i.e. it is a rank k+1 model; fed column blocks with ``partial_fit``),
 - ``dask.array.linalg.svd_compressed`` with ``iterator="power"`` and ``"QR"``,
 - the I/O floor (one read of the dataset) and one GEMM pass (``C^T B`` and
-  ``B X^T`` for k columns, i.e. one EM-PCA pass).
+  ``B X^T`` for k columns, i.e. one streamed EM-PCA pass).
+
+EM-PCA keeps the decoded matrix in memory when it fits its budget
+(``cache_bytes``, 512 MiB: the quick size does, the full 1.5 GB file does not
+and streams every pass); "EM-PCA streamed" rows force streaming. dask's
+``svd_compressed`` likewise holds every chunk it read for the whole graph.
 
 Every method runs in its own child process so that peak RSS is its own
 (``rss_delta_mb`` = peak minus the RSS after imports). In-memory methods
@@ -44,6 +49,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from _report import RESULTS, markdown_table, save  # noqa: E402
 
 GROUP = "btf/bench"
+#: BLAS and dask threads per method (set by --threads; children read CGSTORE_BENCH_THREADS).
+THREADS = int(os.environ.get("CGSTORE_BENCH_THREADS", "1"))
 
 
 def _rss_mb() -> float:
@@ -201,10 +208,11 @@ def _run_once(path: str, method: str, k: int, params: dict[str, Any]) -> dict[st
             iterator="power" if method == "dask_power" else "QR",
             seed=0,
         )
-        (U,) = dask.compute(u, scheduler="threads")
+        (U,) = dask.compute(u, scheduler="threads", num_workers=THREADS)
         U = np.asarray(U, dtype=np.float64)
         f.close()
-        passes = 2 * params["n_power_iter"] + 2
+        # dask keeps the chunks it read for the whole graph: one read, 2q+2 in-memory products
+        passes = f"1 read, {2 * params['n_power_iter'] + 2} products"
     else:
         raise ValueError(method)
     seconds = time.perf_counter() - t0
@@ -227,7 +235,14 @@ def _child(
     path: Path, method: str, k: int, params: dict[str, Any], repeat: int = 1
 ) -> dict[str, Any]:
     cmd = [sys.executable, __file__, "--child", json.dumps([str(path), method, k, params, repeat])]
-    env = dict(os.environ, OMP_NUM_THREADS=os.environ.get("OMP_NUM_THREADS", "2"))
+    threads = str(THREADS)
+    env = dict(
+        os.environ,
+        OMP_NUM_THREADS=threads,
+        OPENBLAS_NUM_THREADS=threads,
+        MKL_NUM_THREADS=threads,
+        CGSTORE_BENCH_THREADS=threads,
+    )
     proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=6 * 3600)
     if proc.returncode != 0:
         return {"failed": proc.stderr.strip().splitlines()[-1] if proc.stderr else "?"}
@@ -243,6 +258,14 @@ def _plan(ks: list[int], quick: bool, have_sklearn: bool) -> list[tuple[str, str
                 (f"cgstore EM-PCA {it} it", "empca", k, {"options": {"max_iter": it, "tol": 0}})
             )
         plan.append(("cgstore EM-PCA tol 1e-4", "empca", k, {"options": {"tol": 1e-4}}))
+        plan.append(
+            (
+                "cgstore EM-PCA tol 1e-4 streamed",
+                "empca",
+                k,
+                {"options": {"tol": 1e-4, "cache_bytes": 0}},
+            )
+        )
         plan.append(
             (
                 "cgstore EM-PCA tol 1e-4 float32 GEMM",
@@ -271,6 +294,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--repeat", type=int, default=None, help="runs per method, fastest kept (quick: 3)"
     )
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="BLAS/dask threads per method (default: 1 with --quick, else all cores); "
+        "OpenBLAS with 2 threads on a loaded 2-core machine is ~4x slower than 1",
+    )
     parser.add_argument("--child", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child:
@@ -279,6 +309,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
 
     repeat = args.repeat or (3 if args.quick else 1)
+    global THREADS
+    THREADS = args.threads or (1 if args.quick else (os.cpu_count() or 1))
     ks = [int(v) for v in (args.ks or ("16,64" if args.quick else "16,64,128")).split(",")]
     RESULTS.mkdir(parents=True, exist_ok=True)
     tag = "quick" if args.quick else "full"
@@ -313,7 +345,15 @@ def main(argv: list[str] | None = None) -> int:
     columns = ["method", "k", "seconds", "passes", "rss_delta_mb", "rel_error", "error/optimum"]
     table = markdown_table(rows, columns)
     print(table)
-    payload = {"matrix": [n, m], "data": str(path), "ks": ks, "rows": rows}
+    payload = {
+        "matrix": [n, m],
+        "data": str(path),
+        "ks": ks,
+        "threads": THREADS,
+        "repeat": repeat,
+        "load_average": os.getloadavg(),
+        "rows": rows,
+    }
     json_path = save(f"btf_compression_{tag}", payload)
     (RESULTS / f"btf_compression_{tag}.md").write_text(table + "\n")
     _plot(rows, ks, RESULTS / f"btf_compression_{tag}.png")

@@ -88,6 +88,12 @@ class InProcessRunner:
         """Apply ``leaf`` per block, then ``combine`` results pairwise in a tree."""
         return _tree(self._iter(leaf, matrix, ranges, args), combine)
 
+    def clear_cache(self) -> None:
+        """Drop the blocks cached by matrices read with ``cache=True``."""
+        from .matrix import clear_block_cache
+
+        clear_block_cache()
+
 
 class DaskRunner:
     """Runs block functions as tasks on a ``dask.distributed`` client.
@@ -143,6 +149,12 @@ class DaskRunner:
         futures = self._submit(leaf, matrix, ranges, args)
         submit = lambda a, b: self.client.submit(combine, a, b, pure=False)  # noqa: E731
         return _tree(futures, submit).result()
+
+    def clear_cache(self) -> None:
+        """Drop the cached blocks on every worker."""
+        from .matrix import clear_block_cache
+
+        self.client.run(clear_block_cache)
 
 
 Runner = InProcessRunner | DaskRunner

@@ -195,6 +195,7 @@ def empca(
     scheduler: Any = None,
     compute_dtype: Any = np.float64,
     progress: Any = None,
+    cache_bytes: int = 512 * 2**20,
 ) -> SVDResult:
     """Rank-``k`` truncated SVD of a stored BTF matrix by streaming EM-PCA.
 
@@ -225,6 +226,9 @@ def empca(
         sums are still accumulated in float64).
     progress
         Optional callable ``progress(pass_index, relative_error)``.
+    cache_bytes
+        Memory budget for keeping the decoded matrix between passes (see
+        :func:`empca_groups`); 0 streams every pass from the file.
 
     Returns
     -------
@@ -273,6 +277,7 @@ def empca(
         scheduler=runner,
         compute_dtype=compute_dtype,
         progress=None if progress is None else (lambda g, i, e: progress(i + passes, e)),
+        cache_bytes=cache_bytes,
     )
     result.mean = mean
     result.passes += passes
@@ -292,6 +297,7 @@ def empca_groups(
     scheduler: Any = None,
     compute_dtype: Any = np.float64,
     progress: Any = None,
+    cache_bytes: int = 512 * 2**20,
 ) -> list[SVDResult]:
     """EM-PCA of several channel groups of one matrix, sharing every pass over the data.
 
@@ -299,7 +305,10 @@ def empca_groups(
     group that has not converged yet; each group has its own rank, random
     start (``seed + g``) and stopping test. With ``groups=None`` there is one
     group of all rows. Parameters as in :func:`empca`; ``progress`` is called
-    as ``progress(group_index, pass_index, relative_error)``.
+    as ``progress(group_index, pass_index, relative_error)``. When the whole
+    decoded matrix fits in ``cache_bytes`` its blocks are kept in memory after
+    the first pass (per process; on a cluster, per worker), so the file is
+    read once; otherwise every pass streams it. ``cache_bytes=0`` always streams.
 
     Returns
     -------
@@ -308,8 +317,44 @@ def empca_groups(
         took part in (the V pass included).
     """
     from .distributed import get_runner
+    from .matrix import cache_fits
 
     runner = get_runner(scheduler)
+    if cache_bytes > 0 and max_iter > 1 and cache_fits(matrix, cache_bytes, compute_dtype):
+        matrix = matrix.with_(cache=True)
+    try:
+        return _empca_groups(
+            matrix,
+            groups,
+            ranks,
+            oversample=oversample,
+            max_iter=max_iter,
+            tol=tol,
+            seed=seed,
+            compute_v=compute_v,
+            runner=runner,
+            compute_dtype=compute_dtype,
+            progress=progress,
+        )
+    finally:
+        if matrix.cache:
+            runner.clear_cache()
+
+
+def _empca_groups(
+    matrix: BTFMatrix,
+    groups: Groups,
+    ranks: list[int] | tuple[int, ...],
+    *,
+    oversample: int,
+    max_iter: int,
+    tol: float,
+    seed: int,
+    compute_v: bool,
+    runner: Any,
+    compute_dtype: Any,
+    progress: Any,
+) -> list[SVDResult]:
     nl, nv = matrix.shape5[0], matrix.shape5[1]
     sizes = [matrix.shape[0]] if groups is None else [nl * nv * len(g) for g in groups]
     m = matrix.shape[1]

@@ -46,6 +46,10 @@ class BTFMatrix:
         Subtract ``row_mean`` from every column (centred models).
     row_mean
         (n,) float64 row means for ``center`` (see :func:`row_means`).
+    cache
+        Keep decoded blocks in this process between passes (see
+        :func:`cache_fits`); iterative fits turn it on when the whole
+        matrix fits their memory budget, so the data is read only once.
     """
 
     path: str
@@ -57,6 +61,7 @@ class BTFMatrix:
     variable: str = "reflectance"
     center: bool = False
     row_mean: np.ndarray | None = field(default=None, compare=False, repr=False)
+    cache: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "path", os.fspath(self.path))
@@ -118,6 +123,33 @@ class BTFMatrix:
 
     # ------------------------------------------------------------------ reading
     def read(self, y0: int, y1: int, dtype: Any = np.float64) -> np.ndarray:
+        """Column block of texel rows ``y0:y1`` as an (n, (y1 - y0) * nx) array (see ``_read``)."""
+        if not self.cache:
+            return self._read(y0, y1, dtype)
+        key = (self._cache_key(), y0, y1, np.dtype(dtype).str)
+        block = _BLOCK_CACHE.get(key)
+        if block is None:
+            block = self._read(y0, y1, dtype)
+            block.setflags(write=False)
+            _BLOCK_CACHE[key] = block
+        return block
+
+    def _cache_key(self) -> tuple:
+        st = os.stat(self.path)
+        mean = None if self.row_mean is None else hash(self.row_mean.tobytes())
+        return (
+            self.path,
+            st.st_mtime_ns,
+            st.st_size,
+            self.group,
+            self.variable,
+            self.channels,
+            repr(self.color_model),
+            self.center,
+            mean,
+        )
+
+    def _read(self, y0: int, y1: int, dtype: Any = np.float64) -> np.ndarray:
         """Column block of texel rows ``y0:y1`` as an (n, (y1 - y0) * nx) array.
 
         Raises
@@ -161,6 +193,25 @@ class BTFMatrix:
                 raise ValueError("center=True needs row_mean (see btfstore.matrix.row_means)")
             block = block - self.row_mean[:, None]
         return block
+
+
+#: Decoded blocks of matrices read with ``cache=True``, per process (see :func:`clear_block_cache`).
+_BLOCK_CACHE: dict[tuple, np.ndarray] = {}
+
+
+def clear_block_cache() -> None:
+    """Drop every cached block of this process."""
+    _BLOCK_CACHE.clear()
+
+
+def cache_fits(matrix: BTFMatrix, budget_bytes: int, dtype: Any = np.float64) -> bool:
+    """Whether the whole matrix, decoded to ``dtype``, fits in ``budget_bytes``.
+
+    Caching is all or nothing: a cyclic pass over more blocks than fit would
+    evict every block before it is read again.
+    """
+    n, m = matrix.shape
+    return n * m * np.dtype(dtype).itemsize <= budget_bytes
 
 
 def block_sums(matrix: BTFMatrix, y0: int, y1: int) -> tuple[np.ndarray, float, int]:

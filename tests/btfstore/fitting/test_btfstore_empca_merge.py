@@ -114,3 +114,27 @@ def test_grouped_fits_share_passes_and_equal_separate_fits(stored):
         np.testing.assert_allclose(merged[g].S, m_alone.S, rtol=1e-10)
         np.testing.assert_allclose(merged[g].mean, m_alone.mean, rtol=1e-12, atol=1e-15)
         np.testing.assert_allclose(np.abs(merged[g].V), np.abs(m_alone.V), atol=1e-8)
+
+
+def test_block_cache_reads_the_file_once_and_changes_nothing(stored, monkeypatch):
+    from btfstore import matrix as matrix_module
+
+    matrix, _ = stored
+    reads = []
+    original = matrix_module.BTFMatrix._read
+
+    def counting(self, y0, y1, dtype=np.float64):
+        reads.append((y0, y1))
+        return original(self, y0, y1, dtype)
+
+    monkeypatch.setattr(matrix_module.BTFMatrix, "_read", counting)
+    streamed = empca(matrix, 6, tol=1e-9, max_iter=50, compute_v=True, cache_bytes=0)
+    n_streamed = len(reads)
+    reads.clear()
+    cached = empca(matrix, 6, tol=1e-9, max_iter=50, compute_v=True)
+    assert streamed.passes == cached.passes > 3
+    assert n_streamed == streamed.passes * 4  # 4 blocks per pass
+    assert len(reads) == 4  # every block read once, then served from memory
+    assert matrix_module._BLOCK_CACHE == {}  # dropped after the fit
+    np.testing.assert_array_equal(cached.S, streamed.S)
+    np.testing.assert_array_equal(cached.V, streamed.V)
