@@ -84,3 +84,17 @@ def test_connect_to_an_address(client):
 
 def _count_block(matrix, y0, y1):
     return y1 - y0
+
+
+def test_cli_compress_with_scheduler_address(tmp_path, client):
+    from tools.cli import main
+
+    B = np.abs(decaying_matrix(60, 48, seed=13)) + 0.01
+    store_matrix(tmp_path / "s.h5", B, (4, 5, 3, 8, 6))
+    args = ["btf", "compress", str(tmp_path / "s.h5"), "--ranks", "4", "--tol", "1e-9"]
+    assert main(args[:3] + [str(tmp_path / "here.h5")] + args[3:]) == 0
+    there = [str(tmp_path / "there.h5"), "--scheduler", client.scheduler.address]
+    assert main(args[:3] + there + args[3:]) == 0
+    a = store.open_dataset(tmp_path / "here.h5", decode=False).load()
+    b = store.open_dataset(tmp_path / "there.h5", decode=False).load()
+    _close(b["S"].values, a["S"].values, "S")
