@@ -70,13 +70,16 @@ base.cleanup()
 """
 
 
-def run_cgstore_dam_break(resolution: int, steps: int) -> dict:
+def run_cgstore_dam_break(resolution: int, steps: int, threads: int = 1) -> dict:
     from sims.sph.scenes import build_scene, dam_break
     from sims.sph.solver import Solver
 
     sc = dam_break(column_width_m=L, resolution=resolution, dim=3)
     sc["solver"]["dt"] = DT
     b = build_scene(sc)
+    b.settings.threads = threads
+    if threads == 1:
+        b.settings.parallel_min_particles = 2**62
     sol = Solver(b.state, b.materials, b.settings)
     for _ in range(5):  # warm-up (numba compilation is cached; this excludes it anyway)
         sol.step()
@@ -98,6 +101,7 @@ def run_cgstore_dam_break(resolution: int, steps: int) -> dict:
 
 def run_splishsplash(resolution: int, steps: int) -> dict:
     env = dict(os.environ)
+    env.setdefault("OMP_NUM_THREADS", "1")
     env["LD_PRELOAD"] = "/usr/lib/x86_64-linux-gnu/libGLdispatch.so.0"
     code = _SPLASH % {"L": L, "r": resolution, "steps": steps, "dt": DT}
     try:
@@ -272,10 +276,17 @@ def main(argv=None) -> int:
     ap.add_argument("--resolution", type=int, help="particles across the column width")
     ap.add_argument("--steps", type=int)
     ap.add_argument("--skip-peers", action="store_true")
+    ap.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="cgstore numba threads (SPlisHSPlasH gets OMP_NUM_THREADS, default 1)",
+    )
     args = ap.parse_args(argv)
     res = args.resolution or (12 if args.quick else 31)
     steps = args.steps or (30 if args.quick else 100)
-    rows = [run_cgstore_dam_break(res, steps)]
+    os.environ.setdefault("OMP_NUM_THREADS", str(args.threads))
+    rows = [run_cgstore_dam_break(res, steps, args.threads)]
     if not args.skip_peers:
         rows.append(run_splishsplash(res, steps))
         rows.append(run_pysph(steps, rows[0]["fluid"]))
