@@ -63,17 +63,44 @@ class ExportResult:
 
 
 Exporter = Callable[..., ExportResult]
+FrameCounter = Callable[[Any, Path, str], int]
 _EXPORTERS: dict[tuple[str, str], Exporter] = {}
+_FRAME_COUNTERS: dict[str, FrameCounter] = {}
+_PLUGINS_LOADED = False
 
 
-def register_exporter(kind: str, fmt: str, fn: Exporter) -> None:
+def register_exporter(
+    kind: str, fmt: str, fn: Exporter, *, frame_count: FrameCounter | None = None
+) -> None:
     """Register ``fn(store, group, out, frames, *, surfaces, overwrite)`` for a kind and format.
 
-    Raises ``ValueError`` on a collision (as pyvista's reader registry does).
+    ``frame_count(h5_group, path, group) -> int`` tells how many frames a
+    dataset of that kind has (default: the length of its ``time`` variable).
+    Exporters of other kinds live in modules ``formats/paraview_<name>.py``,
+    imported on the first export. Raises ``ValueError`` on a collision (as
+    pyvista's reader registry does).
     """
     if (kind, fmt) in _EXPORTERS:
         raise ValueError(f"an exporter for kind {kind!r} and format {fmt!r} is registered already")
     _EXPORTERS[(kind, fmt)] = fn
+    if frame_count is not None:
+        _FRAME_COUNTERS[kind] = frame_count
+
+
+def _load_plugins() -> None:
+    """Import every ``formats.paraview_*`` module once (they register their exporters)."""
+    global _PLUGINS_LOADED
+    if _PLUGINS_LOADED:
+        return
+    import importlib
+    import pkgutil
+
+    import formats
+
+    _PLUGINS_LOADED = True
+    for info in pkgutil.iter_modules(formats.__path__):
+        if info.name.startswith("paraview_"):
+            importlib.import_module(f"formats.{info.name}")
 
 
 def parse_frames(spec: str | Sequence[int] | None, n_frames: int) -> list[int]:
@@ -159,6 +186,7 @@ def export_paraview(
         )
     store_path = Path(store_path)
     group = resolve_group(store_path, group)
+    _load_plugins()
     with open_h5(store_path) as f:
         kind = f[group].attrs.get("cgstore_kind")
         kind = kind.decode() if isinstance(kind, bytes) else str(kind)
@@ -170,7 +198,7 @@ def export_paraview(
             f"(exporters exist for: {', '.join(known)})"
         )
     with open_h5(store_path) as f:
-        n_frames = _n_frames(f[group], store_path, group)
+        n_frames = _FRAME_COUNTERS.get(kind, _n_frames)(f[group], store_path, group)
     idx = parse_frames(frames, n_frames)
     if not idx:
         raise FormatError(f"{where(store_path, group)}: no frames selected to export")
