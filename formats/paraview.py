@@ -75,7 +75,8 @@ def register_exporter(
     """Register ``fn(store, group, out, frames, *, surfaces, overwrite)`` for a kind and format.
 
     ``frame_count(h5_group, path, group) -> int`` tells how many frames a
-    dataset of that kind has (default: the length of its ``time`` variable).
+    dataset of that kind has (default: the length of its ``time`` variable, or
+    of its first ``time_*`` clock).
     Exporters of other kinds live in modules ``formats/paraview_<name>.py``,
     imported on the first export. Raises ``ValueError`` on a collision (as
     pyvista's reader registry does).
@@ -209,9 +210,13 @@ def export_paraview(
 
 
 def _n_frames(g: Any, path: Path, group: str) -> int:
-    if "time" not in g:
-        raise StoreError(f"{where(path, group, 'time')}: missing, cannot export frames")
-    return int(g["time"].shape[0])
+    """Frames of a dataset: the length of ``time``, else of its first ``time_*`` clock."""
+    if "time" in g:
+        return int(g["time"].shape[0])
+    clocks = sorted(n for n in g if n.startswith("time_") and len(g[n].shape) == 1)
+    if clocks:
+        return int(g[clocks[0]].shape[0])
+    raise StoreError(f"{where(path, group, 'time')}: missing, cannot export frames")
 
 
 @dataclass
