@@ -355,6 +355,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--blas-threads", type=int, default=1)
     ap.add_argument("--workdir", default=None, help="where the database is written (temp dir)")
+    ap.add_argument("--tag", default="", help="suffix of the result files")
     ap.add_argument("--perf-directions", type=int, default=None)
     ap.add_argument("--perf-texels", type=int, default=None)
     ap.add_argument("--perf-samples", type=int, default=None)
@@ -374,6 +375,7 @@ def main(argv: list[str] | None = None) -> int:
         "k": args.perf_rank or (512 if q else 2048),
     }
     classes = [c.strip() for c in args.classes.split(",") if c.strip()]
+    name = NAME + ("_quick" if q else "") + (f"_{args.tag}" if args.tag else "")
 
     from threadpoolctl import threadpool_limits
 
@@ -488,7 +490,7 @@ def main(argv: list[str] | None = None) -> int:
         "samples",
         "log Y reconstruction error [%]",
         f"{structured}: error vs samples",
-        RESULTS / f"{NAME}_samples.png",
+        RESULTS / f"{name}_samples.png",
     )
     k_a = int(min(models_s[0].ranks[0], 0.75 * pm_count))
     budget_rows = figure_budget(
@@ -503,9 +505,9 @@ def main(argv: list[str] | None = None) -> int:
         "planning time [s]",
         "log Y reconstruction error [%]",
         f"{structured}: time vs error over the step budget",
-        RESULTS / f"{NAME}_time.png",
+        RESULTS / f"{name}_time.png",
     )
-    figure4(fig4_entries, plans_by_class, RESULTS / f"{NAME}_figure4.png")
+    figure4(fig4_entries, plans_by_class, RESULTS / f"{name}_figure4.png")
 
     # performance: reconstruction vs GEMM of the same shapes
     perf_rows = []
@@ -586,8 +588,8 @@ def main(argv: list[str] | None = None) -> int:
         "perf": perf_rows,
         "claims": verdict,
     }
-    path = save(NAME + ("_quick" if q else ""), payload)
-    print(f"\nwrote {path} and {NAME}_{{samples,time,figure4}}.png in {RESULTS}")
+    path = save(name, payload)
+    print(f"\nwrote {path} and {name}_{{samples,time,figure4}}.png in {RESULTS}")
     return 0
 
 
