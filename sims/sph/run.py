@@ -17,8 +17,13 @@ Layout of the dataset group (default ``particles/<scene name>``):
 
 Concurrent readers: the writer holds the file open only while it appends one
 frame (open, append, flush, close), so readers can open the store between
-frames; :func:`open_when_free` retries while the writer holds the lock. This
-is the tested equivalent of HDF5 SWMR (see the module notes in the report).
+frames; :func:`open_when_free` retries while the writer holds the HDF5 file
+lock, and the writer retries while a reader holds it. This is the tested
+equivalent of HDF5 SWMR: true SWMR needs the store created with
+``libver="latest"`` (superblock >= 3; ``formats.store.create`` does not do
+that today, so ``swmr_mode`` is refused on our files) and a checkpoint record
+kept in a dataset rather than an attribute (attributes cannot be written in
+SWMR mode).
 """
 
 from __future__ import annotations
