@@ -301,8 +301,13 @@ def main(argv: list[str] | None = None) -> int:
         help="BLAS/dask threads per method (default: 1 with --quick, else all cores); "
         "OpenBLAS with 2 threads on a loaded 2-core machine is ~4x slower than 1",
     )
+    parser.add_argument("--plot-only", default=None, help="redraw the PNG of a results JSON")
     parser.add_argument("--child", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.plot_only:
+        payload = json.loads(Path(args.plot_only).read_text())
+        _plot(payload["rows"], payload["ks"], Path(args.plot_only).with_suffix(".png"))
+        return 0
     if args.child:
         path, method, k, params, repeat = json.loads(args.child)
         print(json.dumps(run_method(path, method, k, params, repeat)))
@@ -361,25 +366,30 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+_MARKERS = {"cgstore EM-PCA": "o", "cgstore merge": "s", "sklearn": "^", "dask": "x"}
+
+
 def _plot(rows: list[dict[str, Any]], ks: list[int], png: Path) -> None:
+    """Time against excess error (error / optimum - 1) per rank, one marker per family."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(ks), figsize=(6 * len(ks), 4.5), squeeze=False)
+    fig, axes = plt.subplots(1, len(ks), figsize=(6.5 * len(ks), 4.8), squeeze=False)
     for ax, k in zip(axes[0], ks, strict=True):
         for r in rows:
-            if r.get("k") == k and "error/optimum" in r:
-                family = r["method"].rsplit(" ", 2)[0]
-                ax.scatter(r["seconds"], r["error/optimum"], label=r["method"], s=25)
-                ax.annotate(family[:14], (r["seconds"], r["error/optimum"]), fontsize=6)
+            if r.get("k") != k or "error/optimum" not in r:
+                continue
+            marker = next((m for f, m in _MARKERS.items() if r["method"].startswith(f)), "+")
+            excess = max(r["error/optimum"] - 1.0, 1e-6)
+            ax.scatter(r["seconds"], excess, marker=marker, s=40, label=r["method"])
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("wall time [s]")
-        ax.set_ylabel("relative error / Eckart-Young optimum")
+        ax.set_ylabel("relative error / Eckart-Young optimum - 1 (floor 1e-6)")
         ax.set_title(f"k = {k}")
-        ax.legend(fontsize=6)
+        ax.legend(fontsize=6, ncol=2)
     fig.tight_layout()
     fig.savefig(png, dpi=100)
     plt.close(fig)
