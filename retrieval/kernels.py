@@ -33,6 +33,45 @@ def half_bits_to_float32(typingctx, bits):  # pragma: no cover - compiled
 CHUNK_FEATURES = 256
 
 
+@njit(fastmath=True, cache=True)
+def _canberra_run(xs, qs, ws):  # pragma: no cover - compiled
+    # a contiguous run as 1-D views: LLVM vectorises this loop, not an offset range(s0, s1)
+    s = np.float32(0.0)
+    for i in range(xs.shape[0]):
+        a = qs[i]
+        v = xs[i]
+        s += ws[i] * (abs(a - v) / max(abs(a) + abs(v), _TINY))
+    return s
+
+
+@njit(fastmath=True, cache=True)
+def _canberra_run_f16(xs, qs, ws):  # pragma: no cover - compiled
+    s = np.float32(0.0)
+    for i in range(xs.shape[0]):
+        a = qs[i]
+        v = half_bits_to_float32(xs[i])
+        s += ws[i] * (abs(a - v) / max(abs(a) + abs(v), _TINY))
+    return s
+
+
+@njit(fastmath=True, cache=True)
+def _sq_run(xs, qs, ws):  # pragma: no cover - compiled
+    s = np.float32(0.0)
+    for i in range(xs.shape[0]):
+        d = qs[i] - xs[i]
+        s += ws[i] * (d * d)
+    return s
+
+
+@njit(fastmath=True, cache=True)
+def _sq_run_f16(xs, qs, ws):  # pragma: no cover - compiled
+    s = np.float32(0.0)
+    for i in range(xs.shape[0]):
+        d = qs[i] - half_bits_to_float32(xs[i])
+        s += ws[i] * (d * d)
+    return s
+
+
 @njit(parallel=True, fastmath=True, cache=True)
 def canberra_kernel(x, q, wf, active, chunk, out):  # pragma: no cover - compiled
     """out[j, b] = sum_f wf[j, f] |q[j, f] - x[b, f]| / (|q| + |x|), 0/0 -> 0.
@@ -53,12 +92,7 @@ def canberra_kernel(x, q, wf, active, chunk, out):  # pragma: no cover - compile
                     continue
                 s0 = ci * chunk
                 s1 = min(s0 + chunk, n)
-                s = np.float32(0.0)
-                for i in range(s0, s1):
-                    a = qj[i]
-                    v = xb[i]
-                    s += wj[i] * (abs(a - v) / max(abs(a) + abs(v), _TINY))
-                acc += s
+                acc += _canberra_run(xb[s0:s1], qj[s0:s1], wj[s0:s1])
             out[j, b] = acc
 
 
@@ -77,11 +111,7 @@ def sqeuclidean_kernel(x, q, wf, active, chunk, out):  # pragma: no cover - comp
                     continue
                 s0 = ci * chunk
                 s1 = min(s0 + chunk, n)
-                s = np.float32(0.0)
-                for i in range(s0, s1):
-                    d = qj[i] - xb[i]
-                    s += wj[i] * (d * d)
-                acc += s
+                acc += _sq_run(xb[s0:s1], qj[s0:s1], wj[s0:s1])
             out[j, b] = acc
 
 
@@ -100,12 +130,7 @@ def canberra_kernel_f16(x, q, wf, active, chunk, out):  # pragma: no cover - com
                     continue
                 s0 = ci * chunk
                 s1 = min(s0 + chunk, n)
-                s = np.float32(0.0)
-                for i in range(s0, s1):
-                    a = qj[i]
-                    v = half_bits_to_float32(xb[i])
-                    s += wj[i] * (abs(a - v) / max(abs(a) + abs(v), _TINY))
-                acc += s
+                acc += _canberra_run_f16(xb[s0:s1], qj[s0:s1], wj[s0:s1])
             out[j, b] = acc
 
 
@@ -124,11 +149,7 @@ def sqeuclidean_kernel_f16(x, q, wf, active, chunk, out):  # pragma: no cover - 
                     continue
                 s0 = ci * chunk
                 s1 = min(s0 + chunk, n)
-                s = np.float32(0.0)
-                for i in range(s0, s1):
-                    d = qj[i] - half_bits_to_float32(xb[i])
-                    s += wj[i] * (d * d)
-                acc += s
+                acc += _sq_run_f16(xb[s0:s1], qj[s0:s1], wj[s0:s1])
             out[j, b] = acc
 
 
@@ -137,8 +158,10 @@ def half_to_float32(x):  # pragma: no cover - compiled
     """Decode (rows, F) float16 bits (``uint16``) to float32 in parallel (numpy's cast is slow)."""
     out = np.empty(x.shape, dtype=np.float32)
     for b in prange(x.shape[0]):
-        for i in range(x.shape[1]):
-            out[b, i] = half_bits_to_float32(x[b, i])
+        xb = x[b]
+        ob = out[b]
+        for i in range(xb.shape[0]):
+            ob[i] = half_bits_to_float32(xb[i])
     return out
 
 
@@ -174,14 +197,24 @@ def feature_weights(weights: np.ndarray, n_features: int) -> tuple[np.ndarray, n
     return wf, np.ascontiguousarray(padded.reshape(nq, n_chunks, chunk).any(axis=2)), chunk
 
 
+@njit(fastmath=True, cache=True)
+def _min_run(xs, qs):  # pragma: no cover - compiled
+    s = np.float32(0.0)
+    for i in range(xs.shape[0]):
+        s += min(qs[i], xs[i])
+    return s
+
+
 @njit(parallel=True, fastmath=True, cache=True)
 def intersection_kernel(x, q, out):  # pragma: no cover - compiled
     """out[j, b] = -sum_i min(q[j, i], x[b, i]) (negated: smaller = closer)."""
     nb, nd = x.shape
-    nq = q.shape[0]
     for b in prange(nb):
-        for j in range(nq):
-            s = 0.0
-            for i in range(nd):
-                s += min(q[j, i], x[b, i])
-            out[j, b] = -s
+        xb = x[b]
+        for j in range(q.shape[0]):
+            qj = q[j]
+            acc = 0.0
+            for s0 in range(0, nd, 1024):
+                s1 = min(s0 + 1024, nd)
+                acc += _min_run(xb[s0:s1], qj[s0:s1])
+            out[j, b] = -acc
