@@ -276,6 +276,7 @@ def main(argv=None) -> int:
     ap.add_argument("--resolution", type=int, help="particles across the column width")
     ap.add_argument("--steps", type=int)
     ap.add_argument("--skip-peers", action="store_true")
+    ap.add_argument("--dam-break-only", action="store_true", help="skip melting and sleeping")
     ap.add_argument(
         "--threads",
         type=int,
@@ -312,6 +313,8 @@ def main(argv=None) -> int:
             ],
         )
     )
+    if args.dam_break_only:
+        return 0
     sizes = [5_000] if args.quick else [50_000, 260_000, 1_000_000]
     melt = [run_melting(t, 5 if args.quick else 20) for t in sizes]
     print("\n## Full ice-melting model (ice cube in warm air)\n")

@@ -1,8 +1,8 @@
 """Uniform-grid neighbour search, rebuilt from scratch every step by counting sort.
 
-Each step the particles are binned into cubic cells of edge >= the search
-radius (counting sort: histogram, prefix sum, scatter), then every particle
-scans the 3^d surrounding cells and the neighbours within the radius are
+Each step the particles are binned into cubic cells of edge >= half the
+search radius (counting sort: histogram, prefix sum, scatter), then every
+particle scans the 5^d surrounding cells and the neighbours within the radius are
 written into a compressed sparse row list (``start[i]:start[i+1]`` into
 ``index``). Building the list once per step and reusing it in the density,
 heat and force passes keeps the (dominant) search cost to one pass.
@@ -22,6 +22,9 @@ from formats.errors import NumericalError
 
 #: Refuse grids with more cells than this (a particle has flown far away).
 MAX_CELLS = 1 << 27
+#: Cells per search radius: cells of edge radius / 2 and a 5^3 stencil test
+#: ~40 % fewer candidate pairs than radius-sized cells and a 3^3 stencil.
+REACH = 2
 
 
 @dataclass
@@ -90,7 +93,7 @@ def _counting_sort(cid, ncells):
 
 
 @njit(cache=True, parallel=True)
-def _scan(x, cid, cell_start, order, ncell, box, radius, start, index, count_only, active):
+def _scan(x, cid, cell_start, order, ncell, box, radius, start, index, count_only, active, reach):
     n = x.shape[0]
     r2max = radius * radius
     nx, ny, nz = ncell[0], ncell[1], ncell[2]
@@ -104,19 +107,19 @@ def _scan(x, cid, cell_start, order, ncell, box, radius, start, index, count_onl
         cy = (c // nx) % ny
         cz = c // (nx * ny)
         m = 0 if count_only else start[i]
-        for dz in range(-1, 2):
+        for dz in range(-reach, reach + 1):
             z = cz + dz
             if box[2] > 0.0:
                 z = (z + nz) % nz
             elif z < 0 or z >= nz:
                 continue
-            for dy in range(-1, 2):
+            for dy in range(-reach, reach + 1):
                 y = cy + dy
                 if box[1] > 0.0:
                     y = (y + ny) % ny
                 elif y < 0 or y >= ny:
                     continue
-                for dx in range(-1, 2):
+                for dx in range(-reach, reach + 1):
                     xx = cx + dx
                     if box[0] > 0.0:
                         xx = (xx + nx) % nx
@@ -138,7 +141,9 @@ def _scan(x, cid, cell_start, order, ncell, box, radius, start, index, count_onl
 
 
 @njit(cache=True, parallel=True)
-def _scan_capped(x, xs, cid, cell_start, order, ncell, box, radius, cap, buf, counts, active):
+def _scan_capped(
+    x, xs, cid, cell_start, order, ncell, box, radius, cap, buf, counts, active, reach
+):
     """One pass into a fixed (n, cap) buffer; counts may exceed cap (then the caller redoes)."""
     n = x.shape[0]
     r2max = radius * radius
@@ -155,20 +160,20 @@ def _scan_capped(x, xs, cid, cell_start, order, ncell, box, radius, cap, buf, co
         xi0 = x[i, 0]
         xi1 = x[i, 1]
         xi2 = x[i, 2]
-        for dz in range(-1, 2):
+        for dz in range(-reach, reach + 1):
             z = cz + dz
             if box[2] > 0.0:
                 z = (z + nz) % nz
             elif z < 0 or z >= nz:
                 continue
-            for dy in range(-1, 2):
+            for dy in range(-reach, reach + 1):
                 y = cy + dy
                 if box[1] > 0.0:
                     y = (y + ny) % ny
                 elif y < 0 or y >= ny:
                     continue
                 row = (z * ny + y) * nx
-                for dx in range(-1, 2):
+                for dx in range(-reach, reach + 1):
                     xx = cx + dx
                     if box[0] > 0.0:
                         xx = (xx + nx) % nx
@@ -196,21 +201,23 @@ def _compact(buf, counts, start, index):
 
 
 def grid_layout(
-    x: np.ndarray, radius: float, box: np.ndarray, box_origin: np.ndarray
+    x: np.ndarray, radius: float, box: np.ndarray, box_origin: np.ndarray, reach: int = REACH
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Origin, cell edge and cell counts per axis for positions ``x`` (n, 3) in m."""
+    """Origin, cell edge (``radius / reach``) and cell counts per axis for ``x`` (n, 3) in m."""
     lo = x.min(axis=0) if len(x) else np.zeros(3)
     hi = x.max(axis=0) if len(x) else np.zeros(3)
     origin = lo.astype(np.float64).copy()
-    cell = np.full(3, float(radius))
-    ncell = np.maximum(1, np.floor((hi - lo) / radius).astype(np.int64) + 1)
+    edge = float(radius) / reach
+    cell = np.full(3, edge)
+    ncell = np.maximum(1, np.floor((hi - lo) / edge).astype(np.int64) + 1)
     for k in range(3):
         if box[k] > 0.0:
-            n = int(np.floor(box[k] / radius))
-            if n < 3:
+            n = int(np.floor(box[k] / edge))
+            if n < 2 * reach + 1:
                 raise NumericalError(
-                    f"periodic axis {k} of length {box[k]} m is shorter than 3 search radii "
-                    f"({3 * radius} m); enlarge the box or shrink the smoothing radius"
+                    f"periodic axis {k} of length {box[k]} m is shorter than "
+                    f"{(2 * reach + 1) / reach:g} search radii ({(2 * reach + 1) * edge:g} m); "
+                    "enlarge the box or shrink the smoothing radius"
                 )
             origin[k] = box_origin[k]
             cell[k] = box[k] / n
@@ -284,6 +291,7 @@ def build_neighbours(
             buf,
             counts,
             act,
+            REACH,
         )
         if n == 0 or counts.max() <= capacity:
             start = np.zeros(n + 1, np.int64)
@@ -293,8 +301,8 @@ def build_neighbours(
             return Neighbours(start, index, float(radius))
     start = np.zeros(n + 1, np.int64)
     dummy = np.empty(0, np.int32)
-    _scan(x, cid, cell_start, order, ncell, box, float(radius), start, dummy, True, act)
+    _scan(x, cid, cell_start, order, ncell, box, float(radius), start, dummy, True, act, REACH)
     start = np.cumsum(start)
     index = np.empty(int(start[-1]), np.int32)
-    _scan(x, cid, cell_start, order, ncell, box, float(radius), start, index, False, act)
+    _scan(x, cid, cell_start, order, ncell, box, float(radius), start, index, False, act, REACH)
     return Neighbours(start, index, float(radius))
