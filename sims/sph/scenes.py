@@ -15,7 +15,7 @@ A scene is a nested mapping (every key optional, defaults in :data:`DEFAULTS`)::
     ambient {temperature, width, rate} or null,
     solver {dt, cfl, force_limit, viscous_limit, heat_limit, dt_min, dt_max, pressure_clamp,
             artificial_viscosity, wall_viscosity, heat_model, dynamics, heat, rigid,
-            density_window, sleeping, sleep_speed_eps, sleep_temp_eps},
+            density_window, sleeping, sleep_speed_eps, sleep_temp_eps, sleep_accel_eps},
     output {steps, t_end, frame_every}
 
 Particles sit on one global lattice ``lo + (i + 1/2) spacing``; each body
@@ -104,6 +104,7 @@ DEFAULTS: dict[str, Any] = {
         "sleeping": False,
         "sleep_speed_eps": 1e-4,
         "sleep_temp_eps": 1e-3,
+        "sleep_accel_eps": 1e-2,
     },
     "output": {"steps": 200, "t_end": None, "frame_every": 20},
 }
@@ -329,6 +330,7 @@ def settings_of(scene: dict[str, Any]) -> SolverSettings:
         sleeping=s["sleeping"],
         sleep_speed_eps=s["sleep_speed_eps"],
         sleep_temp_eps=s["sleep_temp_eps"],
+        sleep_accel_eps=s["sleep_accel_eps"],
         dryers=[
             HairDryer(
                 position=tuple(src["position"]),

@@ -77,8 +77,8 @@ class SolverSettings:
         Periods of periodic axes (0: not periodic) and the box's lower corner.
     domain_lo, domain_hi
         The tank (for ambient exchange).
-    sleeping, sleep_speed_eps, sleep_temp_eps
-        Sleeping particles and their thresholds (m/s, degC).
+    sleeping, sleep_speed_eps, sleep_temp_eps, sleep_accel_eps
+        Sleeping particles and their thresholds (m/s, degC, m/s^2).
     threads, parallel_min_particles
         numba threads for the step (default: all), and the particle count
         below which a step runs on one thread (thread start-up costs more
@@ -107,6 +107,7 @@ class SolverSettings:
     sleeping: bool = False
     sleep_speed_eps: float = 1e-4
     sleep_temp_eps: float = 1e-3
+    sleep_accel_eps: float = 1e-2
     dryers: list[HairDryer] = field(default_factory=list)
     ambient: Ambient | None = None
     threads: int | None = None
@@ -173,6 +174,7 @@ class Solver:
         self.heat_rate = np.zeros(n)
         self.interface = np.zeros(n, np.bool_)
         self.asleep = np.zeros(n, np.bool_)
+        self.thermal_equilibrium = np.zeros(n, np.bool_)
         self.last_limit = ""
         self.dt = 0.0
         before = numba.get_num_threads()
@@ -353,8 +355,9 @@ class Solver:
         self._density()
         self._check_density()
         if cfg.sleeping:
-            self.asleep = sleeping_mask(
+            self.asleep, self.thermal_equilibrium = sleeping_mask(
                 s.v,
+                self.accel,
                 s.temperature,
                 s.phase,
                 s.fixed_temperature,
@@ -362,6 +365,7 @@ class Solver:
                 self.nb.index,
                 cfg.sleep_speed_eps,
                 cfg.sleep_temp_eps,
+                cfg.sleep_accel_eps,
             )
         if cfg.heat:
             heat_rate(
@@ -380,7 +384,7 @@ class Solver:
                 cfg.h_heat,
                 self._sig_h,
                 s.fixed_temperature,
-                self.asleep,
+                self.thermal_equilibrium,
                 HEAT_MODELS.index(cfg.heat_model),
                 self.heat_rate,
             )
