@@ -115,14 +115,21 @@ def protocol(tree: Path, out: Path, args) -> dict:
     }
 
 
-def _timeit(fn, repeats: int) -> tuple[float, float, object]:
+def _timeit(fn, repeats: int) -> tuple[float, float, float, object]:
+    """Median and p95 wall time and median CPU time (all threads) in ms, and the last result."""
     out = fn()  # warm-up (numba compilation, caches)
-    times = []
+    wall, cpu = [], []
     for _ in range(repeats):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         out = fn()
-        times.append(time.perf_counter() - t)
-    return float(np.median(times)) * 1e3, float(np.percentile(times, 95)) * 1e3, out
+        wall.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
+    return (
+        float(np.median(wall)) * 1e3,
+        float(np.percentile(wall, 95)) * 1e3,
+        float(np.median(cpu)) * 1e3,
+        out,
+    )
 
 
 def _latency_at(n: int, base: dict, q: dict, w: dict, repeats: int, rng) -> list[dict]:
@@ -162,12 +169,23 @@ def _latency_at(n: int, base: dict, q: dict, w: dict, repeats: int, rng) -> list
                 block_images=4096,
             )
 
-        med, p95, ours[name] = _timeit(run, repeats)
-        rows.append({"method": name, "images": n, "median_ms": med, "p95_ms": p95, "check": ""})
+        med, p95, cpu, ours[name] = _timeit(run, repeats)
+        rows.append(
+            {
+                "method": name,
+                "images": n,
+                "median_ms": med,
+                "p95_ms": p95,
+                "cpu_ms": cpu,
+                "check": "",
+            }
+        )
     flat = data["nhog"].reshape(n, -1)
     canberra = faiss.IndexFlat(flat.shape[1], faiss.METRIC_Canberra)
     canberra.add(flat)
-    med, p95, (_, ids) = _timeit(lambda: canberra.search(q["nhog"].reshape(1, -1), 10), repeats)
+    med, p95, cpu, (_, ids) = _timeit(
+        lambda: canberra.search(q["nhog"].reshape(1, -1), 10), repeats
+    )
     mine = ours["NHOG canberra"].indices[0]
     overlap = len(set(ids[0].tolist()) & set(mine.tolist())) / 10
     check = f"top-1 equal: {ids[0, 0] == mine[0]}, top-10 overlap {overlap:.1f}"
@@ -177,19 +195,21 @@ def _latency_at(n: int, base: dict, q: dict, w: dict, repeats: int, rng) -> list
             "images": n,
             "median_ms": med,
             "p95_ms": p95,
+            "cpu_ms": cpu,
             "check": check,
         }
     )
     g = data["gist"].reshape(n, -1)
     ip = faiss.IndexFlatIP(g.shape[1])
     ip.add(g)
-    med, p95, _ = _timeit(lambda: ip.search(q["gist"].reshape(1, -1), 10), repeats)
+    med, p95, cpu_ip, _ = _timeit(lambda: ip.search(q["gist"].reshape(1, -1), 10), repeats)
     rows.append(
         {
             "method": "FAISS IndexFlatIP (GIST)",
             "images": n,
             "median_ms": med,
             "p95_ms": p95,
+            "cpu_ms": cpu_ip,
             "check": "",
         }
     )
@@ -277,8 +297,11 @@ def main(argv: list[str] | None = None) -> None:
         )
         + "\n"
     )
-    print("## Query latency, one query, k = 10 (in memory)\n")
-    print(markdown_table(lat, ["method", "images", "median_ms", "p95_ms", "check"]))
+    print(
+        "## Query latency, one query, k = 10 (in memory; cpu_ms = CPU time of all threads, "
+        "wall ~ cpu_ms / 2 on 2 free cores)\n"
+    )
+    print(markdown_table(lat, ["method", "images", "median_ms", "p95_ms", "cpu_ms", "check"]))
     name = "retrieval_quick" if args.quick else "retrieval"
     path = save(name, {"protocol": proto, "latency": lat, "quick": args.quick})
     plot(lat, RESULTS / f"{name}.png")
