@@ -342,3 +342,38 @@ def test_parallel_step_equals_the_serial_one_bit_for_bit():
     xs, vs = run(1, 10**9)
     xp, vp = run(2, 0)
     assert np.array_equal(xs, xp) and np.array_equal(vs, vp)
+
+
+def test_heat_skipped_in_thermal_equilibrium_while_the_air_moves():
+    def run(sleeping):
+        sc = {
+            "name": "sleep_dyn",
+            "dim": 2,
+            "spacing": 0.01,
+            "domain": {"lo": [0, 0, 0], "hi": [0.3, 0, 0.2]},
+            "air": {"fill": True, "temperature": 20.0},
+            "materials": _fast_materials(air_theta=0.0),
+            "bodies": [
+                {
+                    "name": "ice",
+                    "phase": "ice",
+                    "lo": [0.05, 0, 0.0],
+                    "hi": [0.09, 0, 0.04],
+                    "temperature": -1.0,
+                }
+            ],
+            "solver": {"artificial_viscosity": 0.1, "sleeping": sleeping, "sleep_speed_eps": 0.0},
+        }
+        b = build_scene(sc)
+        sol = Solver(b.state, b.materials, b.settings)
+        skipped = []
+        for _ in range(200):
+            sol.step()
+            skipped.append(sol.thermal_equilibrium.mean())
+        assert np.abs(sol.state.v).max() > 1e-3  # the air is moving
+        return sol.state.e.copy(), float(np.mean(skipped))
+
+    e_ref, _ = run(False)
+    e_skip, skipped = run(True)
+    assert skipped > 0.2  # far air skipped its heat pass on average
+    assert np.abs(e_skip - e_ref).max() < 1e-6 * 334000.0
