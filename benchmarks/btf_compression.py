@@ -175,7 +175,7 @@ def _run_once(path: str, method: str, k: int, params: dict[str, Any]) -> dict[st
         U, passes = res.U, res.passes
         extra["iterations"] = res.iterations
     elif method == "merge":
-        res = merged_svd(matrix, k)
+        res = merged_svd(matrix, k, block_texels=params.get("block_texels"))
         U, passes = res.U, res.passes
     elif method == "randomized_svd":
         from sklearn.utils.extmath import randomized_svd
@@ -276,6 +276,7 @@ def _plan(ks: list[int], quick: bool, have_sklearn: bool) -> list[tuple[str, str
         )
         for rows in (1, 4) if quick else (2, 8):
             plan.append((f"cgstore merge {rows} rows/block", "merge", k, {"rows_per_block": rows}))
+        plan.append(("cgstore merge auto blocks", "merge", k, {"block_texels": "auto"}))
         if have_sklearn:
             plan.append(("sklearn randomized_svd n_iter=4", "randomized_svd", k, {"n_iter": 4}))
             plan.append(("sklearn IncrementalPCA (centred)", "ipca", k, {}))

@@ -127,7 +127,9 @@ def fit_groups(
             **options,
         )
     if method == "merge":
-        allowed = {k: v for k, v in options.items() if k in ("oversample", "center")}
+        allowed = {
+            k: v for k, v in options.items() if k in ("oversample", "center", "block_texels")
+        }
         return merged_svd_groups(
             matrix, groups, list(ranks), compute_v=True, scheduler=scheduler, **allowed
         )
@@ -141,7 +143,9 @@ def fit_group(
     if method == "empca":
         return empca(matrix, rank, compute_v=True, scheduler=scheduler, **options)
     if method == "merge":
-        allowed = {k: v for k, v in options.items() if k in ("oversample", "center")}
+        allowed = {
+            k: v for k, v in options.items() if k in ("oversample", "center", "block_texels")
+        }
         return merged_svd(matrix, rank, compute_v=True, scheduler=scheduler, **allowed)
     raise SchemaError(f"unknown method {method!r}; use 'empca' or 'merge'")
 

@@ -179,12 +179,20 @@ def merged_svd(
     center: bool = False,
     compute_v: bool = False,
     scheduler: Any = None,
+    block_texels: int | str | None = "auto",
 ) -> SVDResult:
     """Rank-``k`` SVD of a stored BTF matrix by fitting column blocks and merging them in a tree.
 
     One pass over the data (two with ``compute_v``). Intermediate models keep
-    ``k + oversample`` components, which brings the result close to the
-    optimum; the block width is ``matrix.rows_per_block`` texel rows.
+    ``q = k + oversample`` components, which brings the result close to the
+    optimum.
+
+    Block width: a block's SVD costs O(rows x width^2) and a merge O(rows x
+    q^2), so the total is lowest, and memory smallest, for blocks of a few q
+    texels. ``block_texels="auto"`` uses whole texel rows of at least ``2 q``
+    texels (never wider than ``matrix.rows_per_block``); an int asks for
+    that many texels (rounded up to whole rows); ``None`` keeps
+    ``matrix.rows_per_block``.
 
     Examples
     --------
@@ -208,6 +216,7 @@ def merged_svd(
         center=center,
         compute_v=compute_v,
         scheduler=scheduler,
+        block_texels=block_texels,
     )
     return result
 
@@ -221,6 +230,7 @@ def merged_svd_groups(
     center: bool = False,
     compute_v: bool = False,
     scheduler: Any = None,
+    block_texels: int | str | None = "auto",
 ) -> list[SVDResult]:
     """:func:`merged_svd` for several channel groups, fitted from the same single pass."""
     from .distributed import get_runner
@@ -231,6 +241,13 @@ def merged_svd_groups(
     m = matrix.shape[1]
     ks = [int(min(k, n, m)) for k, n in zip(ranks, sizes, strict=True)]
     qs = tuple(int(min(k + max(oversample, 0), n, m)) for k, n in zip(ks, sizes, strict=True))
+    nx = matrix.shape5[4]
+    if block_texels is not None:
+        target = 2 * max(qs) if block_texels == "auto" else int(block_texels)
+        rows = max(1, -(-target // nx))
+        if block_texels == "auto":
+            rows = min(rows, int(matrix.rows_per_block or rows))
+        matrix = matrix.with_(rows_per_block=rows)
     models = runner.map_tree(
         fit_block, _Merger(qs), matrix, matrix.block_ranges(), qs, center, groups
     )

@@ -138,3 +138,10 @@ def test_block_cache_reads_the_file_once_and_changes_nothing(stored, monkeypatch
     assert matrix_module._BLOCK_CACHE == {}  # dropped after the fit
     np.testing.assert_array_equal(cached.S, streamed.S)
     np.testing.assert_array_equal(cached.V, streamed.V)
+
+
+@pytest.mark.parametrize("block_texels", [None, "auto", 7, 1000])
+def test_merge_block_widths(stored, block_texels):
+    matrix, B = stored
+    res = merged_svd(matrix, 8, block_texels=block_texels)
+    assert relative_error(B, res.U) <= optimum(B, 8) * 1.02
