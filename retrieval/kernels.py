@@ -199,9 +199,11 @@ def feature_weights(weights: np.ndarray, n_features: int) -> tuple[np.ndarray, n
 
 @njit(fastmath=True, cache=True)
 def _min_run(xs, qs):  # pragma: no cover - compiled
-    s = np.float32(0.0)
+    # float64 sum: SP-SIFT bins take few distinct values, so exact ties are common and
+    # must stay ties (broken by image index), not be decided by float32 rounding order
+    s = 0.0
     for i in range(xs.shape[0]):
-        s += min(qs[i], xs[i])
+        s += np.float64(min(qs[i], xs[i]))
     return s
 
 

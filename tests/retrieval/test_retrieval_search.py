@@ -202,3 +202,13 @@ def test_merging_partial_topk_lists_equals_the_global_topk(scores, cuts, k):
     np.testing.assert_array_equal(mi[0, : order.size], order)
     np.testing.assert_array_equal(ms[0, : order.size], s[0, order])
     assert (mi[0, order.size :] == -1).all()
+
+
+def test_intersection_ties_are_broken_by_index():
+    rng = np.random.default_rng(11)
+    rows = (rng.integers(0, 5, (4, 300)) / 576.0).astype(np.float32)  # SP-SIFT-like bins
+    db = np.tile(rows, (25, 1))  # every row 25 times: exact ties
+    res = search(db[2], db, metric="intersection", k=30, block_images=16)
+    ref_s, ref_i = brute(db[2][None], db, None, "intersection")
+    np.testing.assert_array_equal(res.indices[0], ref_i[0, :30])
+    assert res.indices[0, :25].tolist() == list(range(2, 100, 4))
