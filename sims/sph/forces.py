@@ -1,7 +1,12 @@
 """WCSPH density, pressure and accelerations (paper Eq. 2-8, Akinci 2012 walls).
 
 Density is a kernel sum over fluid/ice neighbours plus wall particles, whose
-contribution is ``rho0_i * V_b * W`` (Akinci et al. 2012: ``V_b`` is the
+contribution is ``rho0_i * V_b * W``. With ``density_model="contrast"``
+(Solenthaler & Pajarola 2008) a neighbour of another phase counts with its
+volume at the particle's own rest density, ``m_j rho0_i / rho0_j W``, which
+removes the spurious interface pressure of air next to ice or water (a
+density ratio of 10); ``"mass"`` is the plain sum the paper uses with its
+Eq. 6 clamp (Akinci et al. 2012: ``V_b`` is the
 volume of a wall particle, ``1 / sum_b' W_bb'``). Pressure is Eq. 3,
 ``p = k (rho - rho0)`` with ``k = c^2``, and Eq. 6 clamps it to ``>= 0``
 where asked: on interface particles (a neighbour of another phase; the
@@ -52,6 +57,7 @@ def density_pressure(
     rho,
     p,
     interface,
+    contrast,
 ):
     """SPH density (kg/m^3), pressure (Pa) and interface flag of every particle.
 
@@ -80,10 +86,16 @@ def density_pressure(
             pj = phase[j]
             if pj == SOLID:
                 acc += rest_density[i] * boundary_volume[j] * w
+            elif pj != pi:
+                itf = True
+                if contrast:
+                    # Solenthaler & Pajarola 2008: a neighbour of another phase counts
+                    # with its volume at this particle's rest density
+                    acc += mass[j] * rest_density[i] / rest_density[j] * w
+                else:
+                    acc += mass[j] * w
             else:
                 acc += mass[j] * w
-                if pj != pi:
-                    itf = True
         rho[i] = acc
         interface[i] = itf
         pr = stiffness[i] * (acc - rest_density[i])

@@ -69,6 +69,7 @@ def ice_cube_warm_air(spacing: float = 0.01) -> dict[str, Any]:
             }
         ],
         "ambient": {"temperature": 30.0, "width": 2 * spacing, "rate": 5.0},
+        "solver": {"density_model": "contrast", "artificial_viscosity": 0.05},
         "output": {"steps": 400, "frame_every": 20},
     }
 
@@ -131,7 +132,7 @@ def ice_partially_submerged(spacing: float = 0.01) -> dict[str, Any]:
                 "temperature": 20.0,
             },
         ],
-        "solver": {"artificial_viscosity": 0.05},
+        "solver": {"artificial_viscosity": 0.05, "density_model": "contrast"},
         "output": {"steps": 400, "frame_every": 20},
     }
 
@@ -169,6 +170,7 @@ def hair_dryer_icicles(spacing: float = 0.01) -> dict[str, Any]:
             }
         ],
         "ambient": {"temperature": 20.0, "width": 2 * spacing, "rate": 5.0},
+        "solver": {"density_model": "contrast", "artificial_viscosity": 0.05},
         "output": {"steps": 400, "frame_every": 20},
     }
 

@@ -14,6 +14,7 @@ A scene is a nested mapping (every key optional, defaults in :data:`DEFAULTS`)::
               speed, rate}],
     ambient {temperature, width, rate} or null,
     solver {dt, cfl, force_limit, viscous_limit, heat_limit, dt_min, dt_max, pressure_clamp,
+            density_model,
             artificial_viscosity, wall_viscosity, heat_model, dynamics, heat, rigid,
             density_window, sleeping, sleep_speed_eps, sleep_temp_eps, sleep_accel_eps},
     output {steps, t_end, frame_every}
@@ -94,6 +95,7 @@ DEFAULTS: dict[str, Any] = {
         "dt_min": 1e-9,
         "dt_max": None,
         "pressure_clamp": "interface",
+        "density_model": "mass",
         "artificial_viscosity": 0.0,
         "wall_viscosity": 0.0,
         "heat_model": "cleary_monaghan",
@@ -316,6 +318,7 @@ def settings_of(scene: dict[str, Any]) -> SolverSettings:
             dt_max=float("inf") if s["dt_max"] is None else float(s["dt_max"]),
         ),
         pressure_clamp=s["pressure_clamp"],
+        density_model=s["density_model"],
         artificial_viscosity=s["artificial_viscosity"],
         wall_viscosity=s["wall_viscosity"],
         heat_model=s["heat_model"],

@@ -63,6 +63,9 @@ class SolverSettings:
         Fixed time step, or ``None`` for the adaptive one.
     pressure_clamp
         Eq. 6 clamp: ``"interface"`` (paper), ``"all"`` (free-surface WCSPH) or ``"none"``.
+    density_model
+        ``"mass"`` (plain kernel sum, the paper) or ``"contrast"`` (Solenthaler &
+        Pajarola 2008 across phases, see :mod:`sims.sph.forces`).
     artificial_viscosity
         Monaghan alpha (0 disables).
     wall_viscosity
@@ -93,6 +96,7 @@ class SolverSettings:
     dt_fixed: float | None = None
     limits: TimeStepLimits = field(default_factory=TimeStepLimits)
     pressure_clamp: str = "interface"
+    density_model: str = "mass"
     artificial_viscosity: float = 0.0
     wall_viscosity: float = 0.0
     heat_model: str = "cleary_monaghan"
@@ -116,6 +120,8 @@ class SolverSettings:
     def __post_init__(self) -> None:
         if self.dim not in (1, 2, 3):
             raise ValueError(f"dim must be 1, 2 or 3, got {self.dim}")
+        if self.density_model not in ("mass", "contrast"):
+            raise ValueError("density_model must be 'mass' or 'contrast'")
         if self.pressure_clamp not in CLAMPS:
             raise ValueError(f"pressure_clamp must be one of {sorted(CLAMPS)}")
         if self.heat_model not in HEAT_MODELS:
@@ -258,6 +264,7 @@ class Solver:
             s.rho,
             s.p,
             self.interface,
+            self.cfg.density_model == "contrast",
         )
 
     def _check_density(self) -> None:

@@ -228,3 +228,26 @@ def test_time_step_takes_the_tightest_of_its_limits():
     b = build_scene(_column(dt=1e-4))
     sol = Solver(b.state, b.materials, b.settings)
     assert sol.step() == 1e-4 and sol.last_limit == "fixed"
+
+
+def test_density_contrast_removes_the_spurious_pressure_of_air_beside_ice():
+    def air_density_range(model):
+        sc = {
+            "name": "c",
+            "dim": 2,
+            "spacing": 0.01,
+            "domain": {"lo": [0, 0, 0], "hi": [0.1, 0, 0.1]},
+            "air": {"fill": True, "temperature": 0.0},
+            "bodies": [
+                {"name": "ice", "phase": "ice", "lo": [0.03, 0, 0.0], "hi": [0.07, 0, 0.04]}
+            ],
+            "solver": {"density_model": model},
+        }
+        b = build_scene(sc)
+        sol = Solver(b.state, b.materials, b.settings)
+        air = b.state.phase == 2
+        return sol.state.rho[air] / b.materials.rest_density[2]
+
+    plain, contrast = air_density_range("mass"), air_density_range("contrast")
+    assert plain.max() > 2.0  # heavy ice neighbours inflate the air density (the paper's issue)
+    assert contrast.max() < 1.1 and contrast.min() > 0.5
