@@ -2,18 +2,10 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import pytest
-
-# ``tests/`` is on sys.path (tests/conftest.py), where ``tests/tools`` would shadow the
-# ``tools`` package as a namespace package; the repository root must come first.
-ROOT = Path(__file__).resolve().parents[2]
-if str(ROOT) not in sys.path[:1]:
-    sys.path.insert(0, str(ROOT))
-
-from retrieval_trees import PACS, make_tree  # noqa: E402
+from retrieval_trees import PACS, make_tree
 
 
 @pytest.fixture(scope="session")
