@@ -200,12 +200,32 @@ def _compact(buf, counts, start, index):
             index[s0 + k] = buf[i, k]
 
 
+@njit(cache=True)
+def _bounds(x):
+    """Lower and upper corner of the points and whether all coordinates are finite."""
+    lo = np.full(3, np.inf)
+    hi = np.full(3, -np.inf)
+    finite = True
+    for i in range(x.shape[0]):
+        for k in range(3):
+            v = x[i, k]
+            if not np.isfinite(v):
+                finite = False
+            elif v < lo[k]:
+                lo[k] = v
+            if np.isfinite(v) and v > hi[k]:
+                hi[k] = v
+    return lo, hi, finite
+
+
 def grid_layout(
     x: np.ndarray, radius: float, box: np.ndarray, box_origin: np.ndarray, reach: int = REACH
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Origin, cell edge (``radius / reach``) and cell counts per axis for ``x`` (n, 3) in m."""
-    lo = x.min(axis=0) if len(x) else np.zeros(3)
-    hi = x.max(axis=0) if len(x) else np.zeros(3)
+    if len(x):
+        lo, hi, finite = _bounds(np.ascontiguousarray(x, np.float64))
+    else:
+        lo, hi, finite = np.zeros(3), np.zeros(3), True
     origin = lo.astype(np.float64).copy()
     edge = float(radius) / reach
     cell = np.full(3, edge)
@@ -223,7 +243,7 @@ def grid_layout(
             cell[k] = box[k] / n
             ncell[k] = n
     total = int(np.prod(ncell))
-    if total > MAX_CELLS or not np.all(np.isfinite(x)):
+    if total > MAX_CELLS or not finite:
         raise NumericalError(
             f"neighbour grid would need {total} cells for a particle cloud spanning "
             f"{lo} .. {hi} m: particles have escaped the domain (unstable time step?)"
