@@ -72,6 +72,11 @@ def open_h5(path: str | os.PathLike, mode: str = "r") -> Any:
     try:
         return h5py.File(path, mode)
     except OSError as exc:
+        if getattr(exc, "errno", None) == 11 or "unable to lock file" in str(exc).lower():
+            raise StoreError(
+                f"{path}: is locked by another process (a writer or reader has it open); "
+                "retry when it is done"
+            ) from None
         raise StoreError(
             f"{path}: cannot be opened as HDF5, the file is truncated or damaged ({exc})"
         ) from None

@@ -220,3 +220,29 @@ def test_constructor_rejects_wrong_shapes():
         r"5 dims",
     ):
         btf.from_numpy(np.zeros((2, 2, 4, 4)), [0, 1], [0, 0], [0, 1], [0, 0])
+
+
+def test_locked_file_is_reported_as_locked(btf_store):
+    import subprocess
+    import sys
+
+    from formats.store import open_h5
+
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import sys, time, h5py\n"
+            "f = h5py.File(sys.argv[1], 'a')\nprint('held', flush=True)\ntime.sleep(60)",
+            str(btf_store),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert holder.stdout.readline().strip() == "held"  # another process writes the file
+        with pytest.raises(StoreError, match=r"btf\.h5: is locked by another process"):
+            open_h5(btf_store, "a")
+    finally:
+        holder.kill()
+        holder.wait(timeout=30)
