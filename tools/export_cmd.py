@@ -23,7 +23,11 @@ command = click.Group("export", help="Export stored datasets (ParaView).")
 @click.option("--surfaces", is_flag=True, help="Also build metaball surfaces (marching cubes).")
 @click.option("--force", is_flag=True, help="Overwrite existing output files.")
 def paraview_cmd(store, out, fmt, frames, group, surfaces, force) -> None:
-    """Export the particles in STORE to OUT for ParaView."""
+    """Export the particle run or gaze trial in STORE to OUT for ParaView.
+
+    Particle runs: pvd, vtkhdf or xdmf; gaze trials (markers, head and gaze
+    vectors, obstacles): pvd.
+    """
     from formats.paraview import export_paraview
 
     r = export_paraview(
