@@ -1,31 +1,35 @@
-"""Run the ``Examples`` blocks of the foundation's public docstrings."""
+"""Run the ``Examples`` block of every module of the five packages (one test per module)."""
 
 from __future__ import annotations
 
 import doctest
 import importlib
+import pkgutil
+from pathlib import Path
 
 import pytest
 
-MODULES = [
-    "formats.errors",
-    "formats.compression",
-    "formats.blocks",
-    "formats.store",
-    "formats.schemas",
-    "formats.schemas.btf",
-    "formats.schemas.btf_factors",
-    "formats.schemas.btf_basis",
-    "formats.schemas.particles",
-    "formats.schemas.gaze",
-    "formats.schemas.descriptors",
-    "formats.schemas._docs",
-]
+PACKAGES = ("formats", "btfstore", "sims", "retrieval", "tools")
+ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.mark.parametrize("name", MODULES)
+def _modules() -> list[str]:
+    names = []
+    for package in PACKAGES:
+        pkg = importlib.import_module(package)
+        names.append(package)
+        for info in pkgutil.walk_packages(pkg.__path__, prefix=f"{package}."):
+            names.append(info.name)
+    return sorted(names)
+
+
+@pytest.mark.parametrize("name", _modules())
 def test_examples(name):
     module = importlib.import_module(name)
-    result = doctest.testmod(module, optionflags=doctest.NORMALIZE_WHITESPACE)
+    result = doctest.testmod(
+        module, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE, verbose=False
+    )
     assert result.failed == 0
-    assert result.attempted > 0
+    source = Path(module.__file__).read_text(encoding="utf-8")
+    if "    Examples\n    --------" in source or "Examples\n--------" in source:
+        assert result.attempted > 0, f"{name} has an Examples section that doctest did not run"
