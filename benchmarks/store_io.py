@@ -40,7 +40,7 @@ def make_data(size_mb: int, seed: int = 0) -> np.ndarray:
     """A compressible BTF-like field: smooth angular lobes x texture + small noise."""
     n_dir = 32
     side = int(np.sqrt(size_mb * 2**20 / (4 * 3 * n_dir * n_dir)))
-    side = max(32, side - side % 32)  # whole chunks along y and x for every chunk shape
+    side = max(128, side - side % 128)  # whole chunks along y and x for every chunk shape
     rng = np.random.default_rng(seed)
     lobe = np.exp(-np.linspace(0, 3, n_dir))[:, None] * np.exp(-np.linspace(0, 2, n_dir))[None]
     yy, xx = np.mgrid[0:side, 0:side] / side
