@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import os
 import xml.etree.ElementTree as ET
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -382,6 +382,31 @@ def _write_surfaces(
     return [pvd, *files]
 
 
+# --------------------------------------------------------------------------- pvd series
+
+
+def write_pvd_series(
+    out: Path, polys: Iterable[tuple[int, float, Any]], overwrite: bool
+) -> tuple[Path, list[Path], list[float]]:
+    """Write ``(frame index, time, polydata)`` items as ``.vtp`` files in the folder
+    ``out.stem`` beside ``out`` and the ``.pvd`` collection that lists them with their times.
+
+    Returns the ``.pvd`` path, the ``.vtp`` paths and the times (one item at a time in memory).
+    """
+    out = out if out.suffix == ".pvd" else out.with_suffix(".pvd")
+    series = out.with_name(out.stem)
+    series.mkdir(exist_ok=True)
+    entries, files, times = [], [], []
+    for i, time, poly in polys:
+        rel = f"{series.name}/{series.name}_{i:06d}.vtp"
+        _write_vtp(poly, out.parent / rel, overwrite)
+        entries.append((float(time), rel))
+        files.append(out.parent / rel)
+        times.append(float(time))
+    _write_pvd(out, entries, overwrite)
+    return out, files, times
+
+
 # --------------------------------------------------------------------------- particles: pvd
 
 
@@ -395,17 +420,11 @@ def particles_to_pvd(
     overwrite: bool = False,
 ) -> ExportResult:
     """``.pvd`` collection + one ``.vtp`` per frame (in the folder ``out.stem``)."""
-    out = out if out.suffix == ".pvd" else out.with_suffix(".pvd")
-    series = out.with_name(out.stem)
-    series.mkdir(exist_ok=True)
-    entries, files, times = [], [], []
-    for frame, i in zip(_read_frames(path, group, frames), frames, strict=True):
-        rel = f"{series.name}/{series.name}_{i:06d}.vtp"
-        _write_vtp(_polydata(frame.points, frame.data), out.parent / rel, overwrite)
-        entries.append((frame.time, rel))
-        files.append(out.parent / rel)
-        times.append(frame.time)
-    _write_pvd(out, entries, overwrite)
+    polys = (
+        (i, frame.time, _polydata(frame.points, frame.data))
+        for frame, i in zip(_read_frames(path, group, frames), frames, strict=True)
+    )
+    out, files, times = write_pvd_series(out, polys, overwrite)
     files.insert(0, out)
     if surfaces:
         files += _write_surfaces(path, group, out, frames, overwrite)

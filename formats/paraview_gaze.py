@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from .errors import StoreError, where
-from .paraview import ExportResult, _polydata, _write_pvd, _write_vtp, register_exporter
+from .paraview import ExportResult, _polydata, register_exporter, write_pvd_series
 from .store import open_h5
 
 HEAD_FRONT = ("LFHD", "RFHD")
@@ -135,9 +135,6 @@ def gaze_to_pvd(
     """``.pvd`` + one ``.vtp`` per exported mocap frame of a gaze trial (see module docs)."""
     from vtkmodules.vtkCommonCore import vtkStringArray
 
-    out = out if out.suffix == ".pvd" else out.with_suffix(".pvd")
-    series = out.with_name(out.stem)
-    series.mkdir(exist_ok=True)
     with open_h5(path) as f:
         g = f[group]
         labels = _strings(g["marker"][...])
@@ -155,8 +152,12 @@ def gaze_to_pvd(
     centre, head_dir, gaze_dir = head_and_gaze(
         positions, labels, t[frames], eye.get("time_eye"), eye.get("eye_pitch"), eye.get("eye_yaw")
     )
-    entries, files, times = [], [], []
-    for k_frame, i in enumerate(frames):
+
+    def polys() -> Any:
+        for k_frame, i in enumerate(frames):
+            yield i, float(t[i]), _frame_polydata(k_frame)
+
+    def _frame_polydata(k_frame: int) -> Any:
         frame_pos = positions[k_frame]
         seen = np.flatnonzero(np.isfinite(frame_pos).all(axis=1))
         pts = [frame_pos[seen].astype(np.float64)]
@@ -198,12 +199,9 @@ def gaze_to_pvd(
         for name in names:
             text.InsertNextValue(name)
         poly.GetPointData().AddArray(text)
-        rel = f"{series.name}/{series.name}_{i:06d}.vtp"
-        _write_vtp(poly, out.parent / rel, overwrite)
-        entries.append((float(t[i]), rel))
-        files.append(out.parent / rel)
-        times.append(float(t[i]))
-    _write_pvd(out, entries, overwrite)
+        return poly
+
+    out, files, times = write_pvd_series(out, polys(), overwrite)
     return ExportResult([out, *files], frames, times)
 
 
