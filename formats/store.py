@@ -447,6 +447,16 @@ def _open_h5netcdf(path: Path, mode: str) -> Any:
 
 
 @contextlib.contextmanager
+def _writer(work_path: Path, path: Path, mode: str) -> Iterator[StoreWriter]:
+    """A :class:`StoreWriter` on ``work_path`` (``path`` in messages), closed on exit."""
+    writer = StoreWriter(_open_h5netcdf(work_path, mode), path, work_path)
+    try:
+        yield writer
+    finally:
+        writer._file.close()
+
+
+@contextlib.contextmanager
 def create(path: str | os.PathLike, *, overwrite: bool = False) -> Iterator[StoreWriter]:
     """Create a new store atomically.
 
@@ -461,12 +471,8 @@ def create(path: str | os.PathLike, *, overwrite: bool = False) -> Iterator[Stor
     >>> [d.group for d in list_datasets(path)]
     ['/btf/ones']
     """
-    with atomic_file(path, overwrite=overwrite) as tmp:
-        writer = StoreWriter(_open_h5netcdf(tmp, "w"), Path(path), tmp)
-        try:
-            yield writer
-        finally:
-            writer._file.close()
+    with atomic_file(path, overwrite=overwrite) as tmp, _writer(tmp, Path(path), "w") as st:
+        yield st
 
 
 @contextlib.contextmanager
@@ -475,26 +481,18 @@ def update(path: str | os.PathLike) -> Iterator[StoreWriter]:
     path = Path(path)
     if path.exists():
         open_h5(path).close()  # refuse a damaged or foreign file before copying it
-    with atomic_file(path, copy_existing=True) as tmp:
-        writer = StoreWriter(_open_h5netcdf(tmp, "a" if path.exists() else "w"), path, tmp)
-        try:
-            yield writer
-        finally:
-            writer._file.close()
+    mode = "a" if path.exists() else "w"
+    with atomic_file(path, copy_existing=True) as tmp, _writer(tmp, path, mode) as st:
+        yield st
 
 
 @contextlib.contextmanager
 def append(path: str | os.PathLike) -> Iterator[StoreWriter]:
     """Open an existing store in place for streaming appends (see :meth:`StoreWriter.append`)."""
-    import h5netcdf
-
     path = Path(path)
-    open_h5(path).close()
-    writer = StoreWriter(h5netcdf.File(path, "a"), path)
-    try:
-        yield writer
-    finally:
-        writer._file.close()
+    open_h5(path).close()  # clear error for a missing, damaged or locked file
+    with _writer(path, path, "a") as st:
+        yield st
 
 
 def write_datasets(
