@@ -74,6 +74,11 @@ def ice_cube_warm_air(spacing: float = 0.01) -> dict[str, Any]:
     }
 
 
+def _water_box(name: str, lo: list[float], hi: list[float]) -> dict[str, Any]:
+    """A box of 20 degC water (the bath around the partially submerged ice)."""
+    return {"name": name, "phase": "water", "shape": "box", "lo": lo, "hi": hi, "temperature": 20.0}
+
+
 def ice_partially_submerged(spacing: float = 0.01) -> dict[str, Any]:
     """The paper's Fig. 11 experiment: ice held half in water, half in air, both at 20 degC."""
     return {
@@ -91,46 +96,16 @@ def ice_partially_submerged(spacing: float = 0.01) -> dict[str, Any]:
                 "hi": [0.14, 0.14, 0.18],
                 "temperature": -2.0,
             },
-            {
-                "name": "water_below",
-                "phase": "water",
-                "shape": "box",
-                "lo": [0.0, 0.0, 0.0],
-                "hi": [0.2, 0.2, 0.0599],
-                "temperature": 20.0,
-            },
-            {
-                "name": "water_around",
-                "phase": "water",
-                "shape": "box",
-                "lo": [0.0, 0.0, 0.06],
-                "hi": [0.2, 0.0599, 0.12],
-                "temperature": 20.0,
-            },
-            {
-                "name": "water_around2",
-                "phase": "water",
-                "shape": "box",
-                "lo": [0.0, 0.1401, 0.06],
-                "hi": [0.2, 0.2, 0.12],
-                "temperature": 20.0,
-            },
-            {
-                "name": "water_around3",
-                "phase": "water",
-                "shape": "box",
-                "lo": [0.0, 0.06, 0.06],
-                "hi": [0.0599, 0.1401, 0.12],
-                "temperature": 20.0,
-            },
-            {
-                "name": "water_around4",
-                "phase": "water",
-                "shape": "box",
-                "lo": [0.1401, 0.06, 0.06],
-                "hi": [0.2, 0.1401, 0.12],
-                "temperature": 20.0,
-            },
+            *(
+                _water_box(name, lo, hi)
+                for name, lo, hi in (
+                    ("water_below", [0.0, 0.0, 0.0], [0.2, 0.2, 0.0599]),
+                    ("water_around", [0.0, 0.0, 0.06], [0.2, 0.0599, 0.12]),
+                    ("water_around2", [0.0, 0.1401, 0.06], [0.2, 0.2, 0.12]),
+                    ("water_around3", [0.0, 0.06, 0.06], [0.0599, 0.1401, 0.12]),
+                    ("water_around4", [0.1401, 0.06, 0.06], [0.2, 0.1401, 0.12]),
+                )
+            ),
         ],
         "solver": {"artificial_viscosity": 0.05, "density_model": "contrast"},
         "output": {"steps": 400, "frame_every": 20},
