@@ -46,7 +46,7 @@ from .phase import melt_fraction
 from .scenes import build_scene, validate_scene
 from .solver import Solver
 
-_SLOT_VARS = ("position", "velocity", "enthalpy", "phase", "body")
+_SLOT_VARS = ("position", "velocity", "enthalpy", "phase", "body", "acceleration")
 
 
 @dataclass
@@ -83,6 +83,8 @@ def _slot_arrays(solver: Solver) -> dict[str, np.ndarray]:
         "enthalpy": s.e.copy(),
         "phase": s.phase.astype(np.int8),
         "body": s.body.astype(np.int32),
+        # the last accelerations decide who sleeps in the next step
+        "acceleration": solver.accel.copy(),
     }
 
 
@@ -92,6 +94,7 @@ _SLOT_DIMS = {
     "enthalpy": ("particle",),
     "phase": ("particle",),
     "body": ("particle",),
+    "acceleration": ("particle", "space"),
 }
 
 
@@ -103,6 +106,7 @@ def _checkpoint_attr(solver: Solver, slot: str, frame: int) -> str:
             "step": int(solver.step_count),
             "time": float(solver.time),
             "body_state": solver.body_state.tolist(),
+            "accel_valid": bool(solver.accel_valid),
         }
     )
 
@@ -301,7 +305,11 @@ def load_checkpoint(path: str | os.PathLike, group: str | None = None) -> tuple[
             raise StoreError(
                 f"{where(path, group)}: not a resumable run (no scene/checkpoint attributes)"
             ) from None
-        slot = {name: g[f"checkpoint_{ck['slot']}_{name}"][...] for name in _SLOT_VARS}
+        slot = {
+            name: g[f"checkpoint_{ck['slot']}_{name}"][...]
+            for name in _SLOT_VARS
+            if f"checkpoint_{ck['slot']}_{name}" in g  # older runs lack accelerations
+        }
     built = build_scene(scene)
     st = built.state
     if slot["position"].shape != st.x.shape:
@@ -321,7 +329,11 @@ def load_checkpoint(path: str | os.PathLike, group: str | None = None) -> tuple[
         body_state=np.asarray(ck["body_state"], float).reshape(-1, 6),
         time=ck["time"],
         step_count=ck["step"],
+        settle=False,
     )
+    if "acceleration" in slot:
+        solver.accel[...] = slot["acceleration"]
+        solver.accel_valid = bool(ck.get("accel_valid", True))
     return solver, built.scene, int(ck["frame"]) + 1
 
 

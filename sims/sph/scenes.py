@@ -16,7 +16,8 @@ A scene is a nested mapping (every key optional, defaults in :data:`DEFAULTS`)::
     solver {dt, cfl, force_limit, viscous_limit, heat_limit, dt_min, dt_max, pressure_clamp,
             density_model,
             artificial_viscosity, wall_viscosity, heat_model, dynamics, heat, rigid,
-            density_window, sleeping, sleep_speed_eps, sleep_temp_eps, sleep_accel_eps},
+            density_window, sleeping, sleep_speed_eps, sleep_temp_eps, sleep_accel_eps,
+            settle_steps, settle_damping},
     output {steps, t_end, frame_every}
 
 Particles sit on one global lattice ``lo + (i + 1/2) spacing``; each body
@@ -104,9 +105,11 @@ DEFAULTS: dict[str, Any] = {
         "rigid": True,
         "density_window": [0.1, 3.0],
         "sleeping": False,
-        "sleep_speed_eps": 1e-4,
+        "sleep_speed_eps": 0.1,
         "sleep_temp_eps": 1e-3,
-        "sleep_accel_eps": 1e-2,
+        "sleep_accel_eps": 0.3,
+        "settle_steps": 0,
+        "settle_damping": 0.05,
     },
     "output": {"steps": 200, "t_end": None, "frame_every": 20},
 }
@@ -334,6 +337,8 @@ def settings_of(scene: dict[str, Any]) -> SolverSettings:
         sleep_speed_eps=s["sleep_speed_eps"],
         sleep_temp_eps=s["sleep_temp_eps"],
         sleep_accel_eps=s["sleep_accel_eps"],
+        settle_steps=s["settle_steps"],
+        settle_damping=s["settle_damping"],
         dryers=[
             HairDryer(
                 position=tuple(src["position"]),

@@ -81,7 +81,17 @@ class SolverSettings:
     domain_lo, domain_hi
         The tank (for ambient exchange).
     sleeping, sleep_speed_eps, sleep_temp_eps, sleep_accel_eps
-        Sleeping particles and their thresholds (m/s, degC, m/s^2).
+        Sleeping particles and their thresholds: speed in units of
+        ``sqrt(|g| h_F)``, temperature in degC, acceleration in units of ``|g|``
+        (without gravity: 1 m/s^2 and ``sqrt(h_F)`` m/s); the defaults sit just
+        above the jitter of resting WCSPH air (:mod:`sims.sph.sleeping`).
+    settle_steps, settle_damping
+        Steps of a damped pre-run (heat, sources and phase changes off, the
+        clock stopped, velocities multiplied by ``1 - settle_damping`` each
+        step) that brings the fluids from the lattice start to hydrostatic
+        rest before ``t = 0``; 0 (default) starts from the lattice. Without it
+        the air column drops and sloshes (accelerations ~2-3 |g| for the
+        first ~0.3 s), so nothing can sleep for a long time.
     threads, parallel_min_particles
         numba threads for the step (default: all), and the particle count
         below which a step runs on one thread (thread start-up costs more
@@ -109,11 +119,13 @@ class SolverSettings:
     domain_lo: tuple[float, float, float] = (0.0, 0.0, 0.0)
     domain_hi: tuple[float, float, float] = (0.0, 0.0, 0.0)
     sleeping: bool = False
-    sleep_speed_eps: float = 1e-4
+    sleep_speed_eps: float = 0.1
     sleep_temp_eps: float = 1e-3
-    sleep_accel_eps: float = 1e-2
+    sleep_accel_eps: float = 0.3
     dryers: list[HairDryer] = field(default_factory=list)
     ambient: Ambient | None = None
+    settle_steps: int = 0
+    settle_damping: float = 0.05
     threads: int | None = None
     parallel_min_particles: int = 20_000
 
@@ -147,6 +159,8 @@ class Solver:
         (nbodies, 6) rigid body velocities (m/s, rad/s); zeros by default.
     time, step_count
         Simulated time (s) and steps done (for resumed runs).
+    settle
+        Run the settings' ``settle_steps`` pre-run now (a resumed run passes False).
     """
 
     def __init__(
@@ -158,6 +172,7 @@ class Solver:
         body_state: np.ndarray | None = None,
         time: float = 0.0,
         step_count: int = 0,
+        settle: bool = True,
     ) -> None:
         self.state = state
         self.mat = materials
@@ -181,6 +196,8 @@ class Solver:
         self.interface = np.zeros(n, np.bool_)
         self.asleep = np.zeros(n, np.bool_)
         self.thermal_equilibrium = np.zeros(n, np.bool_)
+        # ``accel`` holds the last step's accelerations (sleeping needs them)
+        self.accel_valid = False
         self.last_limit = ""
         self.dt = 0.0
         before = numba.get_num_threads()
@@ -192,6 +209,28 @@ class Solver:
             self.refresh()
         finally:
             numba.set_num_threads(before)
+        if settle and settings.settle_steps > 0 and settings.dynamics:
+            self.settle(settings.settle_steps, settings.settle_damping)
+
+    def settle(self, steps: int, damping: float = 0.05) -> None:
+        """Damped pre-run towards hydrostatic rest; the clock and step count are kept.
+
+        Heat conduction, heat sources, ambient exchange and sleeping are off
+        meanwhile, so enthalpies and phases stay as built.
+        """
+        cfg = self.cfg
+        saved = (cfg.heat, cfg.dryers, cfg.ambient, cfg.sleeping, self.time, self.step_count)
+        cfg.heat, cfg.dryers, cfg.ambient, cfg.sleeping = False, [], None, False
+        keep = 1.0 - float(damping)
+        try:
+            for _ in range(int(steps)):
+                self.step()
+                self.state.v *= keep
+                self.body_state *= keep
+        finally:
+            cfg.heat, cfg.dryers, cfg.ambient, cfg.sleeping = saved[:4]
+            self.time, self.step_count = saved[4], saved[5]
+        self.refresh()
 
     # ------------------------------------------------------------------ pieces
 
@@ -361,7 +400,8 @@ class Solver:
         self._neighbours()
         self._density()
         self._check_density()
-        if cfg.sleeping:
+        if cfg.sleeping and (self.accel_valid or not cfg.dynamics):
+            g = float(np.linalg.norm(self._gravity)) or 1.0
             self.asleep, self.thermal_equilibrium = sleeping_mask(
                 s.v,
                 self.accel,
@@ -370,9 +410,10 @@ class Solver:
                 s.fixed_temperature,
                 self.nb.start,
                 self.nb.index,
-                cfg.sleep_speed_eps,
+                cfg.sleep_speed_eps * np.sqrt(g * cfg.h_force),
                 cfg.sleep_temp_eps,
-                cfg.sleep_accel_eps,
+                cfg.sleep_accel_eps * g,
+                s.body,
             )
         if cfg.heat:
             heat_rate(
@@ -424,6 +465,7 @@ class Solver:
                 self.asleep,
                 self.accel,
             )
+            self.accel_valid = True
         dt = self.time_step()
         self.dt = dt
         if cfg.dynamics:
