@@ -27,6 +27,17 @@ artificial viscosity (``alpha``) for stability at coarse resolution; gravity;
 Eq. 8 buoyancy for air,
 ``sigma / (T_max - T_i)`` upward (T clamped one degree below ``T_max``).
 Pairs inside the same rigid body are skipped (their forces cancel).
+
+Rigid-body contacts (ice against walls, ice body against ice body) use the
+same machinery: the wall's Akinci density contribution and the other body's
+particles raise the density, hence the pressure, of the ice particles that
+approach, and the pressure force pushes them apart (no tunnelling while a
+step moves less than a support radius, which the solver enforces). Alone
+this contact is elastic (a dropped cube bounces forever), so pairs of a
+rigid-body particle with a wall particle or with a particle of *another*
+body take the Monaghan term with ``alpha_contact`` instead of ``alpha``: a
+dashpot on the approaching normal velocity only, which sets the restitution
+(symmetric, so momentum is conserved between bodies).
 """
 
 from __future__ import annotations
@@ -125,6 +136,7 @@ def accelerations(
     sigma,
     gravity,
     alpha_visc,
+    alpha_contact,
     wall_viscosity,
     buoyancy_sigma,
     t_max,
@@ -178,9 +190,11 @@ def accelerations(
                 # viscosity towards a wall at rest (Morris form with mu_j = mu_i)
                 fv = psi * wall_viscosity * 2.0 * mui / (rhoi * rhoi) * r * r * dw / (r2 + eta2)
                 vr = u0 * d0 + u1 * d1 + u2 * d2
-                if alpha_visc > 0.0 and vr < 0.0:
+                # rigid ice against a wall: the contact damping replaces alpha
+                aw = alpha_contact if bi >= 0 else alpha_visc
+                if aw > 0.0 and vr < 0.0:
                     mu_ij = h * vr / (r2 + eta2)
-                    fp += psi * alpha_visc * ci * mu_ij / rhoi
+                    fp += psi * aw * ci * mu_ij / rhoi
                 a0 += fp * dw * d0 + fv * u0
                 a1 += fp * dw * d1 + fv * u1
                 a2 += fp * dw * d2 + fv * u2
@@ -194,10 +208,12 @@ def accelerations(
             u1 = v[i, 1] - v[j, 1]
             u2 = v[i, 2] - v[j, 2]
             vr = u0 * d0 + u1 * d1 + u2 * d2
-            if alpha_visc > 0.0 and vr < 0.0:
+            # two rigid bodies in contact: the contact damping replaces alpha (symmetric)
+            av = alpha_contact if (bi >= 0 and body[j] >= 0) else alpha_visc
+            if av > 0.0 and vr < 0.0:
                 cij = 0.5 * (ci + sound_speed[j])
                 mu_ij = h * vr / (r2 + eta2)
-                fp += mj * alpha_visc * cij * mu_ij / (0.5 * (rhoi + rhoj))
+                fp += mj * av * cij * mu_ij / (0.5 * (rhoi + rhoj))
             fv = mj * (mui + viscosity[pj]) / (rhoi * rhoj) * r * r * dw / (r2 + eta2)
             a0 += fp * dw * d0 + fv * u0
             a1 += fp * dw * d1 + fv * u1

@@ -68,6 +68,10 @@ class SolverSettings:
         Pajarola 2008 across phases, see :mod:`sims.sph.forces`).
     artificial_viscosity
         Monaghan alpha (0 disables).
+    contact_damping
+        Monaghan alpha of rigid-body contacts (ice on walls, ice on another
+        body): the dashpot that makes those collisions inelastic
+        (:mod:`sims.sph.forces`).
     wall_viscosity
         Factor on the fluid viscosity towards walls (0: free slip).
     heat_model
@@ -108,6 +112,7 @@ class SolverSettings:
     pressure_clamp: str = "interface"
     density_model: str = "mass"
     artificial_viscosity: float = 0.0
+    contact_damping: float = 1.0
     wall_viscosity: float = 0.0
     heat_model: str = "cleary_monaghan"
     dynamics: bool = True
@@ -458,6 +463,7 @@ class Solver:
                 self._sig_f,
                 self._gravity,
                 cfg.artificial_viscosity,
+                cfg.contact_damping,
                 cfg.wall_viscosity,
                 self.mat.buoyancy_sigma,
                 self.mat.t_max,
