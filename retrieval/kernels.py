@@ -1,20 +1,43 @@
 """Numba kernels of the exact search: weighted Canberra, weighted squared Euclidean, intersection.
 
-Rows are flattened (images, F) float32, or float16 given as ``uint16`` bits and
-decoded in registers by LLVM's ``fpext half`` (F16C ``vcvtph2ps`` on x86).
-Weights are per feature (the per-cell weights repeated), and chunks of
-``CHUNK_FEATURES`` features whose weights are all zero are skipped. Partial
-sums are float32 within a chunk, float64 across chunks.
+One kernel factory, :func:`_make_kernels`, writes every kernel from one source:
+
+* **dtype-agnostic**: rows are float32, or float16 given as ``uint16`` bits and
+  decoded in registers by LLVM's ``fpext half`` (F16C ``vcvtph2ps`` on x86);
+  :func:`as_float32` picks the decoding at compile time, so numba compiles one
+  specialisation per dtype from the same source.
+* **one metric per kernel**: the metric is a closure constant of the factory,
+  so its branches fold away (:data:`CELL_SCORES`, :data:`RUN_SCORES`).
+* **sparse in the weights**: a cell of weight zero contributes nothing to
+  Eq. 1/2, so it is never read. Each query comes with its list of active
+  cells (:func:`active_cells`, computed once per query) or of runs of
+  consecutive active cells (:func:`active_runs`).
+* **two layouts**: the stored ``(images, cells, bins)`` rows as read from the
+  store (:data:`RUN_SCORES`, what the streamed search uses), or the cell-major
+  blocks of :func:`pack_cells` (:data:`CELL_SCORES`, what
+  :class:`retrieval.search.PackedIndex` keeps in memory): ``B`` images per
+  block, a cell's bins contiguous per image and padded to ``P`` (a multiple of
+  8), so skipping a cell skips ``B * P`` contiguous values and the memory
+  traffic, the bottleneck, falls with the fraction of active cells.
+
+Sums are float32 within a run or a cell of one image and float64 across them
+(intersection: float64 throughout).
 """
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from llvmlite import ir
 from numba import njit, prange, types
-from numba.extending import intrinsic
+from numba.extending import intrinsic, overload
 
 _TINY = np.float32(np.finfo(np.float32).tiny)
+
+#: Metric codes of :func:`cell_scores`.
+CANBERRA, SQEUCLIDEAN, INTERSECTION = 0, 1, 2
+METRIC_CODES = {"canberra": CANBERRA, "sqeuclidean": SQEUCLIDEAN, "intersection": INTERSECTION}
 
 
 @intrinsic
@@ -29,128 +52,235 @@ def half_bits_to_float32(typingctx, bits):  # pragma: no cover - compiled
     return types.float32(types.uint16), codegen
 
 
-#: Features per accumulation chunk of the kernels (float32 partial sums, float64 total).
-CHUNK_FEATURES = 256
+def as_float32(value):  # pragma: no cover - replaced by the overload in compiled code
+    """float32 of a stored element: float16 bits (``uint16``) decoded, float32 as is."""
+    raise NotImplementedError("as_float32 is only callable from numba-compiled code")
 
 
-@njit(fastmath=True, cache=True)
-def _canberra_run(xs, qs, ws):  # pragma: no cover - compiled
-    # a contiguous run as 1-D views: LLVM vectorises this loop, not an offset range(s0, s1)
-    s = np.float32(0.0)
-    for i in range(xs.shape[0]):
-        a = qs[i]
-        v = xs[i]
-        s += ws[i] * (abs(a - v) / max(abs(a) + abs(v), _TINY))
-    return s
+@overload(as_float32, inline="always")
+def _as_float32_overload(value):  # pragma: no cover - compiled
+    if value == types.uint16:
+        return lambda value: half_bits_to_float32(value)
+    return lambda value: np.float32(value)
 
 
-@njit(fastmath=True, cache=True)
-def _canberra_run_f16(xs, qs, ws):  # pragma: no cover - compiled
-    s = np.float32(0.0)
-    for i in range(xs.shape[0]):
-        a = qs[i]
-        v = half_bits_to_float32(xs[i])
-        s += ws[i] * (abs(a - v) / max(abs(a) + abs(v), _TINY))
-    return s
+@njit(fastmath=True, inline="always")
+def _term(a, v, metric):  # pragma: no cover - compiled
+    # one element of a metric; ``metric`` is loop-invariant, LLVM unswitches the branches
+    if metric == CANBERRA:
+        return abs(a - v) / max(abs(a) + abs(v), _TINY)
+    if metric == SQEUCLIDEAN:
+        d = a - v
+        return d * d
+    return min(a, v)
 
 
-@njit(fastmath=True, cache=True)
-def _sq_run(xs, qs, ws):  # pragma: no cover - compiled
-    s = np.float32(0.0)
-    for i in range(xs.shape[0]):
-        d = qs[i] - xs[i]
-        s += ws[i] * (d * d)
-    return s
+def _make_kernels(metric: int) -> tuple[Any, Any]:
+    """The two kernels of one metric, compiled with ``metric`` as a constant.
 
-
-@njit(fastmath=True, cache=True)
-def _sq_run_f16(xs, qs, ws):  # pragma: no cover - compiled
-    s = np.float32(0.0)
-    for i in range(xs.shape[0]):
-        d = qs[i] - half_bits_to_float32(xs[i])
-        s += ws[i] * (d * d)
-    return s
-
-
-@njit(parallel=True, fastmath=True, cache=True)
-def canberra_kernel(x, q, wf, active, chunk, out):  # pragma: no cover - compiled
-    """out[j, b] = sum_f wf[j, f] |q[j, f] - x[b, f]| / (|q| + |x|), 0/0 -> 0.
-
-    ``x`` (images, F) and ``q`` (queries, F) float32 rows, ``wf`` (queries, F)
-    float32 per-feature weights, ``active`` (queries, chunks) whether a chunk of
-    ``chunk`` features has any non-zero weight (chunks without are skipped).
+    The kernel factory of the module: the metric is a closure constant, so
+    its branches in :func:`_term` fold away and each metric gets straight-line
+    loops, while the dtype (float32 or ``uint16`` float16 bits) is left to
+    numba's type dispatch. The returned ``cell_scores(x, q, cells, cell_w,
+    n_active, n_images, out)`` and ``run_scores(x, q, wf, starts, stops,
+    n_runs, out)`` are described in :data:`CELL_SCORES` and :data:`RUN_SCORES`.
     """
-    n = x.shape[1]
-    for b in prange(x.shape[0]):
-        xb = x[b]
-        for j in range(q.shape[0]):
-            qj = q[j]
-            wj = wf[j]
-            acc = 0.0
-            for ci in range(active.shape[1]):
-                if not active[j, ci]:
-                    continue
-                s0 = ci * chunk
-                s1 = min(s0 + chunk, n)
-                acc += _canberra_run(xb[s0:s1], qj[s0:s1], wj[s0:s1])
-            out[j, b] = acc
+    # float32 sums (LLVM vectorises them), except intersection: SP-SIFT bins take few
+    # distinct values, so exact ties are common and must stay ties (broken by image index),
+    # not be decided by float32 rounding order
+    zero = np.float64(0.0) if metric == INTERSECTION else np.float32(0.0)
+
+    @njit(fastmath=True, cache=True)
+    def run(xs, qs, ws):  # pragma: no cover - compiled
+        # sum_i ws[i] term(qs[i], xs[i]) over contiguous 1-D views (ws None: unweighted)
+        s = zero
+        if ws is None:
+            for i in range(xs.shape[0]):
+                s += _term(qs[i], as_float32(xs[i]), metric)
+        else:
+            for i in range(xs.shape[0]):
+                s += ws[i] * _term(qs[i], as_float32(xs[i]), metric)
+        return s
+
+    @njit(parallel=True, fastmath=True, cache=True)
+    def cell_scores(x, q, cells, cell_w, n_active, n_images, out):  # pragma: no cover
+        n_blocks, _, b_len, _ = x.shape
+        nq = q.shape[0]
+        for blk in prange(n_blocks):
+            acc = np.zeros((nq, b_len))
+            for j in range(nq):
+                for t in range(n_active[j]):
+                    c = cells[j, t]
+                    xc, qc, wc = x[blk, c], q[j, c], cell_w[j, t]
+                    for i in range(b_len):
+                        acc[j, i] += wc * run(xc[i], qc, None)
+            base = blk * b_len
+            for j in range(nq):
+                for i in range(min(b_len, n_images - base)):
+                    out[j, base + i] = acc[j, i]
+
+    @njit(parallel=True, fastmath=True, cache=True)
+    def run_scores(x, q, wf, starts, stops, n_runs, out):  # pragma: no cover
+        for b in prange(x.shape[0]):
+            xb = x[b]
+            for j in range(q.shape[0]):
+                acc = 0.0
+                for t in range(n_runs[j]):
+                    s0, s1 = starts[j, t], stops[j, t]
+                    acc += run(xb[s0:s1], q[j, s0:s1], wf[j, s0:s1])
+                out[j, b] = acc
+
+    return cell_scores, run_scores
 
 
-@njit(parallel=True, fastmath=True, cache=True)
-def sqeuclidean_kernel(x, q, wf, active, chunk, out):  # pragma: no cover - compiled
-    """out[j, b] = sum_f wf[j, f] (q[j, f] - x[b, f])^2 (same layout as :func:`canberra_kernel`)."""
-    n = x.shape[1]
-    for b in prange(x.shape[0]):
-        xb = x[b]
-        for j in range(q.shape[0]):
-            qj = q[j]
-            wj = wf[j]
-            acc = 0.0
-            for ci in range(active.shape[1]):
-                if not active[j, ci]:
-                    continue
-                s0 = ci * chunk
-                s1 = min(s0 + chunk, n)
-                acc += _sq_run(xb[s0:s1], qj[s0:s1], wj[s0:s1])
-            out[j, b] = acc
+_KERNELS = {code: _make_kernels(code) for code in METRIC_CODES.values()}
+
+#: ``CELL_SCORES[metric](x, q, cells, cell_w, n_active, n_images, out)``: packed layout.
+#:
+#: out[j, b] = sum over the active cells c of query j of w[j, c] * term(q[j, c], x[b, c]),
+#: with ``x`` (blocks, cells, B, P) float32 or ``uint16`` (float16 bits) of
+#: :func:`pack_cells` (image ``block * B + i`` in ``x[block, :, i]``), ``q``
+#: (queries, cells, P) float32, ``cells``/``cell_w`` (queries, m) the active
+#: cells of each query and their weights and ``n_active`` (queries,) how many
+#: (:func:`active_cells`); the first ``n_images`` images are written to ``out``
+#: (queries, n_images) float64. Term: Canberra ``|q-x|/(|q|+|x|)`` (0/0 -> 0),
+#: squared difference, or ``min(q, x)``.
+CELL_SCORES = {name: _KERNELS[code][0] for name, code in METRIC_CODES.items()}
+
+#: ``RUN_SCORES[metric](x, q, wf, starts, stops, n_runs, out)``: stored layout.
+#:
+#: out[j, b] = sum over the runs of query j of sum_f wf[j, f] term(q[j, f], x[b, f]),
+#: with ``x`` (images, F) float32 or ``uint16`` rows as read from the store,
+#: ``q`` and ``wf`` (queries, F) float32 queries and per-feature weights,
+#: ``starts``/``stops`` (queries, m) and ``n_runs`` (queries,) the runs of
+#: consecutive active cells (:func:`active_runs`): features of weight zero are
+#: never read.
+RUN_SCORES = {name: _KERNELS[code][1] for name, code in METRIC_CODES.items()}
 
 
-@njit(parallel=True, fastmath=True, cache=True)
-def canberra_kernel_f16(x, q, wf, active, chunk, out):  # pragma: no cover - compiled
-    """:func:`canberra_kernel` on float16 rows given as ``uint16`` bits (decoded in registers)."""
-    n = x.shape[1]
-    for b in prange(x.shape[0]):
-        xb = x[b]
-        for j in range(q.shape[0]):
-            qj = q[j]
-            wj = wf[j]
-            acc = 0.0
-            for ci in range(active.shape[1]):
-                if not active[j, ci]:
-                    continue
-                s0 = ci * chunk
-                s1 = min(s0 + chunk, n)
-                acc += _canberra_run_f16(xb[s0:s1], qj[s0:s1], wj[s0:s1])
-            out[j, b] = acc
+#: Longest run of :func:`run_scores` (features): float32 partial sums stay short.
+RUN_FEATURES = 256
 
 
-@njit(parallel=True, fastmath=True, cache=True)
-def sqeuclidean_kernel_f16(x, q, wf, active, chunk, out):  # pragma: no cover - compiled
-    """:func:`sqeuclidean_kernel` on float16 rows given as ``uint16`` bits."""
-    n = x.shape[1]
-    for b in prange(x.shape[0]):
-        xb = x[b]
-        for j in range(q.shape[0]):
-            qj = q[j]
-            wj = wf[j]
-            acc = 0.0
-            for ci in range(active.shape[1]):
-                if not active[j, ci]:
-                    continue
-                s0 = ci * chunk
-                s1 = min(s0 + chunk, n)
-                acc += _sq_run_f16(xb[s0:s1], qj[s0:s1], wj[s0:s1])
-            out[j, b] = acc
+def active_runs(
+    weights: np.ndarray, n_features: int, max_run: int = RUN_FEATURES
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per-feature weights and the runs of consecutive non-zero-weight cells of each query.
+
+    Parameters
+    ----------
+    weights
+        (queries, cells) weights of each query's cells.
+    n_features
+        Features per cell.
+    max_run
+        Longest run in features (rounded down to whole cells, at least one cell).
+
+    Returns
+    -------
+    tuple
+        ``wf`` (queries, cells * n_features) float32, ``starts``/``stops``
+        (queries, m) int64 feature ranges (left-aligned, zero padded) and
+        ``n_runs`` (queries,) int64.
+
+    Examples
+    --------
+    >>> wf, starts, stops, n_runs = active_runs(np.array([[1.0, 2.0, 0.0, 1.0]]), 3, max_run=6)
+    >>> wf.shape, starts.tolist(), stops.tolist(), n_runs.tolist()
+    ((1, 12), [[0, 9]], [[6, 12]], [2])
+    """
+    w = np.asarray(weights)
+    nq, nc = w.shape
+    wf = np.ascontiguousarray(np.repeat(w.astype(np.float32), n_features, axis=1))
+    cap = max(1, max_run // n_features)
+    runs = []
+    for j in range(nq):
+        nz = np.flatnonzero(w[j] != 0)
+        # split where cells stop being consecutive, then every ``cap`` cells
+        groups = np.split(nz, np.flatnonzero(np.diff(nz) != 1) + 1) if nz.size else []
+        runs.append(
+            [(g[a], g[min(a + cap, g.size) - 1] + 1) for g in groups for a in range(0, g.size, cap)]
+        )
+    m = max(1, max(len(r) for r in runs))
+    starts = np.zeros((nq, m), dtype=np.int64)
+    stops = np.zeros((nq, m), dtype=np.int64)
+    for j, r in enumerate(runs):
+        for t, (a, b) in enumerate(r):
+            starts[j, t], stops[j, t] = a * n_features, b * n_features
+    n_runs = np.array([len(r) for r in runs], dtype=np.int64)
+    return wf, starts, stops, n_runs
+
+
+def active_cells(weights: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The cells of non-zero weight of each query, computed once per query batch.
+
+    Parameters
+    ----------
+    weights
+        (queries, cells) weights of each query's cells.
+
+    Returns
+    -------
+    tuple
+        ``cells`` (queries, m) int64 and ``cell_w`` (queries, m) float32, the
+        active cells and their weights (left-aligned, zero padded), and
+        ``n_active`` (queries,) int64.
+
+    Examples
+    --------
+    >>> cells, cell_w, n_active = active_cells(np.array([[0.0, 0.5, 0.0, 1.0], [0, 0, 0, 0]]))
+    >>> cells.tolist(), cell_w.tolist(), n_active.tolist()
+    ([[1, 3], [0, 0]], [[0.5, 1.0], [0.0, 0.0]], [2, 0])
+    """
+    w = np.asarray(weights)
+    nz = w != 0
+    n_active = nz.sum(axis=1).astype(np.int64)
+    m = max(1, int(n_active.max(initial=0)))
+    cells = np.zeros((w.shape[0], m), dtype=np.int64)
+    cell_w = np.zeros((w.shape[0], m), dtype=np.float32)
+    for j in range(w.shape[0]):
+        idx = np.flatnonzero(nz[j])
+        cells[j, : idx.size] = idx
+        cell_w[j, : idx.size] = w[j, idx]
+    return cells, cell_w, n_active
+
+
+def padded_bins(n_bins: int) -> int:
+    """Bins per cell in the packed layout: ``n_bins`` rounded up to a multiple of 8 (one AVX lane).
+
+    Examples
+    --------
+    >>> padded_bins(31), padded_bins(32), padded_bins(8400)
+    (32, 32, 8400)
+    """
+    return -(-n_bins // 8) * 8
+
+
+def pack_cells(x: np.ndarray, block: int, out: np.ndarray | None = None, start: int = 0):
+    """Cell-major blocks ``(blocks, cells, block, P)`` of ``(images, cells, bins)`` rows.
+
+    Zero padding (extra bins, images past the end) contributes nothing to any
+    metric (Canberra's 0/0 is 0). With ``out`` given, ``x`` is written into it
+    as images ``start, start + 1, ...``, so a store can be packed chunk by
+    chunk.
+
+    Examples
+    --------
+    >>> x = np.arange(2 * 3 * 2, dtype=np.float32).reshape(2, 3, 2)
+    >>> p = pack_cells(x, block=4)
+    >>> p.shape, p[0, 1, 1, :3].tolist(), p[0, 1, 2:].any()
+    ((1, 3, 4, 8), [8.0, 9.0, 0.0], np.False_)
+    """
+    n, n_cells, n_bins = x.shape
+    if out is None:
+        out = np.zeros((-(-n // block), n_cells, block, padded_bins(n_bins)), dtype=x.dtype)
+    off = 0
+    while off < n:
+        blk, pos = divmod(start + off, block)
+        m = min(block - pos, n - off)
+        out[blk, :, pos : pos + m, :n_bins] = x[off : off + m].transpose(1, 0, 2)
+        off += m
+    return out
 
 
 @njit(parallel=True, cache=True)
@@ -163,60 +293,3 @@ def half_to_float32(x):  # pragma: no cover - compiled
         for i in range(xb.shape[0]):
             ob[i] = half_bits_to_float32(xb[i])
     return out
-
-
-def feature_weights(weights: np.ndarray, n_features: int) -> tuple[np.ndarray, np.ndarray, int]:
-    """Per-feature float32 weights and the per-chunk activity mask of the kernels.
-
-    Parameters
-    ----------
-    weights
-        (queries, cells) weights of each query's cells.
-    n_features
-        Features per cell.
-
-    Returns
-    -------
-    tuple
-        ``wf`` (queries, cells * n_features) float32, ``active`` (queries, chunks)
-        bool, and the chunk length (a whole number of cells).
-
-    Examples
-    --------
-    >>> wf, active, chunk = feature_weights(np.array([[1.0] + [0.0] * 15]), 31)
-    >>> wf.shape, chunk, active.tolist()
-    ((1, 496), 248, [[True, False]])
-    """
-    nq, nc = weights.shape
-    wf = np.ascontiguousarray(np.repeat(weights.astype(np.float32), n_features, axis=1))
-    total = nc * n_features
-    chunk = max(n_features, (CHUNK_FEATURES // n_features) * n_features)
-    n_chunks = -(-total // chunk)
-    padded = np.zeros((nq, n_chunks * chunk), dtype=bool)
-    padded[:, :total] = wf != 0
-    return wf, np.ascontiguousarray(padded.reshape(nq, n_chunks, chunk).any(axis=2)), chunk
-
-
-@njit(fastmath=True, cache=True)
-def _min_run(xs, qs):  # pragma: no cover - compiled
-    # float64 sum: SP-SIFT bins take few distinct values, so exact ties are common and
-    # must stay ties (broken by image index), not be decided by float32 rounding order
-    s = 0.0
-    for i in range(xs.shape[0]):
-        s += np.float64(min(qs[i], xs[i]))
-    return s
-
-
-@njit(parallel=True, fastmath=True, cache=True)
-def intersection_kernel(x, q, out):  # pragma: no cover - compiled
-    """out[j, b] = -sum_i min(q[j, i], x[b, i]) (negated: smaller = closer)."""
-    nb, nd = x.shape
-    for b in prange(nb):
-        xb = x[b]
-        for j in range(q.shape[0]):
-            qj = q[j]
-            acc = 0.0
-            for s0 in range(0, nd, 1024):
-                s1 = min(s0 + 1024, nd)
-                acc += _min_run(xb[s0:s1], qj[s0:s1])
-            out[j, b] = -acc

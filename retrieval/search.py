@@ -27,13 +27,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from .kernels import (
-    canberra_kernel,
-    canberra_kernel_f16,
-    feature_weights,
+    CELL_SCORES,
+    RUN_SCORES,
+    active_cells,
+    active_runs,
     half_to_float32,
-    intersection_kernel,
-    sqeuclidean_kernel,
-    sqeuclidean_kernel_f16,
+    pack_cells,
+    padded_bins,
 )
 
 
@@ -109,39 +109,45 @@ def block_scores(
         return _block_scores(block, queries, weights, metric, method)
 
 
-def _block_scores(
-    block: np.ndarray, queries: np.ndarray, weights: np.ndarray, metric: str, method: str
-) -> np.ndarray:
-    half = np.asarray(block).dtype == np.float16
-    if half:  # keep float16 in memory; the kernels decode it in registers
-        x = np.ascontiguousarray(block).view(np.uint16)
-    else:
-        x = np.ascontiguousarray(block, dtype=np.float32)
-    nb = x.shape[0]
-    flat = x.reshape(nb, -1)
-    qflat = queries.reshape(queries.shape[0], -1)
-    out = np.empty((queries.shape[0], nb))
+def _stored(block: np.ndarray) -> np.ndarray:
+    """float32 rows, or float16 rows as their ``uint16`` bits (the kernel decodes them)."""
+    if np.asarray(block).dtype == np.float16:
+        return np.ascontiguousarray(block).view(np.uint16)
+    return np.ascontiguousarray(block, dtype=np.float32)
+
+
+def _kernel_weights(weights: np.ndarray, metric: str) -> np.ndarray:
+    # intersection has one "cell" of weight -1: the kernel then returns -sum(min), smaller = closer
     if metric == "intersection":
-        intersection_kernel(half_to_float32(flat) if half else flat, qflat, out)
-        return out
-    if metric not in ("canberra", "sqeuclidean"):
+        return -np.ones((weights.shape[0], 1))
+    return weights
+
+
+def _check_metric(metric: str) -> None:
+    if metric not in RUN_SCORES:
         raise ValueError(
             f"unknown metric {metric!r}; expected canberra, sqeuclidean or intersection"
         )
+
+
+def _block_scores(
+    block: np.ndarray, queries: np.ndarray, weights: np.ndarray, metric: str, method: str
+) -> np.ndarray:
+    _check_metric(metric)
+    x = _stored(block)
+    nb = x.shape[0]
+    out = np.empty((queries.shape[0], nb))
     use_blas = metric == "sqeuclidean" and (
         method == "blas" or (method == "auto" and queries.shape[0] >= 4)
     )
     if not use_blas:
-        wf, active, chunk = feature_weights(weights, x.shape[2])
-        if metric == "canberra" and half:
-            canberra_kernel_f16(flat, qflat, wf, active, chunk, out)
-        elif metric == "canberra":
-            canberra_kernel(flat, qflat, wf, active, chunk, out)
-        elif half:
-            sqeuclidean_kernel_f16(flat, qflat, wf, active, chunk, out)
-        else:
-            sqeuclidean_kernel(flat, qflat, wf, active, chunk, out)
+        n_features = x.shape[2] if x.ndim == 3 else x.shape[1]
+        runs = active_runs(_kernel_weights(weights, metric), n_features)
+        qflat = queries.reshape(queries.shape[0], -1)
+        RUN_SCORES[metric](x.reshape(nb, -1), qflat, *runs, out)
         return out
+    flat = x.reshape(nb, -1)
+    half = x.dtype == np.uint16
     x64 = (half_to_float32(flat) if half else flat).astype(np.float64)
     x64 = x64.reshape(x.shape)
     q64 = queries.astype(np.float64)
@@ -229,9 +235,8 @@ def _search_blocks(
     best_s = np.full((q.shape[0], k), np.inf)
     best_i = np.full((q.shape[0], k), -1, dtype=np.int64)
     for start, data in blocks:
-        x = np.asarray(data)
-        if metric != "intersection":  # (images, cells, features) whatever the stored layout
-            x = x.reshape(x.shape[0], q.shape[1], -1)
+        x = np.asarray(data)  # (images, cells, features) whatever the stored layout
+        x = x.reshape(x.shape[0], q.shape[1], -1)
         sc = block_scores(x, q, w, metric, method=method)
         idx = np.arange(start, start + sc.shape[1], dtype=np.int64)
         if exclude is not None:
@@ -285,7 +290,7 @@ def search(
     n_cells = None if metric == "intersection" else database.shape[1]
     if metric == "intersection":
         q = np.ascontiguousarray(
-            np.asarray(queries, dtype=np.float32).reshape(-1, database.shape[1])
+            np.asarray(queries, dtype=np.float32).reshape(-1, 1, database.shape[1])
         )
         w = np.ones((q.shape[0], 1))
     else:
@@ -323,7 +328,7 @@ def search_store(
     shape = info["shape"]
     n_cells = None if metric == "intersection" else shape[1]
     if metric == "intersection":
-        q = np.ascontiguousarray(np.asarray(queries, dtype=np.float32).reshape(-1, shape[1]))
+        q = np.ascontiguousarray(np.asarray(queries, dtype=np.float32).reshape(-1, 1, shape[1]))
         w = np.ones((q.shape[0], 1))
     else:
         q, w = _prepare(queries, weights, n_cells)
@@ -336,6 +341,150 @@ def search_store(
     )
     s, i = _search_blocks(blocks, q, w, metric, k, ex, method)
     return _finish(s, i, metric)
+
+
+#: Images per block of :class:`PackedIndex` (one cell of a block: 256 x 32 float32 = 32 KiB).
+PACK_BLOCK = 256
+
+
+class PackedIndex:
+    """Descriptors kept in memory in the cell-major layout, for many fast queries.
+
+    The store (or array) is read once, chunk by chunk, into
+    ``(blocks, cells, PACK_BLOCK, P)`` blocks (:func:`retrieval.kernels.pack_cells`):
+    a query then reads only its cells of non-zero weight, each a contiguous
+    run of ``PACK_BLOCK`` images, so a VA query with threshold T costs the
+    salient fraction of an unweighted one. Results equal :func:`search` on the
+    same data (scores to float32 rounding, ties by image index).
+
+    Parameters
+    ----------
+    packed
+        The packed blocks (float32, or float16 as stored).
+    n_images, n_bins
+        Number of images and of bins per cell before padding.
+    flat
+        Whether the descriptor is one vector per image (SP-SIFT: one "cell").
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> db = rng.random((600, 4, 3), dtype=np.float32)
+    >>> index = PackedIndex.from_array(db)
+    >>> index.search(db[7], metric="canberra", k=3).indices[0, 0]
+    np.int64(7)
+    >>> w = np.array([[0.0, 1.0, 0.0, 0.0]])  # only cell 1 counts
+    >>> bool((index.search(db[7], metric="canberra", weights=w).indices
+    ...       == search(db[7], db, metric="canberra", weights=w).indices).all())
+    True
+    """
+
+    def __init__(self, packed: np.ndarray, n_images: int, n_bins: int, *, flat: bool = False):
+        self.packed = packed
+        self.n_images = int(n_images)
+        self.n_bins = int(n_bins)
+        self.flat = flat
+
+    @property
+    def n_cells(self) -> int:
+        return self.packed.shape[1]
+
+    @property
+    def nbytes(self) -> int:
+        return int(self.packed.nbytes)
+
+    @staticmethod
+    def packed_nbytes(shape: tuple[int, ...], dtype: np.dtype | str) -> int:
+        """Bytes a :class:`PackedIndex` of stored ``shape`` (images, cells[, bins]) takes."""
+        n, cells, bins = (shape[0], 1, shape[1]) if len(shape) == 2 else shape[:3]
+        blocks = -(-n // PACK_BLOCK)
+        return blocks * cells * PACK_BLOCK * padded_bins(bins) * np.dtype(dtype).itemsize
+
+    @classmethod
+    def from_array(cls, database: np.ndarray, *, dtype: str | None = None) -> PackedIndex:
+        """Pack (images, cells, bins) or (images, bins) descriptors (``dtype``: keep or cast)."""
+        x = np.asarray(database)
+        flat = x.ndim == 2
+        x = x.reshape(x.shape[0], 1, -1) if flat else x.reshape(x.shape[0], x.shape[1], -1)
+        dt = np.dtype(dtype) if dtype is not None else _storage_dtype(x.dtype)
+        packed = pack_cells(x.astype(dt, copy=False), PACK_BLOCK)
+        return cls(packed, x.shape[0], x.shape[2], flat=flat)
+
+    @classmethod
+    def from_store(
+        cls,
+        path: str | os.PathLike,
+        group: str,
+        variable: str,
+        *,
+        dtype: str | None = None,
+        max_bytes: int = 64 * 2**20,
+        memory_budget: int = 8 * 2**30,
+    ) -> PackedIndex:
+        """Read ``group/variable`` of a store once, chunk by chunk, into a packed index.
+
+        Raises :class:`formats.errors.StoreError` when the packed index would
+        exceed ``memory_budget`` bytes (then search the store with
+        :func:`search_store`, which streams it, or pack it as float16).
+        """
+        from formats.blocks import iter_blocks, variable_info
+        from formats.errors import StoreError
+
+        info = variable_info(path, group, variable)
+        shape = tuple(info["shape"])
+        dt = np.dtype(dtype) if dtype is not None else _storage_dtype(np.dtype(info["dtype"]))
+        need = cls.packed_nbytes(shape, dt)
+        if need > memory_budget:
+            raise StoreError(
+                f"{path}: {group}/{variable} {shape} packed as {dt} needs {need / 2**30:.2f} GiB, "
+                f"more than the memory budget of {memory_budget / 2**30:.2f} GiB; raise "
+                "memory_budget, pack it as float16, or use search_store (streams it)"
+            )
+        flat = len(shape) == 2
+        cells, bins = (1, shape[1]) if flat else (shape[1], int(np.prod(shape[2:])))
+        blocks = -(-shape[0] // PACK_BLOCK)
+        packed = np.zeros((blocks, cells, PACK_BLOCK, padded_bins(bins)), dtype=dt)
+        for b in iter_blocks(path, group, variable, "image", max_bytes=max_bytes):
+            x = np.asarray(b.data).reshape(-1, cells, bins).astype(dt, copy=False)
+            pack_cells(x, PACK_BLOCK, out=packed, start=b.start)
+        return cls(packed, shape[0], bins, flat=flat)
+
+    def search(
+        self,
+        queries: np.ndarray,
+        *,
+        metric: str,
+        k: int = 10,
+        weights: np.ndarray | None = None,
+        exclude: np.ndarray | None = None,
+    ) -> TopK:
+        """Exact top-k, as :func:`search` (same arguments, same results)."""
+        _check_metric(metric)
+        if self.flat:
+            q3 = np.asarray(queries, dtype=np.float32).reshape(-1, 1, self.n_bins)
+            w = np.ones((q3.shape[0], 1))
+        else:
+            q3, w = _prepare(queries, weights, self.n_cells)
+        qp = np.zeros(q3.shape[:2] + (self.packed.shape[3],), dtype=np.float32)
+        qp[:, :, : q3.shape[2]] = q3.reshape(q3.shape[0], q3.shape[1], -1)
+        x = self.packed.view(np.uint16) if self.packed.dtype == np.float16 else self.packed
+        cells, cell_w, n_active = active_cells(_kernel_weights(w, metric))
+        out = np.empty((qp.shape[0], self.n_images))
+        work = int(n_active.sum()) * self.n_images * qp.shape[2]
+        with _threads_for(work):
+            CELL_SCORES[metric](x, qp, cells, cell_w, n_active, self.n_images, out)
+        if exclude is not None:
+            ex = np.asarray(exclude, dtype=np.int64).reshape(-1)
+            rows = np.flatnonzero((ex >= 0) & (ex < self.n_images))
+            out[rows, ex[rows]] = np.inf
+        s, i = select_topk(out, np.arange(self.n_images, dtype=np.int64), k)
+        if exclude is not None:  # an excluded image is a missing entry, not a result
+            i[np.isinf(s)] = -1
+        return _finish(s, i, metric)
+
+
+def _storage_dtype(dtype: np.dtype) -> np.dtype:
+    return np.dtype(np.float16) if dtype == np.float16 else np.dtype(np.float32)
 
 
 def _shard_job(args: tuple) -> tuple[np.ndarray, np.ndarray]:

@@ -1,4 +1,4 @@
-"""Exact top-k search == brute-force numpy: in memory, streamed from a store, float16, on Dask."""
+"""Exact top-k search == brute-force numpy: in memory, packed, streamed, float16, on Dask."""
 
 from __future__ import annotations
 
@@ -7,7 +7,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from retrieval.search import merge_topk, search, search_sharded, search_store, select_topk
+from retrieval.search import (
+    PackedIndex,
+    merge_topk,
+    search,
+    search_sharded,
+    search_store,
+    select_topk,
+)
 
 
 def brute(q, db, w, metric):
@@ -212,3 +219,84 @@ def test_intersection_ties_are_broken_by_index():
     ref_s, ref_i = brute(db[2][None], db, None, "intersection")
     np.testing.assert_array_equal(res.indices[0], ref_i[0, :30])
     assert res.indices[0, :25].tolist() == list(range(2, 100, 4))
+
+
+def sparse_weights(kind, nq, cells, rng):
+    """Weights with the sparsity patterns of VA: random zeros, none, one cell, runs, all."""
+    if kind == "random":
+        w = rng.random((nq, cells))
+        w[w < 0.5] = 0
+    elif kind == "all-zero":
+        w = np.zeros((nq, cells))
+    elif kind == "one-cell":
+        w = np.zeros((nq, cells))
+        w[np.arange(nq), rng.integers(0, cells, nq)] = rng.random(nq) + 0.1
+    elif kind == "runs":  # long runs of consecutive active cells, split by the run cap
+        w = np.zeros((nq, cells))
+        w[:, 1:11] = rng.random((nq, 10)) + 0.1
+        w[:, 13] = 2.0
+    else:
+        w = np.ones((nq, cells))
+    return w
+
+
+@pytest.mark.parametrize("kind", ["random", "all-zero", "one-cell", "runs", "ones"])
+@pytest.mark.parametrize("metric", ["canberra", "sqeuclidean"])
+@pytest.mark.parametrize("dtype", [np.float32, np.float16])
+def test_sparse_weights_packed_and_streamed_equal_brute_force(kind, metric, dtype):
+    q, db, _ = data(12, n=600, cells=16, feats=31, nq=4, dtype=dtype)  # 600: a partial block
+    w = sparse_weights(kind, 4, 16, np.random.default_rng(3))
+    ref_s, ref_i = brute(q, db, w, metric)
+    packed = PackedIndex.from_array(db)
+    assert packed.packed.dtype == dtype and packed.packed.shape == (3, 16, 256, 32)
+    for res in (
+        packed.search(q, metric=metric, k=9, weights=w),
+        search(q, db, metric=metric, k=9, weights=w, block_images=128, method="numba"),
+    ):
+        np.testing.assert_array_equal(res.indices, ref_i[:, :9])
+        np.testing.assert_allclose(res.scores, ref_s[:, :9], rtol=2e-5, atol=1e-4)
+    if kind == "all-zero":  # every image scores 0: ties, broken by index
+        assert (res.scores == 0).all() and res.indices[0].tolist() == list(range(9))
+
+
+def test_packed_index_intersection_exclusion_and_small_database():
+    rng = np.random.default_rng(13)
+    rows = (rng.integers(0, 5, (4, 300)) / 576.0).astype(np.float32)
+    db = np.tile(rows, (25, 1))  # exact ties: broken by index
+    res = PackedIndex.from_array(db).search(db[2], metric="intersection", k=30)
+    ref_s, ref_i = brute(db[2][None], db, None, "intersection")
+    np.testing.assert_array_equal(res.indices[0], ref_i[0, :30])
+    q, small, w = data(14, n=5)
+    res = PackedIndex.from_array(small).search(
+        q[:2], metric="canberra", k=8, weights=w[:2], exclude=[1, 4]
+    )
+    ref_s, ref_i = brute(q[:2], small, w[:2], "canberra")
+    assert 1 not in res.indices[0] and 4 not in res.indices[1]
+    assert (res.indices[:, 4:] == -1).all() and np.isinf(res.scores[:, 4:]).all()
+    np.testing.assert_array_equal(res.indices[0, :4], [i for i in ref_i[0] if i != 1])
+
+
+def test_packed_index_from_store_equals_from_array_and_respects_the_budget(store_with_nhog):
+    from formats.errors import StoreError
+
+    path, q, db, w = store_with_nhog
+    # 64-image chunks in blocks of 256: blocks are filled from several chunks
+    index = PackedIndex.from_store(path, "descriptors", "nhog", max_bytes=64 * 9 * 31 * 4 * 3)
+    np.testing.assert_array_equal(index.packed, PackedIndex.from_array(db).packed)
+    res = index.search(q, metric="canberra", k=6, weights=w)
+    ref_s, ref_i = brute(q, db, w, "canberra")
+    np.testing.assert_array_equal(res.indices, ref_i[:, :6])
+    half = PackedIndex.from_store(path, "descriptors", "nhog", dtype="float16")
+    assert half.nbytes * 2 == index.nbytes == PackedIndex.packed_nbytes(db.shape, "float32")
+    with pytest.raises(StoreError, match=r"needs 0\.00 GiB, more than the memory budget"):
+        PackedIndex.from_store(path, "descriptors", "nhog", memory_budget=1000)
+
+
+def test_active_runs_split_at_zero_cells_and_at_the_cap():
+    from retrieval.kernels import active_runs
+
+    w = np.array([[0, 1, 1, 1, 0, 2, 0, 0, 3, 3], [0] * 10])
+    wf, starts, stops, n_runs = active_runs(w, 4, max_run=8)
+    assert n_runs.tolist() == [4, 0]
+    assert list(zip(starts[0], stops[0], strict=True)) == [(4, 12), (12, 16), (20, 24), (32, 40)]
+    assert wf.shape == (2, 40) and wf[0, 20:24].tolist() == [2.0] * 4
