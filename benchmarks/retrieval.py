@@ -8,14 +8,19 @@
    and the VA gain per domain. Optional distractor folders (``--distractors``).
 2. Indexing throughput (images/s) of ``build_index`` with 2 worker processes.
 3. Query latency (median, p95 over repeats) of one query at 1k, 10k, 100k
-   indexed images (descriptors replicated from the real index with noise),
-   for weighted Canberra NHOG (plain and VA), weighted Euclidean GIST and
-   histogram intersection, beside FAISS ``IndexFlat(METRIC_Canberra)`` and
-   ``IndexFlatIP`` in the same run (top-1 agreement with FAISS reported).
-   Target: one weighted-Canberra NHOG query over 10k images < 50 ms on 2 cores.
+   indexed images: real descriptors replicated with noise are streamed block
+   by block into a real ``descriptors`` store (bounded memory), which is then
+   searched (a) streamed block by block (``search_store``) and (b) read once
+   into a :class:`retrieval.search.PackedIndex` (float32 and float16), for
+   Canberra NHOG (plain and VA), weighted Euclidean VA-GIST and SP-SIFT
+   intersection, beside FAISS ``IndexFlat(METRIC_Canberra)`` and ``IndexFlatIP``
+   filled from the same store in the same run (top-1 agreement reported; one
+   FAISS index in memory at a time). Target: one weighted-Canberra NHOG query
+   over 10k images < 50 ms on 2 cores.
 
     python benchmarks/retrieval.py            # full PACS subset, 400 words, 1k/10k/100k
     python benchmarks/retrieval.py --quick    # 3 images per class, 50 words, 1k/10k
+    python benchmarks/retrieval.py --quick --sizes 1000 --repeats 2   # smoke test
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ import os
 import sys
 import tempfile
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -132,92 +138,158 @@ def _timeit(fn, repeats: int) -> tuple[float, float, float, object]:
     )
 
 
-def _latency_at(n: int, base: dict, q: dict, w: dict, repeats: int, rng) -> list[dict]:
-    """Latency rows of every method at ``n`` images (descriptors replicated with noise)."""
+def _peak_rss_gib() -> float:
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20  # KiB on Linux
+
+
+def synthetic_store(path: Path, base: dict, n: int, seed: int, chunk: int = 2048) -> float:
+    """Stream ``n`` synthetic images into a real ``descriptors`` store; returns seconds.
+
+    Image ``i`` is real image ``i mod len(base)`` with uniform noise of +-1e-3 on
+    its non-zero entries (a fresh generator per block), made block by block by dask,
+    so memory stays one block whatever ``n`` (the store is written uncompressed).
+    """
+    import dask.array as da
+
+    from formats import store
+    from formats.schemas import descriptors as schema
+
+    nbase = len(base["nhog"])
+
+    def lazy(name: str) -> da.Array:
+        v = base[name]
+
+        def block(block_info=None) -> np.ndarray:
+            (a, b), *_ = block_info[None]["array-location"]
+            rng = np.random.default_rng([seed, a])
+            x = v[np.arange(a, b) % nbase]
+            noise = rng.random(x.shape, dtype=np.float32) - np.float32(0.5)
+            return (x + np.float32(2e-3) * noise * (x != 0)).astype(np.float32)
+
+        chunks = ((chunk,) * (n // chunk) + ((n % chunk,) if n % chunk else ()),)
+        chunks += tuple((s,) for s in v.shape[1:])
+        return da.map_blocks(block, chunks=chunks, dtype=np.float32, meta=np.empty((0,) * v.ndim))
+
+    idx = np.arange(n) % nbase
+    ds = schema.from_numpy(
+        base["label"][idx],
+        base["domain"][idx],
+        [f"synthetic/{i}" for i in range(n)],
+        ["0" * 64] * n,
+        parameters={"synthetic": True, "seed": seed},
+        nhog=lazy("nhog"),
+        gist=lazy("gist"),
+        spsift=lazy("spsift"),
+    )
+    t0 = time.perf_counter()
+    with store.create(path, overwrite=True) as st:
+        st.write_dataset("descriptors", ds, compression="none", chunks={"image": 1024})
+    return time.perf_counter() - t0
+
+
+def _faiss_from_store(path: Path, variable: str, make):
+    """A FAISS flat index ``make(dim)`` filled chunk by chunk from the store (float32 in RAM)."""
+    from formats.blocks import iter_blocks, variable_info
+
+    dim = int(np.prod(variable_info(path, "descriptors", variable)["shape"][1:]))
+    index = make(dim)
+    for b in iter_blocks(path, "descriptors", variable, "image", max_bytes=256 * 2**20):
+        index.add(np.ascontiguousarray(np.asarray(b.data, dtype=np.float32).reshape(-1, dim)))
+    return index
+
+
+def _latency_at(n: int, path: Path, q: dict, w: dict, repeats: int) -> list[dict]:
+    """Latency rows at ``n`` images of one synthetic store: streamed, packed, FAISS."""
+    import gc
+
     import faiss
 
-    from retrieval.search import search
+    from retrieval.search import PackedIndex, search_store
 
-    reps = -(-n // len(base["nhog"]))
-    data = {}
-    for k, v in base.items():
-        x = np.tile(v, (reps,) + (1,) * (v.ndim - 1))[:n]
-        x = x + rng.normal(0, 1e-3, x.shape).astype(np.float32) * (np.abs(x) > 0)
-        data[k] = np.ascontiguousarray(x, dtype=np.float32)
-    data["nhog16"] = data["nhog"].astype(np.float16)
-    q = {**q, "nhog16": q["nhog"]}
-    cases = {
-        "NHOG canberra": dict(desc="nhog", metric="canberra", weights=None),
-        "VA-NHOG canberra (T=0.3)": dict(desc="nhog", metric="canberra", weights=w["nhog"]),
-        "NHOG canberra, float16 index": dict(desc="nhog16", metric="canberra", weights=None),
-        "VA-NHOG canberra, float16 index": dict(
-            desc="nhog16", metric="canberra", weights=w["nhog"]
-        ),
-        "VA-GIST sqeuclidean": dict(desc="gist", metric="sqeuclidean", weights=w["gist"]),
-        "SP-SIFT intersection": dict(desc="spsift", metric="intersection", weights=None),
-    }
+    slow = max(3, repeats // 4) if n > 20_000 else repeats  # streamed and FAISS at 100k
     rows, ours = [], {}
-    for name, c in cases.items():
 
-        def run(c: dict = c) -> object:
-            return search(
-                q[c["desc"]],
-                data[c["desc"]],
-                metric=c["metric"],
-                k=10,
-                weights=c["weights"],
-                block_images=4096,
-            )
-
-        med, p95, cpu, ours[name] = _timeit(run, repeats)
+    def row(method: str, layout: str, timing: tuple, check: str = "") -> None:
+        med, p95, cpu, _ = timing
         rows.append(
             {
-                "method": name,
+                "method": method,
+                "search": layout,
                 "images": n,
                 "median_ms": med,
                 "p95_ms": p95,
                 "cpu_ms": cpu,
-                "check": "",
+                "check": check,
             }
         )
-    flat = data["nhog"].reshape(n, -1)
-    canberra = faiss.IndexFlat(flat.shape[1], faiss.METRIC_Canberra)
-    canberra.add(flat)
-    med, p95, cpu, (_, ids) = _timeit(
-        lambda: canberra.search(q["nhog"].reshape(1, -1), 10), repeats
-    )
-    mine = ours["NHOG canberra"].indices[0]
+        print(f"  {n:>7} {method} [{layout}]: {med:.1f} ms median, {p95:.1f} p95", flush=True)
+
+    nhog_cases = {"NHOG canberra": None, "VA-NHOG canberra (T=0.3)": w["nhog"]}
+    for name, wt in nhog_cases.items():
+
+        def streamed(wt=wt) -> object:
+            return search_store(
+                path, "descriptors", "nhog", q["nhog"], metric="canberra", k=10, weights=wt
+            )
+
+        row(name, "streamed from the store", _timeit(streamed, slow))
+    for dtype in ("float32", "float16"):
+        t0 = time.perf_counter()
+        packed = PackedIndex.from_store(path, "descriptors", "nhog", dtype=dtype)
+        load_s = time.perf_counter() - t0
+        for name, wt in nhog_cases.items():
+            timing = _timeit(
+                lambda p=packed, wt=wt: p.search(q["nhog"], metric="canberra", k=10, weights=wt),
+                repeats,
+            )
+            ours[(name, dtype)] = timing[3]
+            row(
+                name,
+                f"in memory, packed {dtype} ({packed.nbytes / 2**30:.2f} GiB, "
+                f"read in {load_s:.1f} s)",
+                timing,
+            )
+        del packed
+        gc.collect()
+    for var, metric, method, wt in (
+        ("gist", "sqeuclidean", "VA-GIST sqeuclidean", w["gist"]),
+        ("spsift", "intersection", "SP-SIFT intersection", None),
+    ):
+        packed = PackedIndex.from_store(path, "descriptors", var)
+        row(
+            method,
+            "in memory, packed float32",
+            _timeit(
+                lambda p=packed, v=var, m=metric, wt=wt: p.search(q[v], metric=m, k=10, weights=wt),
+                repeats,
+            ),
+        )
+        del packed
+        gc.collect()
+    canberra = _faiss_from_store(path, "nhog", lambda d: faiss.IndexFlat(d, faiss.METRIC_Canberra))
+    timing = _timeit(partial(canberra.search, q["nhog"].reshape(1, -1), 10), slow)
+    ids = timing[3][1]
+    mine = ours[("NHOG canberra", "float32")].indices[0]
     overlap = len(set(ids[0].tolist()) & set(mine.tolist())) / 10
     check = f"top-1 equal: {ids[0, 0] == mine[0]}, top-10 overlap {overlap:.1f}"
-    rows.append(
-        {
-            "method": "FAISS IndexFlat METRIC_Canberra (NHOG)",
-            "images": n,
-            "median_ms": med,
-            "p95_ms": p95,
-            "cpu_ms": cpu,
-            "check": check,
-        }
+    row("FAISS IndexFlat METRIC_Canberra (NHOG)", "in memory, float32", timing, check)
+    del canberra
+    gc.collect()
+    ip = _faiss_from_store(path, "gist", faiss.IndexFlatIP)
+    row(
+        "FAISS IndexFlatIP (GIST)",
+        "in memory, float32",
+        _timeit(partial(ip.search, q["gist"].reshape(1, -1), 10), repeats),
     )
-    g = data["gist"].reshape(n, -1)
-    ip = faiss.IndexFlatIP(g.shape[1])
-    ip.add(g)
-    med, p95, cpu_ip, _ = _timeit(lambda: ip.search(q["gist"].reshape(1, -1), 10), repeats)
-    rows.append(
-        {
-            "method": "FAISS IndexFlatIP (GIST)",
-            "images": n,
-            "median_ms": med,
-            "p95_ms": p95,
-            "cpu_ms": cpu_ip,
-            "check": "",
-        }
-    )
+    del ip
+    gc.collect()
     return rows
 
 
-def latency(index: Path, sizes: list[int], repeats: int, seed: int) -> list[dict]:
-    """Query latency of our kernels and FAISS at each size."""
+def latency(index: Path, tmp: Path, sizes: list[int], repeats: int, seed: int) -> dict:
+    """Query latency of cgstore's search and FAISS at each size, on synthetic stores."""
     import faiss
 
     from retrieval.describe import query_weights
@@ -225,18 +297,42 @@ def latency(index: Path, sizes: list[int], repeats: int, seed: int) -> list[dict
 
     faiss.omp_set_num_threads(2)
     params, a = read_index(index)
-    rng = np.random.default_rng(seed)
     base = {
         "nhog": a["nhog"].astype(np.float32),
-        "gist": a["gist"].reshape(len(a["gist"]), 64, -1).astype(np.float32),
+        "gist": a["gist"].astype(np.float32),
         "spsift": a["spsift"].astype(np.float32),
+        "label": np.asarray(a["label"]),
+        "domain": np.asarray(a["domain"]),
     }
-    q = {k: v[0] for k, v in base.items()}
+    q = {
+        "nhog": base["nhog"][0],
+        "gist": base["gist"][0].reshape(64, -1),
+        "spsift": base["spsift"][0],
+    }
     w = {d: query_weights(a["weights"][0], d, params)[None] for d in ("nhog", "gist")}
-    rows = []
+    active = {d: float((w[d] != 0).mean()) for d in w}
+    rows, stores = [], []
     for n in sizes:
-        rows += _latency_at(n, base, q, w, repeats, rng)
-    return rows
+        path = tmp / f"synthetic_{n}.h5"
+        write_s = synthetic_store(path, base, n, seed)
+        size = path.stat().st_size
+        stores.append(
+            {
+                "images": n,
+                "store_GiB": size / 2**30,
+                "write_s": write_s,
+                "write_MiB_per_s": size / 2**20 / write_s,
+            }
+        )
+        print(f"  wrote {path.name}: {size / 2**30:.2f} GiB in {write_s:.1f} s", flush=True)
+        rows += _latency_at(n, path, q, w, repeats)
+        path.unlink()
+    return {
+        "rows": rows,
+        "stores": stores,
+        "query_active_cells": active,
+        "peak_rss_GiB": _peak_rss_gib(),
+    }
 
 
 def plot(rows: list[dict], path: Path) -> None:
@@ -245,17 +341,78 @@ def plot(rows: list[dict], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for name in dict.fromkeys(r["method"] for r in rows):
-        pts = [(r["images"], r["median_ms"]) for r in rows if r["method"] == name]
-        ax.loglog(*zip(*pts, strict=True), marker="o", label=name)
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for name in dict.fromkeys((r["method"], r["search"].split(" (")[0]) for r in rows):
+        pts = [
+            (r["images"], r["median_ms"])
+            for r in rows
+            if (r["method"], r["search"].split(" (")[0]) == name
+        ]
+        ax.loglog(*zip(*pts, strict=True), marker="o", label=f"{name[0]} [{name[1]}]")
     ax.axhline(50, color="grey", ls=":", label="50 ms target")
     ax.set_xlabel("indexed images")
     ax.set_ylabel("median query latency [ms]")
-    ax.legend(fontsize=6)
+    ax.legend(fontsize=5)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def report(proto: dict, lat: dict, args, load: tuple[str, str]) -> str:
+    """The markdown report: Tables 1-3 shape per query domain, VA gains, throughput, latency."""
+    md = [
+        f"# Retrieval benchmark ({'quick' if args.quick else 'full'}), {proto['images']} images",
+        "",
+        f"Machine: {os.cpu_count()} CPUs; load average (1, 5, 15 min) before: {load[0]}; "
+        f"after: {load[1]}. Peak RSS {lat['peak_rss_GiB']:.2f} GiB.",
+        "",
+        "## Indexing throughput",
+        "",
+        markdown_table(
+            [
+                {
+                    "images": proto["images"],
+                    "workers": args.workers,
+                    "seconds": proto["build_seconds"],
+                    "images/s": proto["images_per_second"],
+                    "pipeline": f"GBVS + SP-SIFT ({args.words} words) + GIST + NHOG",
+                }
+            ],
+            ["images", "workers", "seconds", "images/s", "pipeline"],
+        ),
+        "",
+    ]
+    for t in proto["tables"]:
+        md += [
+            f"## Queries from {t['query_domain']} ({t['queries']} images), index: all domains",
+            "",
+            markdown_table(t["rows"], ["method", "P@10", "P@30", "AP@10", "AP@30"]),
+            "",
+        ]
+    md += [
+        "## VA gain per domain (VA minus plain; positive = VA helps)",
+        "",
+        markdown_table(
+            proto["va_gain"],
+            ["query domain", "descriptor", "P@10 gain", "P@30 gain", "AP@10 gain", "AP@30 gain"],
+        ),
+        "",
+        "## Synthetic stores (real descriptors replicated with noise, streamed in chunks)",
+        "",
+        markdown_table(lat["stores"], ["images", "store_GiB", "write_s", "write_MiB_per_s"]),
+        "",
+        "## Query latency, one query, k = 10",
+        "",
+        f"VA query: {lat['query_active_cells']['nhog']:.0%} of the NHOG cells and "
+        f"{lat['query_active_cells']['gist']:.0%} of the GIST cells have non-zero weight. "
+        "cpu_ms = CPU time of all threads (wall ~ cpu_ms / 2 on 2 free cores). "
+        "Streamed: the store read block by block at every query (from the page cache here).",
+        "",
+        markdown_table(
+            lat["rows"], ["method", "search", "images", "median_ms", "p95_ms", "cpu_ms", "check"]
+        ),
+    ]
+    return "\n".join(md) + "\n"
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -266,46 +423,29 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--saliency", default="gbvs", choices=["gbvs", "spectral"])
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--sizes", type=int, nargs="*", help="indexed images of the latency rows")
+    ap.add_argument("--repeats", type=int, help="timed queries per row (default 5, full: 20)")
+    ap.add_argument("--tmp", type=Path, help="folder of the synthetic stores (default: $TMPDIR)")
     args = ap.parse_args(argv)
     args.words = 50 if args.quick else 400
     args.vocab_images = 40 if args.quick else 200
-    sizes = [1_000, 10_000] if args.quick else [1_000, 10_000, 100_000]
-    repeats = 5 if args.quick else 20
-    with tempfile.TemporaryDirectory() as tmp:
+    sizes = args.sizes or ([1_000, 10_000] if args.quick else [1_000, 10_000, 100_000])
+    repeats = args.repeats or (5 if args.quick else 20)
+    load_before = " ".join(f"{x:.2f}" for x in os.getloadavg())
+    with tempfile.TemporaryDirectory(dir=args.tmp) as tmp:
         tree = subset_tree(args.images, Path(tmp) / "tree", 3) if args.quick else args.images
         out = Path(tmp) / "index.h5"
         proto = protocol(tree, out, args)
-        lat = latency(out, sizes, repeats, args.seed)
-    print(
-        f"# Retrieval benchmark ({'quick' if args.quick else 'full'}), "
-        f"{proto['images']} images, load average {os.getloadavg()[0]:.1f} on "
-        f"{os.cpu_count()} CPUs\n"
-    )
-    print(
-        f"Indexing: {proto['images_per_second']:.2f} images/s with {args.workers} workers "
-        f"(GBVS + SP-SIFT + GIST + NHOG, {args.words}-word vocabulary, "
-        f"{proto['build_seconds']:.1f} s)\n"
-    )
-    for t in proto["tables"]:
-        print(f"## Queries: {t['query_domain']} ({t['queries']} images)\n")
-        print(markdown_table(t["rows"], ["method", "P@10", "P@30", "AP@10", "AP@30"]) + "\n")
-    print("## VA gain (VA minus plain)\n")
-    print(
-        markdown_table(
-            proto["va_gain"],
-            ["query domain", "descriptor", "P@10 gain", "P@30 gain", "AP@10 gain", "AP@30 gain"],
-        )
-        + "\n"
-    )
-    print(
-        "## Query latency, one query, k = 10 (in memory; cpu_ms = CPU time of all threads, "
-        "wall ~ cpu_ms / 2 on 2 free cores)\n"
-    )
-    print(markdown_table(lat, ["method", "images", "median_ms", "p95_ms", "cpu_ms", "check"]))
+        print(f"indexed {proto['images']} images at {proto['images_per_second']:.2f}/s", flush=True)
+        lat = latency(out, Path(tmp), sizes, repeats, args.seed)
+    load_after = " ".join(f"{x:.2f}" for x in os.getloadavg())
+    md = report(proto, lat, args, (load_before, load_after))
+    print(md)
     name = "retrieval_quick" if args.quick else "retrieval"
     path = save(name, {"protocol": proto, "latency": lat, "quick": args.quick})
-    plot(lat, RESULTS / f"{name}.png")
-    print(f"\nwrote {path} and {RESULTS / (name + '.png')}")
+    (RESULTS / f"{name}.md").write_text(md)
+    plot(lat["rows"], RESULTS / f"{name}.png")
+    print(f"\nwrote {path}, {RESULTS / (name + '.md')} and {RESULTS / (name + '.png')}")
 
 
 if __name__ == "__main__":
