@@ -285,7 +285,11 @@ def write_index(
 # --------------------------------------------------------------------------- build
 
 
-def _train_vocabulary(records: list[ImageRecord], params: Parameters, pool: Any) -> np.ndarray:
+def _train_vocabulary(
+    records: list[ImageRecord], params: Parameters, pool: Any, progress: bool = False
+) -> np.ndarray:
+    from formats.progress import progress_bar
+
     from .sift_pyramid import kmeans_vocabulary
 
     rng = np.random.default_rng(params.vocab_seed)
@@ -295,11 +299,14 @@ def _train_vocabulary(records: list[ImageRecord], params: Parameters, pool: Any)
     jobs = [(i, str(records[i].path), pdoc) for i in chosen]
     pools: list[np.ndarray] = []
 
-    def take(pos: int, res: Any) -> None:
-        if not isinstance(res, str):
-            pools.append(res)
+    with progress_bar(len(jobs), "vocabulary: SIFT", enabled=progress, unit="img") as bar:
 
-    _run_jobs(_sift_job, jobs, pool, take)
+        def take(pos: int, res: Any) -> None:
+            bar.update(1)
+            if not isinstance(res, str):
+                pools.append(res)
+
+        _run_jobs(_sift_job, jobs, pool, take)
     if not pools:
         raise StoreError(
             f"no readable image among the {len(jobs)} sampled to train the visual vocabulary"
@@ -367,6 +374,11 @@ def build_index(
     params = params or Parameters()
     workers = max(1, int(workers or os.cpu_count() or 1))
     records = find_images(inputs, labels_csv=labels_csv, distractors=distractors)
+    if not records:
+        raise StoreError(
+            f"found no image files under {', '.join(map(str, inputs))}: expected "
+            f"{'/'.join(sorted(IMAGE_EXTENSIONS))} files, in domain/class/ folders for labels"
+        )
     report = BuildReport()
     rows: dict[str, list] = {k: [] for k in ("label", "domain", "source", "checksum")}
     for k in (*params.descriptors, "weights"):
@@ -404,7 +416,7 @@ def build_index(
     pdoc = params.to_json()
     with _worker_pool(min(workers, max(1, len(todo)))) as pool:
         if "spsift" in params.descriptors and vocab is None and todo:
-            vocab = _train_vocabulary([r for r, _ in todo], params, pool)
+            vocab = _train_vocabulary([r for r, _ in todo], params, pool, progress)
         _describe_all(
             todo,
             rows,

@@ -72,10 +72,10 @@ def build_cmd(
     )
     for _path, reason in report.failed:
         click.echo(f"skipped unreadable image: {reason}", err=True)
+    rate = f"{report.images_per_second:.2f} images/s" if report.new else "nothing new to index"
     click.echo(
         f"{out}: {report.indexed} images indexed ({report.new} new, {report.skipped} already "
-        f"there, {len(report.failed)} unreadable) in {report.seconds:.1f} s "
-        f"({report.images_per_second:.2f} images/s)"
+        f"there, {len(report.failed)} unreadable) in {report.seconds:.1f} s ({rate})"
     )
 
 
@@ -100,6 +100,8 @@ def query_cmd(
     store, image, k, descriptor, va, threshold, html_path, png_path, group, scheduler, shards
 ) -> None:
     """Rank the images of STORE by similarity to IMAGE."""
+    from pathlib import Path
+
     from retrieval.query import contact_sheet_html, contact_sheet_png, query_image
 
     result = query_image(
@@ -115,10 +117,12 @@ def query_cmd(
     )
     order = "distance, ascending" if result.metric != "intersection" else "intersection, descending"
     click.echo(f"{'rank':>4}  {'score':>12}  label / domain / source   ({result.metric}: {order})")
+    me = Path(image).resolve()
     for r, (s, lab, dom, src) in enumerate(
         zip(result.scores, result.labels, result.domains, result.sources, strict=True), 1
     ):
-        click.echo(f"{r:>4}  {s:12.5g}  {lab} / {dom} / {src}")
+        itself = "   (the query image itself)" if Path(src).resolve() == me else ""
+        click.echo(f"{r:>4}  {s:12.5g}  {lab} / {dom} / {src}{itself}")
     if html_path:
         contact_sheet_html(result, html_path)
         click.echo(f"wrote {html_path}")

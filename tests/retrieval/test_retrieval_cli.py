@@ -32,7 +32,8 @@ def test_build_query_evaluate(tmp_path, capsys):
     msg = capsys.readouterr().out
     assert "4 images indexed (4 new, 0 already there, 0 unreadable)" in msg
     assert main(["index", "build", str(tree), str(out), "--words", "8", "--workers", "1"]) == 0
-    assert "(0 new, 4 already there" in capsys.readouterr().out
+    assert "(0 new, 4 already there, 0 unreadable) in" in (msg := capsys.readouterr().out)
+    assert "nothing new to index" in msg
 
     query = sorted((tree / "sketch" / "house").iterdir())[0]
     html, png = tmp_path / "q.html", tmp_path / "q.png"
@@ -59,7 +60,9 @@ def test_build_query_evaluate(tmp_path, capsys):
     lines = capsys.readouterr().out.splitlines()
     assert "canberra: distance, ascending" in lines[0]
     first = lines[1].split()
-    assert first[0] == "1" and float(first[1]) == 0.0 and first[-1] == str(query.resolve())
+    assert first[0] == "1" and float(first[1]) == 0.0 and first[6] == str(query.resolve())
+    assert lines[1].endswith("(the query image itself)")
+    assert "itself" not in lines[2]
     assert len([ln for ln in lines if ln.strip()[:1].isdigit()]) == 3
     assert html.read_text().count("<img") == 5  # query, saliency, 3 results
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -94,6 +94,13 @@ def test_unreadable_images_are_reported_and_skipped(tmp_path, tiny_params):
     assert "empty file" in reasons[str((tree / "photo/dog/empty.png").resolve())]
 
 
+def test_a_folder_without_images_is_an_error(tmp_path, tiny_params):
+    (tmp_path / "d" / "c").mkdir(parents=True)
+    (tmp_path / "d" / "c" / "notes.txt").write_text("not an image")
+    with pytest.raises(StoreError, match=r"found no image files under .*d: expected .*\.jpg"):
+        build_index([tmp_path / "d"], tmp_path / "ix.h5", params=tiny_params, workers=1)
+
+
 def test_nothing_readable_is_an_error(tmp_path, tiny_params):
     (tmp_path / "d" / "c").mkdir(parents=True)
     (tmp_path / "d" / "c" / "x.png").write_bytes(b"junk")
