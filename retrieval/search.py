@@ -10,11 +10,14 @@ Metrics (all per-query weights over cells, see :mod:`retrieval.similarity`):
 * ``"intersection"``: histogram intersection, *descending* (returned as is;
   internally ranked by its negative).
 
-Cells with zero weight are skipped by the numba kernels (VA with a threshold
-reads only the salient cells). Ties are broken by the smaller image index, so
-results are deterministic and equal to a brute-force ``numpy`` ranking.
-Memory is bounded by one block of images; float16 storage is converted to
-float32 block by block.
+Cells with zero weight are never read by the numba kernels (VA with a
+threshold reads only the salient cells). Ties are broken by the smaller image
+index, so results are deterministic and equal to a brute-force ``numpy``
+ranking. :func:`search` and :func:`search_store` stream blocks of images
+(memory: one block; float16 is decoded in registers); :class:`PackedIndex`
+reads a store once into a cell-major in-memory layout where a query's cost
+falls with its fraction of non-zero-weight cells (the fast path for many
+queries); :func:`search_sharded` splits the images over Dask workers.
 """
 
 from __future__ import annotations
