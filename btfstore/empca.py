@@ -1,24 +1,43 @@
 """EM-PCA (Roweis 1997) streaming over the column blocks of a stored BTF matrix.
 
 The model is ``B ~= C X`` with ``C`` (n rows x q) and ``X`` (q x m texels).
-One iteration is one pass over the column blocks ``B_b``:
+One iteration is one pass over the column blocks ``B_b``, both EM steps in the
+same block visit:
 
 - E-step, per block: ``X_b = (C^T C)^-1 C^T B_b`` (``C`` is kept orthonormal,
   so ``X_b = C^T B_b``);
 - M-step, from sums over blocks: ``C_new = (sum_b B_b X_b^T) (sum_b X_b X_b^T)^-1``.
 
-Only the small sums (n x q and q x q, accumulated in float64) leave a block;
-memory is bounded by one block plus the model. ``C`` is re-orthonormalised
-(QR) after each M-step, which makes the iteration a block power (subspace)
-iteration with a Rayleigh-Ritz step: the rank-k truncated SVD of the
-projection ``C C^T B`` is read off the q x q matrix ``sum_b X_b X_b^T``.
+Only the small sums ``Y = sum_b B_b X_b^T`` (n x q) and ``G = sum_b X_b X_b^T``
+(q x q), accumulated in float64, leave a block; the two large products run in
+``compute_dtype`` (float32 halves their cost). Memory is bounded by one block
+plus the model.
+
+Start: by default one randomized range-finder pass (Halko, Martinsson and
+Tropp 2011) ``Y_0 = B Omega`` with a Gaussian ``Omega`` (m x q, drawn per block
+from ``(seed, y0)``, so every runner draws the same) gives ``C = orth(Y_0)``,
+already close to the dominant subspace; ``init="random"`` starts from a random
+orthonormal ``C`` without that pass.
+
+Extraction (Rayleigh-Ritz over the last ``window`` iterates): the iterates'
+``X_i`` span a block Krylov space of ``B^T B``, and ``B X_i^T = Y_i`` is known,
+as are ``X_i X_i^T = G_i`` and the cross terms ``X_i X_j^T = Y_i^T C_j``. So the
+truncated SVD of ``B`` restricted to ``Z = [X_i^T ...]`` (the rank-k part of
+``B P_Z``) is computed from the n x (window q) matrix
+``[Y_i ...] (Z^T Z)^(-1/2)`` without touching the data again or storing any
+``X``. Its leading q left singular vectors are the next ``C`` (the M-step,
+improved). ``window=1`` is plain EM (a block power iteration); the default 2
+converges much faster per pass at the same cost per pass (see the
+benchmark), and the errors only go down from pass to pass.
+
 ``q = k + oversample`` (extra columns speed up convergence of the k wanted
 ones).
 
 Stopping rule (the stated tolerance): after pass ``i`` the rank-k residual
-``e_i^2 = ||B||_F^2 - sum_{j<=k} s_j^2`` is known exactly; iteration stops
-when ``(e_{i-1}^2 - e_i^2) <= tol * e_i^2`` (the squared error improves by less
-than the fraction ``tol``), or after ``max_iter`` passes.
+``e_i^2 = ||B||_F^2 - sum_{j<=k} s_j^2`` of the extracted model is known (an upper
+bound of the projection error of ``U``); iteration stops when
+``(e_{i-1}^2 - e_i^2) <= tol * e_i^2`` (the squared error improves by less than
+the fraction ``tol``), or after ``max_iter`` EM passes.
 """
 
 from __future__ import annotations
@@ -123,6 +142,33 @@ def em_step(
     return tuple(out)
 
 
+def range_step(
+    matrix: BTFMatrix,
+    y0: int,
+    y1: int,
+    qs: tuple[int, ...],
+    seed: int,
+    groups: Groups = None,
+    dtype: Any = np.float64,
+) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+    """One block's share of the range-finder pass: ``B_b Omega_b`` per channel group.
+
+    ``Omega_b`` (w, q_g) is standard normal, drawn from ``(seed + g, y0)`` so
+    that every runner (and a fit of one group alone with ``seed + g``) draws
+    the same. Returns per group ``(B_b Omega_b (n_g, q_g), Omega_b^T Omega_b
+    (q_g, q_g))``, float64.
+    """
+    parts = split_groups(matrix.read(y0, y1, dtype=dtype), matrix.n_channels, groups)
+    out = []
+    for g, (B, q) in enumerate(zip(parts, qs, strict=True)):
+        omega = np.random.default_rng((seed + g, y0)).standard_normal((B.shape[1], q))
+        omega = omega.astype(dtype, copy=False)
+        Y = (B @ omega).astype(np.float64, copy=False)
+        omega = omega.astype(np.float64, copy=False)
+        out.append((Y, omega.T @ omega))
+    return tuple(out)
+
+
 def project_block(
     matrix: BTFMatrix, y0: int, y1: int, Us: tuple[np.ndarray, ...], groups: Groups = None
 ) -> tuple[np.ndarray, ...]:
@@ -138,11 +184,72 @@ def residual_block(matrix: BTFMatrix, y0: int, y1: int, U: np.ndarray) -> tuple[
     return float(np.einsum("ij,ij->", R, R)), float(np.einsum("ij,ij->", B, B))
 
 
-def _ritz(C: np.ndarray, G: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    lam, W = np.linalg.eigh((G + G.T) / 2)
-    order = np.argsort(lam)[::-1]
-    lam, W = np.clip(lam[order], 0.0, None), W[:, order]
-    return C @ W[:, :k], np.sqrt(lam[:k]), (lam, W)
+#: An iterate of the extraction window: ``(Y_i, G_i, C_i)`` with ``Y_i = B X_i^T``,
+#: ``G_i = X_i X_i^T`` and the basis ``C_i`` of its pass (``None`` for the range finder).
+Iterate = tuple[np.ndarray, np.ndarray, np.ndarray | None]
+
+
+def krylov_ritz(window: list[Iterate], cutoff: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
+    """Left singular pairs of ``B P_Z``, ``Z = [X_i^T ...]`` over the iterates of ``window``.
+
+    Parameters
+    ----------
+    window
+        Iterates ``(Y_i, G_i, C_i)`` in pass order; ``X_i X_j^T = Y_i^T C_j``
+        for ``i < j``, so no ``X`` is needed.
+    cutoff
+        Each iterate is whitened first (its ``G_i`` becomes I); directions of
+        the whitened ``Z^T Z`` with an eigenvalue below ``cutoff`` times the
+        largest are dropped (nearly dependent iterates, whose rounding noise
+        would otherwise be amplified). EM-PCA uses ``10 eps`` of the block
+        products' dtype (float32: 1.2e-6; 1e-10 was measured to lose accuracy
+        there), at least 1e-12.
+
+    Returns
+    -------
+    (U, s)
+        ``U`` (n, r) orthonormal, ``s`` (r,) descending, ``r <= window q``:
+        ``B P_Z = U diag(s) W^T`` for some orthonormal ``W``.
+    """
+    n = window[0][0].shape[0]
+    # whiten each iterate (G_i = W diag(lam) W^T): its block of Z^T Z becomes I, so the
+    # cutoff below measures dependence between iterates, not the spread of singular values
+    whiten = []
+    for _, G, _ in window:
+        lam, W = np.linalg.eigh((G + G.T) / 2)
+        good = lam > max(lam[-1] * 1e-13 if lam.size else 0.0, np.finfo(np.float64).tiny)
+        whiten.append(W[:, good] / np.sqrt(lam[good]))
+    offsets = np.concatenate([[0], np.cumsum([T.shape[1] for T in whiten])]).astype(int)
+    if offsets[-1] == 0:
+        return np.zeros((n, 0)), np.zeros(0)
+    K = np.eye(offsets[-1])
+    for i, (Yi, _, _) in enumerate(window):
+        a = slice(offsets[i], offsets[i + 1])
+        for j in range(i + 1, len(window)):
+            b = slice(offsets[j], offsets[j + 1])
+            K[a, b] = whiten[i].T @ (Yi.T @ window[j][2]) @ whiten[j]
+            K[b, a] = K[a, b].T
+    mu, V = np.linalg.eigh(K)
+    keep = mu > cutoff * mu[-1]
+    M = np.hstack([Y @ Tw for (Y, _, _), Tw in zip(window, whiten, strict=True)])
+    M = M @ (V[:, keep] / np.sqrt(mu[keep]))
+    Q, R = np.linalg.qr(M)
+    Wm, s, _ = np.linalg.svd(R)
+    return Q @ Wm, s
+
+
+def complete_basis(U: np.ndarray, q: int, rng: np.random.Generator) -> np.ndarray:
+    """``U`` (n, r) orthonormal extended (r < q) or cut (r > q) to q orthonormal columns.
+
+    New columns are random, orthogonalised twice against ``U`` (directions
+    rank-deficient data leaves empty).
+    """
+    if U.shape[1] >= q:
+        return U[:, :q]
+    R = rng.standard_normal((U.shape[0], q - U.shape[1]))
+    for _ in range(2):
+        R -= U @ (U.T @ R)
+    return np.hstack([U, _orthonormal(R)])
 
 
 def _orthonormal(A: np.ndarray) -> np.ndarray:
@@ -190,6 +297,8 @@ def empca(
     max_iter: int = 30,
     tol: float = 1e-4,
     seed: int = 0,
+    init: str = "range",
+    window: int = 2,
     compute_v: bool = False,
     center: bool = False,
     scheduler: Any = None,
@@ -213,7 +322,14 @@ def empca(
         Stop when the rank-k squared residual improves by less than this
         fraction in one pass (see the module docstring).
     seed
-        Seed of the random initial basis.
+        Seed of the random start (range-finder sketch or initial basis).
+    init
+        ``"range"`` (default): one range-finder pass ``orth(B Omega)`` starts
+        the iteration near the dominant subspace; ``"random"``: a random
+        orthonormal basis, no extra pass.
+    window
+        EM iterates used by the Rayleigh-Ritz extraction (1: plain EM; see the
+        module docstring).
     compute_v
         Also compute ``V`` (one more pass).
     center
@@ -273,6 +389,8 @@ def empca(
         max_iter=max_iter,
         tol=tol,
         seed=seed,
+        init=init,
+        window=window,
         compute_v=compute_v,
         scheduler=runner,
         compute_dtype=compute_dtype,
@@ -293,6 +411,8 @@ def empca_groups(
     max_iter: int = 30,
     tol: float = 1e-4,
     seed: int = 0,
+    init: str = "range",
+    window: int = 2,
     compute_v: bool = False,
     scheduler: Any = None,
     compute_dtype: Any = np.float64,
@@ -314,12 +434,17 @@ def empca_groups(
     -------
     list of SVDResult
         One per group; ``passes`` counts the passes over the data that group
-        took part in (the V pass included).
+        took part in (the range-finder and V passes included), ``iterations``
+        the EM passes.
     """
     from .distributed import get_runner
     from .matrix import cache_fits
 
     runner = get_runner(scheduler)
+    if init not in ("range", "random"):
+        raise ValueError(f"init must be 'range' or 'random', got {init!r}")
+    if window < 1:
+        raise ValueError(f"window must be >= 1, got {window}")
     if cache_bytes > 0 and max_iter > 1 and cache_fits(matrix, cache_bytes, compute_dtype):
         matrix = matrix.with_(cache=True)
     try:
@@ -331,6 +456,8 @@ def empca_groups(
             max_iter=max_iter,
             tol=tol,
             seed=seed,
+            init=init,
+            window=window,
             compute_v=compute_v,
             runner=runner,
             compute_dtype=compute_dtype,
@@ -350,6 +477,8 @@ def _empca_groups(
     max_iter: int,
     tol: float,
     seed: int,
+    init: str,
+    window: int,
     compute_v: bool,
     runner: Any,
     compute_dtype: Any,
@@ -365,35 +494,50 @@ def _empca_groups(
         raise ValueError(f"ranks must be >= 1, got {list(ranks)}")
     qs = [int(min(k + max(oversample, 0), n, m)) for k, n in zip(ks, sizes, strict=True)]
     rngs = [np.random.default_rng(seed + g) for g in range(len(ks))]
-    Cs: list[np.ndarray | None] = [
-        _orthonormal(rng.standard_normal((n, q))) for rng, n, q in zip(rngs, sizes, qs, strict=True)
-    ]
+    # dropping nearly dependent iterates: well above the rounding level of the block products
+    cutoff = max(1e-12, 10 * float(np.finfo(np.dtype(compute_dtype)).eps))
+    windows: list[list[Iterate]] = [[] for _ in ks]
     results = [
-        SVDResult(U=C[:, :k], S=np.zeros(k), converged=False) for C, k in zip(Cs, ks, strict=True)
+        SVDResult(U=np.zeros((n, k)), S=np.zeros(k), converged=False)
+        for n, k in zip(sizes, ks, strict=True)
     ]
-    prev = [np.inf] * len(ks)
     ranges = matrix.block_ranges()
+    where_ = where(matrix.path, matrix.group, matrix.variable)
+    if init == "range":
+        sums = runner.map_reduce(range_step, matrix, ranges, tuple(qs), seed, groups, compute_dtype)
+        Cs: list[np.ndarray | None] = []
+        for g, (Y, G) in enumerate(sums):
+            _check_finite(where_, "the range-finder pass", Y, G)
+            windows[g].append((Y, G, None))
+            results[g].passes += 1
+            U, _ = krylov_ritz(windows[g], cutoff)
+            Cs.append(complete_basis(U, qs[g], rngs[g]))
+    else:
+        Cs = [
+            _orthonormal(rng.standard_normal((n, q)))
+            for rng, n, q in zip(rngs, sizes, qs, strict=True)
+        ]
+    prev = [np.inf] * len(ks)
     for it in range(1, max_iter + 1):
-        active = [C is not None for C in Cs]
-        if not any(active):
+        if all(C is None for C in Cs):
             break
         sums = runner.map_reduce(em_step, matrix, ranges, tuple(Cs), groups, compute_dtype)
         for g, part in enumerate(sums):
             if part is None:
                 continue
             Y, G, norm2 = part
-            res, C = results[g], Cs[g]
+            res = results[g]
             res.passes += 1
             res.iterations = it
-            if not (np.isfinite(Y).all() and np.isfinite(G).all()):
-                raise NumericalError(
-                    f"{where(matrix.path, matrix.group, matrix.variable)}: EM-PCA iteration "
-                    f"{it} produced NaN/Inf (overflow in the block products?)"
-                )
-            U, S, (lam, W) = _ritz(C, G, ks[g])
+            _check_finite(where_, f"EM-PCA iteration {it}", Y, G)
+            windows[g] = (windows[g] + [(Y, G, Cs[g])])[-window:]
+            U, s = krylov_ritz(windows[g], cutoff)
+            S = np.zeros(ks[g])
+            S[: min(ks[g], s.size)] = s[: ks[g]]
             err2 = max(norm2 - float(np.sum(S**2)), 0.0)
             res.history.append(float(np.sqrt(err2 / norm2)) if norm2 > 0 else 0.0)
-            res.U, res.S, res.squared_norm = U, S, norm2
+            C = complete_basis(U, qs[g], rngs[g])
+            res.U, res.S, res.squared_norm = C[:, : ks[g]], S, norm2
             if progress is not None:
                 progress(g, res.passes, res.history[-1])
             if norm2 == 0.0 or prev[g] - err2 <= tol * err2:
@@ -401,22 +545,22 @@ def _empca_groups(
                 Cs[g] = None
                 continue
             prev[g] = err2
-            if it == max_iter:
-                continue
-            # M-step C = Y (X X^T)^-1 through the eigen-decomposition of X X^T; directions with
-            # no energy (rank-deficient data) are refilled with fresh random vectors
-            floor = lam[0] * 1e-13 if lam.size and lam[0] > 0 else 0.0
-            good = lam > floor
-            C_new = np.empty_like(C)
-            C_new[:, good] = (Y @ W[:, good]) / lam[good]
-            C_new[:, ~good] = rngs[g].standard_normal((C.shape[0], int((~good).sum())))
-            Cs[g] = _orthonormal(C_new)
-    for res in results:
+            Cs[g] = C
+    for res, C in zip(results, Cs, strict=True):
+        if res.iterations == 0 and C is not None:  # max_iter = 0: the start basis
+            res.U = C[:, : res.S.size]
         res.U, res.S = reorthonormalise(res.U, res.S)
-        res.relative_error = res.history[-1] if res.history else 0.0
+        res.relative_error = res.history[-1] if res.history else float("nan")
     if compute_v:
         Vs = v_pass(matrix, [r.U for r in results], [r.S for r in results], runner, groups)
         for res, V in zip(results, Vs, strict=True):
             res.V = V
             res.passes += 1
     return results
+
+
+def _check_finite(location: str, what: str, *arrays: np.ndarray) -> None:
+    if not all(np.isfinite(a).all() for a in arrays):
+        raise NumericalError(
+            f"{location}: {what} produced NaN/Inf (overflow in the block products?)"
+        )

@@ -27,7 +27,7 @@ def test_empca_reaches_the_optimum(stored):
     matrix, B = stored
     k = 8
     res = empca(matrix, k, tol=1e-10, max_iter=200, compute_v=True)
-    assert res.converged and res.passes == res.iterations + 1
+    assert res.converged and res.passes == res.iterations + 2  # range finder + V pass
     assert relative_error(B, res.U) <= optimum(B, k) * (1 + 1e-6)
     assert res.relative_error == pytest.approx(optimum(B, k), rel=1e-6)
     np.testing.assert_allclose(res.S, np.linalg.svd(B, compute_uv=False)[:k], rtol=1e-6)
@@ -145,3 +145,33 @@ def test_merge_block_widths(stored, block_texels):
     matrix, B = stored
     res = merged_svd(matrix, 8, block_texels=block_texels)
     assert relative_error(B, res.U) <= optimum(B, 8) * 1.02
+
+
+def test_range_finder_start_finds_a_low_rank_subspace_in_one_pass(tmp_path):
+    # rank 5 <= q: span(B Omega) is the column space, so one EM pass after the range
+    # finder gives the exact SVD
+    B = decaying_matrix(60, 48, rank=5, decay=0.5, seed=8)
+    matrix, stored = store_matrix(tmp_path / "r5.h5", B, SHAPE, rows_per_block=2)
+    U, s, _ = np.linalg.svd(stored, full_matrices=False)
+    res = empca(matrix, 5, max_iter=1, tol=0.0, oversample=3)
+    assert res.passes == 2 and res.iterations == 1
+    np.testing.assert_allclose(res.S, s[:5], rtol=1e-10)
+    # same subspace: the principal angles to numpy's U are zero
+    cosines = np.linalg.svd(U[:, :5].T @ res.U, compute_uv=False)
+    np.testing.assert_allclose(cosines, 1.0, atol=1e-10)
+    assert empca(matrix, 5, max_iter=1, tol=0.0, init="random").passes == 1
+
+
+def test_krylov_window_beats_plain_em_per_pass(stored):
+    # same passes, same start: the Rayleigh-Ritz over two iterates is closer to the optimum
+    matrix, B = stored
+    k = 8
+    errors = {
+        w: relative_error(B, empca(matrix, k, max_iter=3, tol=0.0, oversample=2, window=w).U)
+        for w in (1, 2)
+    }
+    assert optimum(B, k) <= errors[2] < errors[1]
+    with pytest.raises(ValueError, match="window"):
+        empca(matrix, k, window=0)
+    with pytest.raises(ValueError, match="init"):
+        empca(matrix, k, init="svd")
