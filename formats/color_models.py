@@ -62,6 +62,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from . import color_kernels
+from .color_kernels import as_outer_channel_inner
 from .errors import FormatError, SchemaError
 
 #: Bonn's dynamic-range epsilon (btflib ``drr_eps``; not stored in the files).
@@ -160,6 +162,10 @@ class ColorModel:
     def _decode(self, x: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 
+    def _kernel(self, func: Any) -> tuple[Any, np.ndarray] | None:
+        """A compiled ``(kernel, matrix)`` for ``func`` (the numpy path when ``None``)."""
+        return None
+
     def _check_channels(self, n: int) -> None:
         if self.channels is not None and n != self.channels:
             raise SchemaError(
@@ -183,6 +189,14 @@ class ColorModel:
             return whole.map_blocks(self._apply, axis, func, dtype=dtype)
         x = np.asarray(array)
         out_dtype = _result_dtype(x.dtype)
+        kernel = self._kernel(func)
+        if kernel is not None and x.size and x.dtype in (np.float32, np.float64):
+            kernel_fn, matrix = kernel
+            axis %= ndim
+            view = as_outer_channel_inner(x, axis)
+            out = np.empty(view.shape, dtype=out_dtype)
+            kernel_fn(view, matrix, float(self.eps), out)
+            return out.reshape(x.shape)
         work = np.moveaxis(x.astype(np.float64, copy=False), axis, -1)
         out = func(work)
         return np.moveaxis(out, -1, axis).astype(out_dtype, copy=False)
@@ -378,6 +392,13 @@ class YUVLog(_LogModel):
         yuv[..., 0] = np.log(scale)
         yuv[..., 1:] /= scale[..., None]
         return yuv
+
+    def _kernel(self, func: Any) -> tuple[Any, np.ndarray] | None:
+        if func == self._encode:
+            return color_kernels.yuv_log_encode, RGB_TO_YUV
+        if func == self._decode:
+            return color_kernels.yuv_log_decode, YUV_TO_RGB
+        return None
 
     def _decode(self, x: np.ndarray) -> np.ndarray:
         scale = np.exp(x[..., 0])  # = Y + eps
