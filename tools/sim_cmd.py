@@ -25,7 +25,12 @@ def scenes_cmd() -> None:
 @click.option("--group", help="Dataset group (default particles/<scene name>).")
 @click.option("--force", is_flag=True, help="Overwrite OUT.")
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
-def run_cmd(scene, out, steps, frame_every, spacing, group, force, no_progress) -> None:
+@click.option(
+    "--swmr",
+    is_flag=True,
+    help="HDF5 SWMR: readers open OUT any time (latest HDF5 format, needs HDF5 >= 1.10).",
+)
+def run_cmd(scene, out, steps, frame_every, spacing, group, force, no_progress, swmr) -> None:
     """Run SCENE (a built-in name or a .json/.toml file) into the store OUT."""
     from sims.sph.run import run_scene
     from sims.sph.scenes import load_scene
@@ -38,7 +43,7 @@ def run_cmd(scene, out, steps, frame_every, spacing, group, force, no_progress) 
         sc["output"]["frame_every"] = frame_every
     if spacing is not None:
         sc["spacing"] = spacing
-    r = run_scene(sc, out, group=group, overwrite=force, progress=not no_progress)
+    r = run_scene(sc, out, group=group, overwrite=force, progress=not no_progress, swmr=swmr)
     click.echo(f"{r.path}:{r.group}: {r.frames} frames, {r.steps} steps, t = {r.time_s:.6g} s")
 
 

@@ -15,15 +15,18 @@ Layout of the dataset group (default ``particles/<scene name>``):
   uninterrupted run bit for bit;
 - the normalised scene (``scene`` attribute, JSON) so the run can be rebuilt.
 
-Concurrent readers: the writer holds the file open only while it appends one
-frame (open, append, flush, close), so readers can open the store between
-frames; :func:`open_when_free` retries while the writer holds the HDF5 file
-lock, and the writer retries while a reader holds it. This is the tested
-equivalent of HDF5 SWMR: true SWMR needs the store created with
-``libver="latest"`` (superblock >= 3; ``formats.store.create`` does not do
-that today, so ``swmr_mode`` is refused on our files) and a checkpoint record
-kept in a dataset rather than an attribute (attributes cannot be written in
-SWMR mode).
+Concurrent readers, two ways (both tested with a reader process against a
+writer process):
+
+- default: the writer holds the file open only while it appends one frame
+  (open, append, flush, close), so readers can open the store between
+  frames; :func:`open_when_free` retries while the writer holds the HDF5
+  file lock, and the writer retries while a reader holds it. The file keeps
+  HDF5's earliest format, so every netCDF-4 reader (HDF5 1.8 included) reads it;
+- ``swmr=True``: real HDF5 SWMR (:mod:`sims.sph.swmr`): the store is created
+  with ``libver="latest"``, the writer stays open in SWMR mode and readers
+  use :func:`sims.sph.swmr.open_swmr` at any time. Readers need HDF5 >= 1.10
+  (current netCDF4-python, h5netcdf and h5py wheels all qualify).
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ from formats import store
 from formats.errors import StoreError, where
 from formats.schemas import particles as particles_schema
 
+from . import swmr as _swmr
 from .phase import melt_fraction
 from .scenes import build_scene, validate_scene
 from .solver import Solver
@@ -98,17 +102,19 @@ _SLOT_DIMS = {
 }
 
 
+def _checkpoint_record(solver: Solver, slot: str, frame: int) -> dict[str, Any]:
+    return {
+        "slot": slot,
+        "frame": int(frame),
+        "step": int(solver.step_count),
+        "time": float(solver.time),
+        "body_state": solver.body_state.tolist(),
+        "accel_valid": bool(solver.accel_valid),
+    }
+
+
 def _checkpoint_attr(solver: Solver, slot: str, frame: int) -> str:
-    return json.dumps(
-        {
-            "slot": slot,
-            "frame": int(frame),
-            "step": int(solver.step_count),
-            "time": float(solver.time),
-            "body_state": solver.body_state.tolist(),
-            "accel_valid": bool(solver.accel_valid),
-        }
-    )
+    return json.dumps(_checkpoint_record(solver, slot, frame))
 
 
 def _initial_dataset(solver: Solver, scene: dict[str, Any]) -> Any:
@@ -174,6 +180,32 @@ def _while_locked(fn: Callable[[], None], timeout_s: float = 60.0) -> None:
             _time.sleep(0.01)
 
 
+class _LockedAppender:
+    """Default writer: open, append one frame (or checkpoint), close; retry on the lock."""
+
+    def __init__(self, path: Path, group: str) -> None:
+        self.path, self.group = path, group
+
+    def append(self, arrays: dict[str, np.ndarray]) -> None:
+        def append_frame() -> None:
+            with store.append(self.path) as st:
+                st.append(self.group, "frame", arrays)
+
+        _while_locked(append_frame)
+
+    def checkpoint(self, solver: Solver, frame: int) -> None:
+        _while_locked(lambda: _write_checkpoint(self.path, self.group, solver, frame))
+
+    def close(self) -> None:
+        pass
+
+
+class _SwmrAppender(_swmr.SwmrAppender):
+    def checkpoint(self, solver: Solver, frame: int) -> None:
+        slot = "b" if self.current()["slot"] == "a" else "a"
+        self.write_checkpoint(_slot_arrays(solver), _checkpoint_record(solver, slot, frame))
+
+
 def _end_reached(solver: Solver, out: dict[str, Any]) -> bool:
     if solver.step_count >= int(out["steps"]):
         return True
@@ -183,6 +215,32 @@ def _end_reached(solver: Solver, out: dict[str, Any]) -> bool:
 def _advance(
     path: Path,
     group: str,
+    solver: Solver,
+    scene: dict[str, Any],
+    frames: int,
+    *,
+    progress: bool,
+    max_frames: int | None,
+    on_frame: Callable[[int, Solver], None] | None,
+    swmr: bool = False,
+) -> RunResult:
+    writer = _SwmrAppender(path, group) if swmr else _LockedAppender(path, group)
+    try:
+        return _advance_with(
+            writer,
+            solver,
+            scene,
+            frames,
+            progress=progress,
+            max_frames=max_frames,
+            on_frame=on_frame,
+        )
+    finally:
+        writer.close()
+
+
+def _advance_with(
+    writer: Any,
     solver: Solver,
     scene: dict[str, Any],
     frames: int,
@@ -205,18 +263,12 @@ def _advance(
             bar.update(1)
             if solver.step_count % every == 0 or _end_reached(solver, out):
                 solver.refresh()
-                arrays = _frame_arrays(solver)
-
-                def append_frame(arrays=arrays) -> None:
-                    with store.append(path) as st:
-                        st.append(group, "frame", arrays)
-
-                _while_locked(append_frame)
-                _while_locked(lambda k=frames: _write_checkpoint(path, group, solver, k))
+                writer.append(_frame_arrays(solver))
+                writer.checkpoint(solver, frames)
                 frames += 1
                 if on_frame is not None:
                     on_frame(frames, solver)
-    return RunResult(path, group, frames, solver.step_count, solver.time)
+    return RunResult(writer.path, writer.group, frames, solver.step_count, solver.time)
 
 
 def run_scene(
@@ -228,6 +280,7 @@ def run_scene(
     progress: bool = False,
     max_frames: int | None = None,
     on_frame: Callable[[int, Solver], None] | None = None,
+    swmr: bool = False,
 ) -> RunResult:
     """Simulate ``scene`` and stream its frames into a new store ``path``.
 
@@ -247,6 +300,8 @@ def run_scene(
         Stop after this many stored frames (the run stays resumable).
     on_frame
         Called with (frames stored, solver) after each appended frame.
+    swmr
+        Write in HDF5 SWMR mode (latest file format; :mod:`sims.sph.swmr`).
 
     Examples
     --------
@@ -264,8 +319,11 @@ def run_scene(
     path = Path(path)
     group = "/" + (group or f"particles/{scene['name']}").strip("/")
     ds = _initial_dataset(solver, built.scene)
-    with store.create(path, overwrite=overwrite) as st:
-        st.write_dataset(group, ds)
+    if swmr:
+        _swmr.create_store(path, group, ds, overwrite=overwrite)
+    else:
+        with store.create(path, overwrite=overwrite) as st:
+            st.write_dataset(group, ds)
     return _advance(
         path,
         group,
@@ -275,6 +333,7 @@ def run_scene(
         progress=progress,
         max_frames=max_frames,
         on_frame=on_frame,
+        swmr=swmr,
     )
 
 
@@ -300,7 +359,7 @@ def load_checkpoint(path: str | os.PathLike, group: str | None = None) -> tuple[
         g = f[group]
         try:
             scene = json.loads(g.attrs["scene"])
-            ck = json.loads(g.attrs["checkpoint"])
+            ck = _swmr.read_checkpoint(g)
         except (KeyError, ValueError):
             raise StoreError(
                 f"{where(path, group)}: not a resumable run (no scene/checkpoint attributes)"
@@ -350,7 +409,10 @@ def resume_run(
     ``steps`` raises the scene's total step count (to run further than planned).
     """
     path = Path(path)
+    # a killed SWMR writer leaves its "open for write" flags (no-op on other files)
+    _swmr.clear_status_flags(path)
     group = store.resolve_group(path, group)
+    swmr = _swmr.is_swmr_run(path, group)
     solver, scene, frames = load_checkpoint(path, group)
     if steps is not None:
         scene["output"]["steps"] = int(steps)
@@ -366,6 +428,7 @@ def resume_run(
         progress=progress,
         max_frames=max_frames,
         on_frame=None,
+        swmr=swmr,
     )
 
 

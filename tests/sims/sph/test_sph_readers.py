@@ -1,0 +1,170 @@
+"""Reader processes opening a store while a writer process appends frames (lock retry, SWMR)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from formats import store
+from sims.sph import swmr
+from sims.sph.run import resume_run, run_scene
+from sims.sph.scenes import dam_break
+
+REPO = Path(__file__).resolve().parents[3]
+STEPS, EVERY = 300, 10
+
+
+def _scene():
+    sc = dam_break(resolution=6)
+    sc["output"] = {"steps": STEPS, "frame_every": EVERY, "t_end": None}
+    return sc
+
+
+def _digest(time_s, position) -> str:
+    return hashlib.sha1(
+        np.float64(time_s).tobytes() + np.ascontiguousarray(position).tobytes()
+    ).hexdigest()
+
+
+_WRITER = """
+import json, sys, time
+from pathlib import Path
+from sims.sph.run import run_scene
+ready = Path(sys.argv[2] + ".reader-ready")
+deadline = time.monotonic() + 60
+while len(sys.argv) > 4 and not ready.exists() and time.monotonic() < deadline:
+    time.sleep(0.01)
+run_scene(json.load(open(sys.argv[1])), sys.argv[2], swmr=sys.argv[3] == "1",
+          on_frame=lambda k, s: time.sleep(0.05))
+"""
+
+_READER = """
+import hashlib, json, sys, time
+from pathlib import Path
+import numpy as np
+from sims.sph.run import open_when_free
+from sims.sph.swmr import open_swmr
+import h5netcdf, xarray  # imported before the run starts, so the first read is quick
+out, log, use_swmr = Path(sys.argv[1]), open(sys.argv[2], "w"), sys.argv[3] == "1"
+Path(str(out) + ".reader-ready").touch()
+deadline = time.monotonic() + 120
+while time.monotonic() < deadline:
+    done = Path(sys.argv[4]).exists()
+    if out.exists():
+        try:
+            ds = open_swmr(out, timeout_s=5) if use_swmr else open_when_free(out, timeout_s=5)
+        except Exception as exc:  # the file is being created (temp + rename)
+            ds = None
+        if ds is not None:
+            t, x = ds["time"].values, ds["position"].values
+            digests = [hashlib.sha1(np.float64(t[k]).tobytes()
+                       + np.ascontiguousarray(x[k]).tobytes()).hexdigest() for k in range(len(t))]
+            log.write(json.dumps(digests) + "\\n")
+            log.flush()
+    if done:
+        break
+    time.sleep(0.01)
+"""
+
+
+def _reference(tmp_path):
+    ref = tmp_path / "ref.h5"
+    run_scene(_scene(), ref)
+    with store.open_dataset(ref) as ds:
+        t, x = ds["time"].values, ds["position"].values
+    return [_digest(t[k], x[k]) for k in range(len(t))]
+
+
+@pytest.mark.parametrize("use_swmr", [False, True], ids=["lock-retry", "swmr"])
+def test_every_read_during_a_run_is_a_prefix_of_the_run(tmp_path, use_swmr):
+    ref = _reference(tmp_path)
+    scene_file = tmp_path / "scene.json"
+    scene_file.write_text(json.dumps(_scene()))
+    out, log, done = tmp_path / "run.h5", tmp_path / "reads.jsonl", tmp_path / "done"
+    flag = "1" if use_swmr else "0"
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    reader = subprocess.Popen(
+        [sys.executable, "-c", _READER, str(out), str(log), flag, str(done)], cwd=REPO, env=env
+    )
+    try:
+        subprocess.run(
+            [sys.executable, "-c", _WRITER, str(scene_file), str(out), flag, "wait"],
+            cwd=REPO,
+            env=env,
+            check=True,
+            timeout=300,
+        )
+    finally:
+        done.touch()
+        reader.wait(60)
+    reads = [json.loads(line) for line in log.read_text().splitlines()]
+    counts = [len(r) for r in reads]
+    assert len(set(counts)) >= 3, counts  # the reader really saw the run in progress
+    assert counts == sorted(counts)  # frames only ever appear
+    for r in reads:  # every read: whole frames, exactly the run's first ones
+        assert r == ref[: len(r)]
+    assert counts[-1] == len(ref)  # the last read (after the writer ended) has them all
+    if use_swmr:
+        import netCDF4
+
+        # a finished SWMR store is an ordinary netCDF-4 file for current readers
+        with netCDF4.Dataset(out) as nc:
+            g = nc["particles"]["dam_break"]
+            assert g["time"].shape == (len(ref),)
+        with store.open_dataset(out) as ds:
+            assert _digest(ds["time"].values[-1], ds["position"].values[-1]) == ref[-1]
+
+
+def test_killed_swmr_run_stays_readable_and_resumes_exactly(tmp_path):
+    ref = _reference(tmp_path)
+    sc = _scene()
+    scene_file = tmp_path / "scene.json"
+    scene_file.write_text(json.dumps(sc))
+    out = tmp_path / "killed.h5"
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _WRITER, str(scene_file), str(out), "1"], cwd=REPO, env=env
+    )
+    try:
+        deadline = time.monotonic() + 120
+        n = 0
+        while time.monotonic() < deadline and n < 5:
+            if out.exists():
+                try:
+                    n = swmr.open_swmr(out, timeout_s=2).sizes["frame"]
+                except Exception:
+                    n = 0
+            time.sleep(0.05)
+        assert proc.poll() is None, "the run finished before it could be killed"
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait(30)
+    ds = swmr.open_swmr(out)  # SWMR readers open the killed file at once
+    n_killed = ds.sizes["frame"]
+    assert n_killed >= 5
+    with pytest.raises(OSError):  # plain readers refuse it until the flags are cleared
+        h5py.File(out, "r").close()
+    resume_run(out)  # clears the flags, continues from the last checkpoint in SWMR mode
+    with store.open_dataset(out) as ds:
+        t, x = ds["time"].values, ds["position"].values
+    assert [_digest(t[k], x[k]) for k in range(len(t))] == ref
+
+
+def test_lookup3_reproduces_hdf5_superblock_checksums(tmp_path):
+    p = tmp_path / "s.h5"
+    with h5py.File(p, "w", libver="latest") as f:
+        f["x"] = np.arange(3)
+    head = p.read_bytes()[:48]
+    assert head[8] == 3  # superblock version 3
+    assert swmr.lookup3(head[:44]) == int.from_bytes(head[44:48], "little")
+    assert not swmr.clear_status_flags(p)  # closed cleanly: nothing to clear
