@@ -5,9 +5,10 @@ On a generated BTF stored on disk (default: Dome I, 151 x 151 directions,
 ~1.5 GB; ``--quick``: UBO2003 81 x 81 directions, 32 x 32 texels, 6561 x 1024),
 for each rank k it measures wall time, peak RSS, passes over the data and
 relative error ``||B - U U^T B||_F / ||B||_F`` divided by the Eckart-Young
-optimum (from numpy's full SVD, run in the same benchmark) of:
+optimum of:
 
-- cgstore EM-PCA (fixed iteration counts, and the default tolerance),
+- cgstore EM-PCA (range-finder pass + fixed EM iteration counts, float32 block
+  products, and the default tolerance),
 - cgstore eigenspace merging (several block widths),
 - ``sklearn.utils.extmath.randomized_svd`` and
   ``sklearn.decomposition.IncrementalPCA`` (centred: its error includes the
@@ -16,18 +17,33 @@ optimum (from numpy's full SVD, run in the same benchmark) of:
 - the I/O floor (one read of the dataset) and one GEMM pass (``C^T B`` and
   ``B X^T`` for k columns, i.e. one streamed EM-PCA pass).
 
+The optimum (``--reference``): ``svd`` is numpy's full SVD (default with
+``--quick``); ``krylov`` (default at full size, where a 22801 x 16384 float64
+SVD or a full eigendecomposition of its 16384^2 Gram matrix takes far too long
+on 2 cores) is a float64 reference fit in its own child: cgstore EM-PCA in
+float64 with 64 extra columns, a 3-iterate Rayleigh-Ritz window and 5 EM
+passes at the largest k, its basis evaluated by an independent pass
+(``||B||^2 - ||U_k^T B||^2`` per prefix k). Being a real basis, it can only
+overestimate the optimum error, so ratios against it are never pessimistic;
+its own convergence (change over its last pass) is reported, and
+``--reference krylov,svd`` runs both (the first gives the ratios) to check it
+where the SVD fits. Errors of every method are evaluated the same way
+(``||B||^2 - ||Q^T B||^2`` with Q an orthonormal basis of its U, float64).
+
 EM-PCA keeps the decoded matrix in memory when it fits its budget
 (``cache_bytes``, 512 MiB: the quick size does, the full 1.5 GB file does not
 and streams every pass); "EM-PCA streamed" rows force streaming. dask's
 ``svd_compressed`` likewise holds every chunk it read for the whole graph.
 
 Every method runs in its own child process so that peak RSS is its own
-(``rss_delta_mb`` = peak minus the RSS after imports). In-memory methods
+(``rss_delta_mb`` = peak minus the RSS after imports, sampled every 5 ms;
+``beyond_factors_mb`` subtracts U and V in float64, ``(n + m) k 8`` bytes). In-memory methods
 (numpy, sklearn randomized) include loading the matrix in their time.
 Writes ``results/btf_compression.json``, ``.md`` and ``.png`` (time vs error).
 
     python benchmarks/btf_compression.py --quick
-    python benchmarks/btf_compression.py            # ~1.5 GB file, long
+    python benchmarks/btf_compression.py            # ~1.5 GB file, ~25 min on 2 cores
+    python benchmarks/btf_compression.py --data /work/bigstore/x.h5   # keep the input
 """
 
 from __future__ import annotations
@@ -117,6 +133,19 @@ def _load(matrix: Any) -> np.ndarray:
     return out
 
 
+def _energies(matrix: Any, Q: np.ndarray) -> tuple[np.ndarray, float]:
+    """Captured energy ``||q_j^T B||^2`` per column of an orthonormal Q, and ``||B||_F^2``."""
+    e = np.zeros(Q.shape[1])
+    total = 0.0
+    Q32 = Q.astype(np.float32)
+    for y0, y1 in matrix.block_ranges():
+        B = matrix.read(y0, y1, dtype=np.float32)
+        P = Q32.T @ B  # float32 product, squares summed in float64
+        e += np.einsum("ij,ij->i", P, P, dtype=np.float64)
+        total += float(np.einsum("ij,ij->", B, B, dtype=np.float64))
+    return e, total
+
+
 def _error_centred(matrix: Any, P: np.ndarray, mean: np.ndarray) -> float:
     r2 = b2 = 0.0
     for y0, y1 in matrix.block_ranges():
@@ -143,7 +172,6 @@ def run_method(
 def _run_once(path: str, method: str, k: int, params: dict[str, Any]) -> dict[str, Any]:
     """One timed run of a method."""
     from btfstore.empca import em_step, empca
-    from btfstore.errors import projection_error
     from btfstore.matrix import BTFMatrix
     from btfstore.merge import merged_svd
 
@@ -165,13 +193,29 @@ def _run_once(path: str, method: str, k: int, params: dict[str, Any]) -> dict[st
     elif method == "gemm_pass":
         C = np.linalg.qr(np.random.default_rng(0).standard_normal((matrix.shape[0], k)))[0]
         for y0, y1 in matrix.block_ranges():
-            em_step(matrix, y0, y1, (C,))
+            em_step(matrix, y0, y1, (C,), None, np.float32)
+    elif method == "reference":
+        res = empca(
+            matrix,
+            k,
+            oversample=params.get("oversample", 32),
+            window=3,
+            max_iter=params.get("iterations", 4),
+            tol=0.0,
+            compute_dtype=params.get("dtype", "float32"),
+            cache_bytes=4 * 2**30,
+        )
+        U, passes = None, res.passes
+        extra["history"] = res.history
+        ref_U = res.U
     elif method == "numpy_svd":
         B = _load(matrix).astype(np.float64)
         _, S, _ = np.linalg.svd(B, full_matrices=False)
         extra["singular_values"] = S.tolist()
     elif method == "empca":
-        res = empca(matrix, k, **params.get("options", {}))
+        options = dict(params.get("options", {}))
+        options.setdefault("compute_dtype", "float32")
+        res = empca(matrix, k, **options)
         U, passes = res.U, res.passes
         extra["iterations"] = res.iterations
     elif method == "merge":
@@ -218,10 +262,22 @@ def _run_once(path: str, method: str, k: int, params: dict[str, Any]) -> dict[st
     seconds = time.perf_counter() - t0
     sampler.__exit__()
     peak = sampler.peak
-    out = {"seconds": seconds, "rss_peak_mb": peak, "rss_delta_mb": peak - base, "passes": passes}
+    n, m = matrix.shape
+    out = {
+        "seconds": seconds,
+        "rss_peak_mb": peak,
+        "rss_delta_mb": peak - base,
+        "beyond_factors_mb": peak - base - (n + m) * k * 8 / 2**20,
+        "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "passes": passes,
+    }
     if U is not None:
-        Q = np.linalg.qr(U)[0]  # projection error needs an orthonormal basis
-        out["rel_error"] = projection_error(matrix, Q)
+        Q = np.linalg.qr(np.asarray(U, dtype=np.float64))[0]  # an orthonormal basis of U
+        e, total = _energies(matrix, Q)
+        out["rel_error"] = float(np.sqrt(max(total - e.sum(), 0.0) / total))
+    if method == "reference":
+        e, total = _energies(matrix, ref_U)
+        out["energies"], out["total"] = e.tolist(), total
     if method == "ipca":
         out["rel_error"] = _error_centred(matrix, P, ipca.mean_.astype(np.float64))
     out.update(extra)
@@ -249,40 +305,74 @@ def _child(
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-def _plan(ks: list[int], quick: bool, have_sklearn: bool) -> list[tuple[str, str, int, dict]]:
+def _plan(
+    ks: list[int], quick: bool, have_sklearn: bool, nx: int
+) -> list[tuple[str, str, int, dict]]:
+    """The methods per rank; at full size cut to fit ~35 minutes on a shared 2-core machine.
+
+    Full size skips IncrementalPCA (one partial_fit SVD per 640-texel batch:
+    ~6 min per k) and runs some variants only at some ranks: EM-PCA's tolerance
+    run and 1 iteration at k <= 16, plain EM (window 1) at k = 64, a second merge
+    block size at k <= 16, sklearn randomized_svd at k <= 64, dask's QR q=2 at
+    k <= 64 and its power iterator at k <= 16.
+    """
     plan: list[tuple[str, str, int, dict]] = [("I/O floor (one read)", "io_floor", 0, {})]
     for k in ks:
-        plan.append((f"GEMM pass k={k}", "gemm_pass", k, {}))
-        for it in (2, 4, 8):
+        small, mid = quick or k <= 16, quick or k <= 64
+        plan.append((f"GEMM pass k={k} (float32)", "gemm_pass", k, {}))
+        for it in (1, 2, 3, 4) if quick else (1, 2, 3) if small else (2, 3):
             plan.append(
                 (f"cgstore EM-PCA {it} it", "empca", k, {"options": {"max_iter": it, "tol": 0}})
             )
-        plan.append(("cgstore EM-PCA tol 1e-4", "empca", k, {"options": {"tol": 1e-4}}))
+        if small:
+            plan.append(("cgstore EM-PCA tol 1e-4", "empca", k, {"options": {"tol": 1e-4}}))
+        if quick or k == 64:
+            plan.append(
+                (
+                    "cgstore EM-PCA 2 it, plain EM (window 1)",
+                    "empca",
+                    k,
+                    {"options": {"max_iter": 2, "tol": 0, "window": 1}},
+                )
+            )
+        if quick:
+            plan.append(
+                (
+                    "cgstore EM-PCA tol 1e-4 streamed",
+                    "empca",
+                    k,
+                    {"options": {"tol": 1e-4, "cache_bytes": 0}},
+                )
+            )
+        auto_rows = max(1, -(-2 * (k + 10) // nx))
         plan.append(
             (
-                "cgstore EM-PCA tol 1e-4 streamed",
-                "empca",
+                f"cgstore merge auto ({auto_rows * nx} texels/block)",
+                "merge",
                 k,
-                {"options": {"tol": 1e-4, "cache_bytes": 0}},
+                {"block_texels": "auto"},
             )
         )
-        plan.append(
-            (
-                "cgstore EM-PCA tol 1e-4 float32 GEMM",
-                "empca",
-                k,
-                {"options": {"tol": 1e-4, "compute_dtype": "float32"}},
-            )
-        )
-        for rows in (1, 4) if quick else (2, 8):
-            plan.append((f"cgstore merge {rows} rows/block", "merge", k, {"rows_per_block": rows}))
-        plan.append(("cgstore merge auto blocks", "merge", k, {"block_texels": "auto"}))
-        if have_sklearn:
+        for rows in (1, 4) if quick else (2 * auto_rows,) if small else ():
+            if rows != auto_rows:
+                plan.append(
+                    (
+                        f"cgstore merge {rows * nx} texels/block",
+                        "merge",
+                        k,
+                        {"rows_per_block": rows, "block_texels": None},
+                    )
+                )
+        if have_sklearn and mid:
             plan.append(("sklearn randomized_svd n_iter=4", "randomized_svd", k, {"n_iter": 4}))
+        if have_sklearn and quick:
             plan.append(("sklearn IncrementalPCA (centred)", "ipca", k, {}))
-        for q in (1, 4):
-            plan.append((f"dask svd_compressed power q={q}", "dask_power", k, {"n_power_iter": q}))
-            plan.append((f"dask svd_compressed QR q={q}", "dask_qr", k, {"n_power_iter": q}))
+        for qi in (1, 2, 4) if mid else (1, 4):
+            plan.append((f"dask svd_compressed QR q={qi}", "dask_qr", k, {"n_power_iter": qi}))
+        for qi in (1, 4) if quick else (4,) if small else ():
+            plan.append(
+                (f"dask svd_compressed power q={qi}", "dask_power", k, {"n_power_iter": qi})
+            )
     return plan
 
 
@@ -302,6 +392,12 @@ def main(argv: list[str] | None = None) -> int:
         help="BLAS/dask threads per method (default: 1 with --quick, else all cores); "
         "OpenBLAS with 2 threads on a loaded 2-core machine is ~4x slower than 1",
     )
+    parser.add_argument(
+        "--reference",
+        default=None,
+        help="optimum: svd (numpy full SVD), krylov (float64 reference fit), or both "
+        "comma-separated, the first gives the ratios (default: svd with --quick, else krylov)",
+    )
     parser.add_argument("--plot-only", default=None, help="redraw the PNG of a results JSON")
     parser.add_argument("--child", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -314,6 +410,7 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(run_method(path, method, k, params, repeat)))
         return 0
 
+    load_start = os.getloadavg()
     repeat = args.repeat or (3 if args.quick else 1)
     global THREADS
     THREADS = args.threads or (1 if args.quick else (os.cpu_count() or 1))
@@ -335,20 +432,59 @@ def main(argv: list[str] | None = None) -> int:
 
     n, m = BTFMatrix(str(path), GROUP).shape
     print(f"matrix {n} x {m} float32, {n * m * 4 / 1e6:.0f} MB on disk", file=sys.stderr)
-    full = _child(path, "numpy_svd", 0, {})
-    S = np.asarray(full.pop("singular_values"))
     rows: list[dict[str, Any]] = []
-    rows.append({"method": "numpy full SVD (optimum)", "k": "all", **full})
-    for label, method, k, params in _plan(ks, args.quick, have_sklearn):
+    optima: dict[str, np.ndarray] = {}
+    refs = (args.reference or ("svd" if args.quick else "krylov")).split(",")
+    for ref in refs:
+        if ref == "svd":
+            full = _child(path, "numpy_svd", 0, {})
+            S = np.asarray(full.pop("singular_values"))
+            energy = S**2
+            total = float(np.sum(energy))
+            rows.append({"method": "numpy full SVD (optimum)", "k": "all", **full})
+        elif ref == "krylov":
+            full = _child(path, "reference", max(ks), {})
+            energy, total = np.asarray(full.pop("energies")), float(full.pop("total"))
+            hist = full.pop("history")
+            full["reference_last_change"] = (hist[-2] - hist[-1]) / hist[-1]
+            full["reference_history"] = hist
+            rows.append({"method": "float64 reference fit (optimum)", "k": max(ks), **full})
+        else:
+            raise SystemExit(f"unknown reference {ref!r}")
+        cum = np.concatenate([[0.0], np.cumsum(energy)])
+        optima[ref] = np.sqrt(np.maximum(total - cum, 0.0) / total)
+        print(f"reference {ref}: {rows[-1]}", file=sys.stderr)
+    opt_of = optima[refs[0]]
+    if len(refs) > 1:
+        for k in ks:
+            rows.append(
+                {
+                    "method": f"check: {refs[1]} / {refs[0]} optimum",
+                    "k": k,
+                    "ratio": f"{optima[refs[1]][k] / opt_of[k]:.6f}",
+                }
+            )
+    nx = BTFMatrix(str(path), GROUP).shape5[4]
+    for label, method, k, params in _plan(ks, args.quick, have_sklearn, nx):
         r = _child(path, method, k, params, repeat)
         row = {"method": label, "k": k or "-", **r}
         if "rel_error" in r and k:
-            opt = float(np.sqrt(np.sum(S[k:] ** 2) / np.sum(S**2)))
+            opt = float(opt_of[k])
             row["optimum"] = opt
             row["error/optimum"] = r["rel_error"] / opt if opt > 0 else float("nan")
+            row["ratio"] = f"{row['error/optimum']:.4f}"
         rows.append(row)
-        print(f"{label:40s} k={k:<4} {r}", file=sys.stderr)
-    columns = ["method", "k", "seconds", "passes", "rss_delta_mb", "rel_error", "error/optimum"]
+        print(f"{label:40s} k={k:<4} {r}", file=sys.stderr, flush=True)
+    columns = [
+        "method",
+        "k",
+        "seconds",
+        "passes",
+        "rss_delta_mb",
+        "beyond_factors_mb",
+        "rel_error",
+        "ratio",
+    ]
     table = markdown_table(rows, columns)
     print(table)
     payload = {
@@ -357,6 +493,8 @@ def main(argv: list[str] | None = None) -> int:
         "ks": ks,
         "threads": THREADS,
         "repeat": repeat,
+        "reference": refs[0],
+        "load_average_start": load_start,
         "load_average": os.getloadavg(),
         "rows": rows,
     }
@@ -380,7 +518,7 @@ def _plot(rows: list[dict[str, Any]], ks: list[int], png: Path) -> None:
     fig, axes = plt.subplots(1, len(ks), figsize=(6.5 * len(ks), 4.8), squeeze=False)
     for ax, k in zip(axes[0], ks, strict=True):
         for r in rows:
-            if r.get("k") != k or "error/optimum" not in r:
+            if r.get("k") != k or "error/optimum" not in r or "seconds" not in r:
                 continue
             marker = next((m for f, m in _MARKERS.items() if r["method"].startswith(f)), "+")
             excess = max(r["error/optimum"] - 1.0, 1e-6)
