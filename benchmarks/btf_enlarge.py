@@ -235,7 +235,7 @@ def run(
 
     # E_ref: the rank-k SVD of the target itself
     t0 = time.perf_counter()
-    crop_btf(store_path, GROUP, target, work / "target.h5", overwrite=True)
+    crop_btf(store_path, GROUP, target, work / "target.h5", overwrite=True, compression="none")
     ref = sample_svd(work / "target.h5", "btf/sample", cfg["rank"])
     e_ref, ref_bias = region_rmse(
         store_path, GROUP, target, ref.U, ref.Z, ref.color_model, with_bias=True
@@ -257,7 +257,7 @@ def run(
     ]
     # the sample's SVD (Eq. 8) is shared by the three constraint sets
     t0 = time.perf_counter()
-    crop_btf(store_path, GROUP, sample, work / "sample.h5", overwrite=True)
+    crop_btf(store_path, GROUP, sample, work / "sample.h5", overwrite=True, compression="none")
     sample_factors = sample_svd(work / "sample.h5", "btf/sample", cfg["rank"])
     t_sample = time.perf_counter() - t0
     rows: list[dict[str, Any]] = []

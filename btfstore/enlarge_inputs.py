@@ -194,12 +194,16 @@ def crop_btf(
     *,
     overwrite: bool = False,
     max_block_bytes: int = 64 * 2**20,
+    compression: str = "gzip:1",
 ) -> str:
     """Stream the texels of ``region`` of a stored ``btf`` into a new store.
 
     Reads and writes block by block (dask blocks of whole texel rows of the
     region, at most about ``max_block_bytes``), so memory is bounded by a
-    block, not by the BTF.
+    block, not by the BTF. ``compression`` (see :mod:`formats.compression`):
+    the pipelines' own work crops, read several times by the out-of-core SVD,
+    use ``"none"``; HDR float32 gains only ~30 % from gzip and decompressing
+    costs more than reading the larger file.
 
     Returns
     -------
@@ -237,7 +241,7 @@ def crop_btf(
                 out_group,
                 crop,
                 chunks={"light": nl, "view": nv, "y": 1, "x": min(16, region.w)},
-                compression="gzip:1",
+                compression=compression,
             )
     finally:
         ds.close()
@@ -381,7 +385,9 @@ def prepare_inputs(
     if sample is None:
         crop_path = os.path.join(os.fspath(work_dir), "sample.h5")
         say(f"cropping the sample region {sample_region.as_text()}")
-        crop_group = crop_btf(path, group, sample_region, crop_path, overwrite=True)
+        crop_group = crop_btf(
+            path, group, sample_region, crop_path, overwrite=True, compression="none"
+        )
         say(f"rank-{rank} SVD of the sample ({svd_method})")
         sample = sample_svd(crop_path, crop_group, rank, method=svd_method)
     elif sample.V.shape[1:] != (sample_region.h, sample_region.w):
