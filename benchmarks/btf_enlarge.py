@@ -225,7 +225,9 @@ def run(
         rings = nx / (1.5 * sample.w)
         material = make_material("wood", (ny, nx), seed=seed, rings=rings, warp=0.6)
         t0 = time.perf_counter()
-        generator.write_generated(store_path, GROUP, material, dirs, dirs, overwrite=True)
+        generator.write_generated(
+            store_path, GROUP, material, dirs, dirs, overwrite=True, compression="none"
+        )
         t_generate = time.perf_counter() - t0
         print(
             f"generated {ny} x {nx} wood, {len(dirs)} x {len(dirs)} directions in "
@@ -371,8 +373,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--store-dir",
         default=None,
-        help="keep the generated BTF here and reuse it on the next run (generation of the "
-        "128 setting's 128 x 256 Dome I wood is ~6 GB and the slowest step)",
+        help="keep the generated BTF here and reuse it on the next run (the 128 setting's "
+        "128 x 256 Dome I wood is 9 GB, stored uncompressed so every pass reads at page-cache "
+        "speed)",
     )
     args = parser.parse_args(argv)
     setting = "quick" if args.quick else args.setting

@@ -151,6 +151,6 @@ def reference_error(
     """``E_ref``: Eq. 11 of the rank-``rank`` SVD of the region itself (the compressed truth)."""
     region = parse_region(region)
     crop_path = os.path.join(os.fspath(work_dir), "reference.h5")
-    crop_group = crop_btf(path, group, region, crop_path, overwrite=True)
+    crop_group = crop_btf(path, group, region, crop_path, overwrite=True, compression="none")
     svd = sample_svd(crop_path, crop_group, rank, method=method, color_model=color_model)
     return region_rmse(path, group, region, svd.U, svd.Z, svd.color_model)
