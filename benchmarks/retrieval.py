@@ -190,13 +190,26 @@ def synthetic_store(path: Path, base: dict, n: int, seed: int, chunk: int = 2048
 
 
 def _faiss_from_store(path: Path, variable: str, make):
-    """A FAISS flat index ``make(dim)`` filled chunk by chunk from the store (float32 in RAM)."""
+    """A FAISS flat index ``make(dim)`` filled chunk by chunk from the store (float32 in RAM).
+
+    The index's code buffer is sized once and written in place: ``add`` in
+    chunks grows a ``std::vector`` by doubling, whose reallocations peak near
+    3x the data (13 GiB at 100k NHOG instead of 6.5).
+    """
+    import faiss
+
     from formats.blocks import iter_blocks, variable_info
 
-    dim = int(np.prod(variable_info(path, "descriptors", variable)["shape"][1:]))
+    shape = variable_info(path, "descriptors", variable)["shape"]
+    n, dim = shape[0], int(np.prod(shape[1:]))
     index = make(dim)
+    index.codes.resize(n * dim * 4)
+    codes = faiss.rev_swig_ptr(index.codes.data(), n * dim * 4).view(np.float32)
+    codes = codes.reshape(n, dim)
     for b in iter_blocks(path, "descriptors", variable, "image", max_bytes=256 * 2**20):
-        index.add(np.ascontiguousarray(np.asarray(b.data, dtype=np.float32).reshape(-1, dim)))
+        data = np.asarray(b.data, dtype=np.float32).reshape(-1, dim)
+        codes[b.start : b.start + len(data)] = data
+    index.ntotal = n
     return index
 
 
