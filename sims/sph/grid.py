@@ -1,8 +1,8 @@
 """Uniform-grid neighbour search, rebuilt from scratch every step by counting sort.
 
-Each step the particles are binned into cubic cells of edge >= half the
-search radius (counting sort: histogram, prefix sum, scatter), then every
-particle scans the 5^d surrounding cells and the neighbours within the radius are
+Each step the particles are binned into cubic cells of edge >= the search
+radius (counting sort: histogram, prefix sum, scatter), then every
+particle scans the 3^d surrounding cells and the neighbours within the radius are
 written into a compressed sparse row list (``start[i]:start[i+1]`` into
 ``index``). Building the list once per step and reusing it in the density,
 heat and force passes keeps the (dominant) search cost to one pass.
@@ -22,9 +22,12 @@ from formats.errors import NumericalError
 
 #: Refuse grids with more cells than this (a particle has flown far away).
 MAX_CELLS = 1 << 27
-#: Cells per search radius: cells of edge radius / 2 and a 5^3 stencil test
-#: ~40 % fewer candidate pairs than radius-sized cells and a 3^3 stencil.
-REACH = 2
+#: Cells per search radius. Cells of edge radius / 2 and a 5^3 stencil test
+#: ~40 % fewer candidate pairs than radius-sized cells and a 3^3 stencil, but
+#: at ~1 particle per small cell the per-cell loop costs more than the pairs
+#: saved: the 3-D dam break (60k fluid + 68k wall particles) builds its lists in
+#: 0.040 s with reach 1 against 0.058 s with reach 2 (one thread), 2-D 20 % faster.
+REACH = 1
 
 
 @dataclass
@@ -289,7 +292,7 @@ def build_neighbours(
     x = np.ascontiguousarray(x, dtype=np.float64)
     box = np.zeros(3) if box is None else np.asarray(box, np.float64)
     box_origin = np.zeros(3) if box_origin is None else np.asarray(box_origin, np.float64)
-    origin, cell, ncell = grid_layout(x, radius, box, box_origin)
+    origin, cell, ncell = grid_layout(x, radius, box, box_origin, REACH)
     cid = _cell_of(x, origin, cell, ncell, box)
     cell_start, order = _counting_sort(cid, int(np.prod(ncell)))
     n = x.shape[0]
