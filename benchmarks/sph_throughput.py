@@ -13,7 +13,8 @@ segfaults otherwise on Debian); PySPH (``pysph run dam_break_3d``) where it
 installs. Reported: fluid particle-steps per second and per CPU-second
 (``time.process_time`` of the solver process, all threads). Then the full
 ice-melting model (ice cube in warm air, heat + air model) at several particle
-counts (steps/s, peak RSS) and the sleeping speed-up of a heat-dominated scene.
+counts (steps/s, CPU time, peak RSS) and the sleeping speed-up on the ice cube in warm
+air (full model, one thread, on vs off, with the melt result compared).
 Writes ``benchmarks/results/sph_throughput.json``.
 """
 
@@ -181,16 +182,19 @@ def _melting_child(target: int, steps: int) -> dict:
     b = build_scene(ice_cube_warm_air(spacing=spacing))
     sol = Solver(b.state, b.materials, b.settings)
     sol.step()
-    w0 = time.perf_counter()
+    w0, c0 = time.perf_counter(), time.process_time()
     for _ in range(steps):
         sol.step()
-    w = time.perf_counter() - w0
+    w, c = time.perf_counter() - w0, time.process_time() - c0
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     return {
         "particles": b.state.n,
         "steps": steps,
+        "threads": sol._threads(),
         "wall_s": w,
+        "cpu_s": c,
         "steps_per_s": steps / w,
+        "particle_steps_per_cpu_s": b.state.n * steps / c,
         "peak_rss_mb": rss,
     }
 
@@ -210,54 +214,63 @@ def run_melting(target: int, steps: int) -> dict:
     return {"target": target, "error": out.stderr[-300:]}
 
 
-def run_sleeping(steps: int) -> dict:
+def run_sleeping(steps: int, spacing: float = 0.01, settle: int = 300) -> dict:
+    """Sleeping on vs off on the ice cube in warm air (3-D, full model, conductivities x 10).
+
+    Both runs settle first (the damped pre-run, timed apart), then run ``steps``
+    steps on one thread (CPU time is the work; on a loaded 2-core machine two
+    threads time mostly the scheduler); reported: CPU seconds per step, the
+    fraction of air asleep, and how far the heat taken up by the ice and its
+    melt fraction differ.
+    """
     import numpy as np
 
-    from sims.sph.scenes import build_scene
+    from sims.sph.scenes import build_scene, ice_cube_warm_air
     from sims.sph.solver import Solver
+    from sims.sph.state import AIR, ICE
 
     res = {}
     for sleeping in (False, True):
-        sc = {
-            "name": "sleep",
-            "dim": 3,
-            "spacing": 0.01,
-            "domain": {"lo": [0, 0, 0], "hi": [0.3, 0.2, 0.2]},
-            "air": {"fill": True, "temperature": 20.0},
-            "materials": {
-                "ice": {"conductivity": 2.22e5},
-                "air": {"conductivity": 2.6e3},
-                "water": {"conductivity": 0.6e5},
-            },
-            "bodies": [
-                {
-                    "name": "ice",
-                    "phase": "ice",
-                    "lo": [0.02, 0.02, 0.0],
-                    "hi": [0.06, 0.06, 0.04],
-                    "temperature": -1.0,
-                }
-            ],
-            "solver": {"dynamics": False, "sleeping": sleeping, "sleep_temp_eps": 1e-3},
-        }
+        sc = ice_cube_warm_air(spacing=spacing)
+        sc["bodies"][0]["temperature"] = 0.0
+        sc["materials"].update(
+            {
+                "ice": {"conductivity": 22.2},
+                "water": {"conductivity": 6.0},
+                "air": {"conductivity": 0.26},
+            }
+        )
+        sc["solver"].update({"sleeping": sleeping, "settle_steps": settle})
         b = build_scene(sc)
+        b.settings.threads = 1
+        b.settings.parallel_min_particles = 2**62
+        ice0, air = b.state.phase == ICE, b.state.phase == AIR
+        c0 = time.process_time()
         sol = Solver(b.state, b.materials, b.settings)
-        sol.step()
-        w0 = time.perf_counter()
+        settle_s = time.process_time() - c0
+        c0 = time.process_time()
         asleep = []
         for _ in range(steps):
             sol.step()
-            asleep.append(float(sol.asleep.mean()))
-        res[sleeping] = (time.perf_counter() - w0, sol.state.e.copy(), float(np.mean(asleep)))
-    (w_off, e_off, _), (w_on, e_on, frac) = res[False], res[True]
+            asleep.append(float(sol.asleep[air].mean()))
+        wall = time.process_time() - c0
+        st = sol.state
+        heat = float(np.sum(st.mass[ice0] * st.e[ice0]))
+        melt = float(np.clip(st.e[ice0] / sol.mat.latent_heat, 0, 1).mean())
+        res[sleeping] = (wall, settle_s, heat, melt, float(np.mean(asleep)))
+    (w_off, _, h_off, m_off, _), (w_on, s_on, h_on, m_on, frac) = res[False], res[True]
     return {
-        "particles": int(len(e_on)),
+        "particles": int(b.state.n),
         "steps": steps,
-        "awake_s": w_off,
-        "sleeping_s": w_on,
+        "settle_steps": settle,
+        "settle_cpu_s": s_on,
+        "awake_cpu_s_per_step": w_off / steps,
+        "sleeping_cpu_s_per_step": w_on / steps,
         "speedup": w_off / w_on,
-        "asleep_fraction": frac,
-        "max_enthalpy_diff_of_latent": float(np.abs(e_on - e_off).max() / 334000.0),
+        "air_asleep_fraction": frac,
+        "ice_heat_rel_diff": abs(h_on - h_off) / abs(h_off),
+        "melt_fraction_off": m_off,
+        "melt_fraction_rel_diff": abs(m_on - m_off) / m_off if m_off else float("nan"),
     }
 
 
@@ -284,6 +297,7 @@ def main(argv=None) -> int:
         help="cgstore numba threads (SPlisHSPlasH gets OMP_NUM_THREADS, default 1)",
     )
     args = ap.parse_args(argv)
+    load_before = os.getloadavg()
     res = args.resolution or (12 if args.quick else 31)
     steps = args.steps or (30 if args.quick else 100)
     os.environ.setdefault("OMP_NUM_THREADS", str(args.threads))
@@ -315,19 +329,26 @@ def main(argv=None) -> int:
     )
     if args.dam_break_only:
         return 0
-    sizes = [5_000] if args.quick else [50_000, 260_000, 1_000_000]
-    melt = [run_melting(t, 5 if args.quick else 20) for t in sizes]
+    sizes = [(5_000, 5)] if args.quick else [(50_000, 20), (260_000, 10), (1_000_000, 3)]
+    melt = [run_melting(t, n) for t, n in sizes]
     print("\n## Full ice-melting model (ice cube in warm air)\n")
-    print(_table(melt, ["target", "particles", "steps", "steps_per_s", "peak_rss_mb", "error"]))
-    sleep = run_sleeping(50 if args.quick else 300)
-    print("\n## Sleeping (heat-only, far air at ambient)\n")
+    cols = ["target", "particles", "steps", "threads", "wall_s", "cpu_s", "steps_per_s"]
+    cols += ["particle_steps_per_cpu_s", "peak_rss_mb", "error"]
+    print(_table(melt, cols))
+    sleep = run_sleeping(30 if args.quick else 300, settle=200 if args.quick else 300)
+    print("\n## Sleeping (ice cube in warm air, full model, on vs off)\n")
     print(_table([sleep], list(sleep)))
     RESULTS.mkdir(parents=True, exist_ok=True)
     out = RESULTS / "sph_throughput.json"
     out.write_text(
         json.dumps(
             {
-                "machine": {"python": platform.python_version(), "cpus": os.cpu_count()},
+                "machine": {
+                    "python": platform.python_version(),
+                    "cpus": os.cpu_count(),
+                    "loadavg_before": load_before,
+                    "loadavg_after": os.getloadavg(),
+                },
                 "dam_break": rows,
                 "melting": melt,
                 "sleeping": sleep,
@@ -336,7 +357,7 @@ def main(argv=None) -> int:
             default=str,
         )
     )
-    print(f"\nwrote {out}")
+    print(f"\nload average before {load_before}, after {os.getloadavg()}; wrote {out}")
     return 0
 
 
