@@ -224,51 +224,30 @@ def _advance(
     on_frame: Callable[[int, Solver], None] | None,
     swmr: bool = False,
 ) -> RunResult:
-    writer = _SwmrAppender(path, group) if swmr else _LockedAppender(path, group)
-    try:
-        return _advance_with(
-            writer,
-            solver,
-            scene,
-            frames,
-            progress=progress,
-            max_frames=max_frames,
-            on_frame=on_frame,
-        )
-    finally:
-        writer.close()
-
-
-def _advance_with(
-    writer: Any,
-    solver: Solver,
-    scene: dict[str, Any],
-    frames: int,
-    *,
-    progress: bool,
-    max_frames: int | None,
-    on_frame: Callable[[int, Solver], None] | None,
-) -> RunResult:
     from formats.progress import progress_bar
 
     out = scene["output"]
     every = max(1, int(out["frame_every"]))
     total = int(out["steps"])
-    with progress_bar(total, f"sim {scene['name']}", enabled=progress, unit="step") as bar:
-        bar.update(solver.step_count)
-        while not _end_reached(solver, out):
-            if max_frames is not None and frames >= max_frames:
-                break
-            solver.step()
-            bar.update(1)
-            if solver.step_count % every == 0 or _end_reached(solver, out):
-                solver.refresh()
-                writer.append(_frame_arrays(solver))
-                writer.checkpoint(solver, frames)
-                frames += 1
-                if on_frame is not None:
-                    on_frame(frames, solver)
-    return RunResult(writer.path, writer.group, frames, solver.step_count, solver.time)
+    writer = _SwmrAppender(path, group) if swmr else _LockedAppender(path, group)
+    try:
+        with progress_bar(total, f"sim {scene['name']}", enabled=progress, unit="step") as bar:
+            bar.update(solver.step_count)
+            while not _end_reached(solver, out):
+                if max_frames is not None and frames >= max_frames:
+                    break
+                solver.step()
+                bar.update(1)
+                if solver.step_count % every == 0 or _end_reached(solver, out):
+                    solver.refresh()
+                    writer.append(_frame_arrays(solver))
+                    writer.checkpoint(solver, frames)
+                    frames += 1
+                    if on_frame is not None:
+                        on_frame(frames, solver)
+    finally:
+        writer.close()
+    return RunResult(path, group, frames, solver.step_count, solver.time)
 
 
 def run_scene(

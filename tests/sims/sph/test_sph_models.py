@@ -1,4 +1,4 @@
-"""Ice-melting models: rigid floating ice, Fig. 11 submersion, hair dryer, sleeping, meshes."""
+"""Ice-melting models: Fig. 11 submersion, hair dryer, sleeping, meshes (rigid: test_sph_rigid)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import pytest
 
 from sims.sph.scenes import build_scene
 from sims.sph.solver import Solver
-from sims.sph.state import AIR, ICE, WATER
+from sims.sph.state import AIR, ICE
 
 FAST = 1e5  # conductivities x 1e5: seconds of melting in a few hundred steps
 
@@ -20,51 +20,6 @@ def _fast_materials(**extra):
         "air": {"conductivity": 0.026 * FAST},
         **extra,
     }
-
-
-def test_rigid_ice_floats_on_water_and_stays_rigid():
-    sc = {
-        "name": "float",
-        "dim": 2,
-        "spacing": 0.01,
-        "domain": {"lo": [0, 0, 0], "hi": [0.24, 0, 0.24], "open_top": True},
-        "materials": {"sound_speed": 20.0, "ice": {"rest_density": 917.0}},
-        "bodies": [
-            {
-                "name": "w",
-                "phase": "water",
-                "lo": [0, 0, 0],
-                "hi": [0.3, 0, 0.15],
-                "temperature": 20.0,
-            },
-            {
-                "name": "ice",
-                "phase": "ice",
-                "lo": [0.1, 0, 0.16],
-                "hi": [0.2, 0, 0.2],
-                "temperature": -5.0,
-                "rigid": True,
-            },
-        ],
-        "solver": {"pressure_clamp": "all", "artificial_viscosity": 0.1, "heat": False},
-    }
-    b = build_scene(sc)
-    sol = Solver(b.state, b.materials, b.settings)
-    ice = b.state.body >= 0
-    x0 = b.state.x[ice].copy()
-    d0 = np.linalg.norm(x0[:, None] - x0[None], axis=-1)
-    while sol.time < 0.6:
-        sol.step()
-    xi = sol.state.x[ice]
-    d = np.linalg.norm(xi[:, None] - xi[None], axis=-1)
-    assert np.abs(d - d0).max() < 1e-9  # rigid
-    water = sol.state.phase == WATER
-    surface = np.sort(sol.state.x[water, 2])[-30:].mean() + 0.005
-    bottom, top = xi[:, 2].min() - 0.005, xi[:, 2].max() + 0.005
-    submerged = (surface - bottom) / (top - bottom)
-    assert top > surface  # floats, part of it above the water
-    assert 0.5 < submerged < 1.0, submerged  # Archimedes: 917 / 1000 at infinite resolution
-    assert abs(sol.body_state[0, 2]) < 0.1  # settled, not sinking
 
 
 def test_submerged_part_of_ice_melts_faster_than_the_part_in_air():

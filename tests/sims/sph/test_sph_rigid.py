@@ -107,6 +107,7 @@ def test_ice_floats_at_the_archimedes_depth():
     }
     sol = _solver(sc)
     ice, water = sol.state.body >= 0, sol.state.phase == WATER
+    x0 = sol.state.x[ice].copy()
     depth = []
     while sol.time < 1.0:
         sol.step()
@@ -118,3 +119,7 @@ def test_ice_floats_at_the_archimedes_depth():
     archimedes = 917.0 / 1000.0 * h_block
     mean_depth = float(np.mean(depth))  # time average over the last 0.5 s (it bobs)
     assert abs(mean_depth - archimedes) < 0.75 * DX, (mean_depth / h_block, archimedes / h_block)
+    assert depth[-1] < h_block  # part of it above the water
+    xi = sol.state.x[ice]
+    d0 = np.linalg.norm(x0[:, None] - x0[None], axis=-1)
+    assert np.abs(np.linalg.norm(xi[:, None] - xi[None], axis=-1) - d0).max() < 1e-9  # rigid
