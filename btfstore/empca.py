@@ -71,6 +71,9 @@ class SVDResult:
         (n,) row means of a centred model, else ``None``.
     relative_error
         ``||B - U U^T B||_F / ||B||_F`` (of the centred data when centred).
+        EM-PCA without ``V``: the bound its extraction gives (the error of
+        the rank-k model it found, >= that projection error, equal at
+        convergence); with ``V`` (or merging) the projection error itself.
     iterations
         EM iterations (0 for merging).
     passes
@@ -556,6 +559,12 @@ def _empca_groups(
         for res, V in zip(results, Vs, strict=True):
             res.V = V
             res.passes += 1
+            # the V pass gives U^T B = diag(S) V, hence the exact projection error of U
+            captured = float(np.sum((res.S[:, None] * V) ** 2))
+            if res.squared_norm > 0:
+                res.relative_error = float(
+                    np.sqrt(max(res.squared_norm - captured, 0.0) / res.squared_norm)
+                )
     return results
 
 
