@@ -168,3 +168,18 @@ def test_lookup3_reproduces_hdf5_superblock_checksums(tmp_path):
     assert head[8] == 3  # superblock version 3
     assert swmr.lookup3(head[:44]) == int.from_bytes(head[44:48], "little")
     assert not swmr.clear_status_flags(p)  # closed cleanly: nothing to clear
+
+
+def test_cli_swmr_run_and_resume(tmp_path, capsys):
+    from tools.cli import main
+
+    scene = tmp_path / "s.json"
+    scene.write_text(json.dumps(_scene()))
+    out = tmp_path / "o.h5"
+    argv = ["sim", "run", str(scene), str(out), "--steps", "20", "--swmr", "--no-progress"]
+    assert main(argv) == 0
+    assert "3 frames, 20 steps" in capsys.readouterr().out
+    with h5py.File(out, "r") as f:
+        assert f.id.get_create_plist().get_version()[0] == 3  # superblock 3: SWMR-capable
+    assert main(["sim", "resume", str(out), "--steps", "40", "--no-progress"]) == 0
+    assert swmr.open_swmr(out).sizes["frame"] == 5
