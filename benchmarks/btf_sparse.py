@@ -355,6 +355,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--blas-threads", type=int, default=1)
     ap.add_argument("--workdir", default=None, help="where the database is written (temp dir)")
+    ap.add_argument(
+        "--compression",
+        default="none",
+        help="of the generated database (gzip saves ~30%% on HDR float32 and every fit pass "
+        "pays its decompression)",
+    )
     ap.add_argument("--tag", default="", help="suffix of the result files")
     ap.add_argument("--perf-directions", type=int, default=None)
     ap.add_argument("--perf-texels", type=int, default=None)
@@ -403,6 +409,7 @@ def main(argv: list[str] | None = None) -> int:
             size=size,
             seed=args.seed,
             overwrite=True,
+            compression=args.compression,
         )
     timings.append(
         {
