@@ -135,12 +135,14 @@ def _load(matrix: Any) -> np.ndarray:
 
 def _energies(matrix: Any, Q: np.ndarray) -> tuple[np.ndarray, float]:
     """Captured energy ``||q_j^T B||^2`` per column of an orthonormal Q, and ``||B||_F^2``."""
+    from btfstore.empca import t_matmul
+
     e = np.zeros(Q.shape[1])
     total = 0.0
     Q32 = Q.astype(np.float32)
     for y0, y1 in matrix.block_ranges():
         B = matrix.read(y0, y1, dtype=np.float32)
-        P = Q32.T @ B  # float32 product, squares summed in float64
+        P = t_matmul(Q32, B)  # float32 product, squares summed in float64
         e += np.einsum("ij,ij->i", P, P, dtype=np.float64)
         total += float(np.einsum("ij,ij->", B, B, dtype=np.float64))
     return e, total
@@ -193,7 +195,7 @@ def _run_once(path: str, method: str, k: int, params: dict[str, Any]) -> dict[st
     elif method == "gemm_pass":
         C = np.linalg.qr(np.random.default_rng(0).standard_normal((matrix.shape[0], k)))[0]
         for y0, y1 in matrix.block_ranges():
-            em_step(matrix, y0, y1, (C,), None, np.float32)
+            em_step(matrix, y0, y1, (C,), None, np.float32, False)
     elif method == "reference":
         res = empca(
             matrix,

@@ -96,6 +96,15 @@ class SVDResult:
     squared_norm: float = float("nan")
 
 
+def t_matmul(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``A^T B`` for tall ``A`` and ``B`` (long inner dimension, small result), as ``(B^T A)^T``.
+
+    The same product; OpenBLAS runs the ``A^T B`` form up to 15x slower with
+    two threads on a busy 2-core machine (22801-row operands, measured).
+    """
+    return (B.T @ A).T
+
+
 def split_groups(B: np.ndarray, n_channels: int, groups: Groups) -> list[np.ndarray]:
     """Rows of each channel group of a block whose rows stack (light, view, channel).
 
@@ -114,6 +123,7 @@ def em_step(
     Cs: tuple[np.ndarray | None, ...],
     groups: Groups = None,
     dtype: Any = np.float64,
+    norm: bool = True,
 ) -> tuple[tuple[np.ndarray, np.ndarray, float] | None, ...]:
     """One block's share of an EM iteration, for every channel group from one read.
 
@@ -124,12 +134,18 @@ def em_step(
         that has converged (it is skipped).
     groups
         Channel indices (into the matrix's channels) per group, or ``None``.
+    norm
+        Also sum ``||B_b||_F^2`` (0 otherwise: it is the same every pass).
 
     Returns
     -------
     tuple
         Per group ``(B_b X_b^T (n_g, q_g), X_b X_b^T (q_g, q_g), ||B_b||_F^2)``,
         all float64, or ``None`` for skipped groups.
+
+    Notes
+    -----
+    ``X_b^T`` is computed as ``B_b^T C`` (see :func:`t_matmul`).
     """
     parts = split_groups(matrix.read(y0, y1, dtype=dtype), matrix.n_channels, groups)
     out: list[Any] = []
@@ -137,11 +153,11 @@ def em_step(
         if C is None:
             out.append(None)
             continue
-        X = C.astype(dtype, copy=False).T @ B
-        Y = (B @ X.T).astype(np.float64, copy=False)
-        X = X.astype(np.float64, copy=False)
-        norm2 = float(np.einsum("ij,ij->", B, B, dtype=np.float64))
-        out.append((Y, X @ X.T, norm2))
+        Xt = B.T @ C.astype(dtype, copy=False)
+        Y = (B @ Xt).astype(np.float64, copy=False)
+        Xt = Xt.astype(np.float64, copy=False)
+        norm2 = float(np.einsum("ij,ij->", B, B, dtype=np.float64)) if norm else 0.0
+        out.append((Y, Xt.T @ Xt, norm2))
     return tuple(out)
 
 
@@ -153,13 +169,13 @@ def range_step(
     seed: int,
     groups: Groups = None,
     dtype: Any = np.float64,
-) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+) -> tuple[tuple[np.ndarray, np.ndarray, float], ...]:
     """One block's share of the range-finder pass: ``B_b Omega_b`` per channel group.
 
     ``Omega_b`` (w, q_g) is standard normal, drawn from ``(seed + g, y0)`` so
     that every runner (and a fit of one group alone with ``seed + g``) draws
     the same. Returns per group ``(B_b Omega_b (n_g, q_g), Omega_b^T Omega_b
-    (q_g, q_g))``, float64.
+    (q_g, q_g), ||B_b||_F^2)``, float64.
     """
     parts = split_groups(matrix.read(y0, y1, dtype=dtype), matrix.n_channels, groups)
     out = []
@@ -168,7 +184,8 @@ def range_step(
         omega = omega.astype(dtype, copy=False)
         Y = (B @ omega).astype(np.float64, copy=False)
         omega = omega.astype(np.float64, copy=False)
-        out.append((Y, omega.T @ omega))
+        norm2 = float(np.einsum("ij,ij->", B, B, dtype=np.float64))
+        out.append((Y, omega.T @ omega, norm2))
     return tuple(out)
 
 
@@ -177,13 +194,13 @@ def project_block(
 ) -> tuple[np.ndarray, ...]:
     """``U_g^T B_b`` (k_g, w) float64 per group of one block (the V pass)."""
     parts = split_groups(matrix.read(y0, y1), matrix.n_channels, groups)
-    return tuple(U.T @ B for U, B in zip(Us, parts, strict=True))
+    return tuple(t_matmul(U, B) for U, B in zip(Us, parts, strict=True))
 
 
 def residual_block(matrix: BTFMatrix, y0: int, y1: int, U: np.ndarray) -> tuple[float, float]:
     """``||B_b - U U^T B_b||_F^2`` and ``||B_b||_F^2`` of one block (float64)."""
     B = matrix.read(y0, y1)
-    R = B - U @ (U.T @ B)
+    R = B - U @ t_matmul(U, B)
     return float(np.einsum("ij,ij->", R, R)), float(np.einsum("ij,ij->", B, B))
 
 
@@ -506,10 +523,12 @@ def _empca_groups(
     ]
     ranges = matrix.block_ranges()
     where_ = where(matrix.path, matrix.group, matrix.variable)
+    norms: list[float | None] = [None] * len(ks)  # ||B_g||_F^2, summed in the first pass
     if init == "range":
         sums = runner.map_reduce(range_step, matrix, ranges, tuple(qs), seed, groups, compute_dtype)
         Cs: list[np.ndarray | None] = []
-        for g, (Y, G) in enumerate(sums):
+        for g, (Y, G, norm2) in enumerate(sums):
+            norms[g] = norm2
             _check_finite(where_, "the range-finder pass", Y, G)
             windows[g].append((Y, G, None))
             results[g].passes += 1
@@ -524,11 +543,15 @@ def _empca_groups(
     for it in range(1, max_iter + 1):
         if all(C is None for C in Cs):
             break
-        sums = runner.map_reduce(em_step, matrix, ranges, tuple(Cs), groups, compute_dtype)
+        first = any(v is None for v in norms)
+        sums = runner.map_reduce(em_step, matrix, ranges, tuple(Cs), groups, compute_dtype, first)
         for g, part in enumerate(sums):
             if part is None:
                 continue
             Y, G, norm2 = part
+            if norms[g] is None:
+                norms[g] = norm2
+            norm2 = float(norms[g])
             res = results[g]
             res.passes += 1
             res.iterations = it

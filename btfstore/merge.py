@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from .empca import Groups, SVDResult, reorthonormalise, split_groups, v_pass
+from .empca import Groups, SVDResult, reorthonormalise, split_groups, t_matmul, v_pass
 from .matrix import BTFMatrix
 
 
@@ -85,9 +85,9 @@ def fit_model(B: np.ndarray, k: int, *, centred: bool = False) -> EigenModel:
 
 def _add_columns(U1: np.ndarray, S1: np.ndarray, A: np.ndarray, k: int):
     """Left singular structure of ``[U1 diag(S1), A]``, truncated to ``k``."""
-    G = U1.T @ A
+    G = t_matmul(U1, A)
     H = A - U1 @ G
-    G2 = U1.T @ H  # orthogonalise twice ("twice is enough")
+    G2 = t_matmul(U1, H)  # orthogonalise twice ("twice is enough")
     H -= U1 @ G2
     G += G2
     Q, R = np.linalg.qr(H)
