@@ -42,7 +42,7 @@ Every method runs in its own child process so that peak RSS is its own
 Writes ``results/btf_compression.json``, ``.md`` and ``.png`` (time vs error).
 
     python benchmarks/btf_compression.py --quick
-    python benchmarks/btf_compression.py            # ~1.5 GB file, ~25 min on 2 cores
+    python benchmarks/btf_compression.py            # ~1.5 GB file, ~13 min on 2 cores
     python benchmarks/btf_compression.py --data /work/bigstore/x.h5   # keep the input
 """
 
