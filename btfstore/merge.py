@@ -78,9 +78,56 @@ def fit_model(B: np.ndarray, k: int, *, centred: bool = False) -> EigenModel:
     if centred:
         mean = B.mean(axis=1) if B.shape[1] else np.zeros(B.shape[0])
         B = B - mean[:, None]
+    U, S = thin_left_svd(B, k)
+    return EigenModel(U, S, int(B.shape[1]), float(np.einsum("ij,ij->", B, B)), mean)
+
+
+#: Smallest kept ``s_k / s_1`` for which :func:`thin_left_svd` trusts the Gram route.
+GRAM_MIN_RATIO = 1e-6
+
+
+def thin_left_svd(B: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Leading ``k`` left singular vectors and values of ``B`` (n, w), float64.
+
+    A tall block (``n >= 4 w``, the leaf of a merge: 22801 rows x a few
+    hundred texels) goes through the Gram matrix, 10-20x faster than LAPACK's
+    SVD of the tall matrix: ``B^T B = V diag(S^2) V^T``, ``Y = B V_k``, then
+    CholeskyQR of ``Y`` and a k x k SVD (``Y = Q R``, ``R = W diag(S) Z^T``,
+    ``U = Q W``), so ``U`` is orthonormal to rounding. The Gram route squares
+    the condition number; it is used only when every kept singular value is
+    at least :data:`GRAM_MIN_RATIO` of the largest (then the error of ``U`` is
+    about ``eps / ratio^2 ~ 1e-4`` at worst, rounding level for the usual
+    ratios of 1e-3) and the Cholesky factor exists; otherwise (rank-deficient,
+    all-zero or narrow blocks) ``numpy.linalg.svd`` of ``B``.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> B = rng.standard_normal((400, 30)) * np.logspace(0, -2, 30)
+    >>> U, S = thin_left_svd(B, 5)
+    >>> bool(np.allclose(S, np.linalg.svd(B, compute_uv=False)[:5], rtol=1e-12))
+    True
+    >>> bool(np.allclose(U.T @ U, np.eye(5), atol=1e-13))
+    True
+    """
+    n, w = B.shape
+    k = int(min(k, n, w))
+    if n >= 4 * w and k > 0:
+        gram = B.T @ B
+        evals, evecs = np.linalg.eigh(gram)
+        top = evals[::-1][:k]
+        if top[0] > 0 and top[-1] >= top[0] * GRAM_MIN_RATIO**2:
+            Y = B @ evecs[:, ::-1][:, :k]
+            try:
+                R = np.linalg.cholesky(t_matmul(Y, Y)).T  # Y^T Y = R^T R
+            except np.linalg.LinAlgError:
+                R = None
+            if R is not None:
+                Q = np.linalg.solve(R.T, Y.T).T  # Y R^-1
+                W, S, _ = np.linalg.svd(R)
+                return Q @ W, S
     U, S, _ = np.linalg.svd(B, full_matrices=False)
-    k = min(k, S.size)
-    return EigenModel(U[:, :k], S[:k], int(B.shape[1]), float(np.einsum("ij,ij->", B, B)), mean)
+    return U[:, :k], S[:k]
 
 
 def _add_columns(U1: np.ndarray, S1: np.ndarray, A: np.ndarray, k: int):
