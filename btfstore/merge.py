@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from .empca import Groups, SVDResult, reorthonormalise, split_groups, t_matmul, v_pass
+from .empca import Groups, SVDResult, qr_tall, reorthonormalise, split_groups, t_matmul, v_pass
 from .matrix import BTFMatrix
 
 
@@ -137,7 +137,7 @@ def _add_columns(U1: np.ndarray, S1: np.ndarray, A: np.ndarray, k: int):
     G2 = t_matmul(U1, H)  # orthogonalise twice ("twice is enough")
     H -= U1 @ G2
     G += G2
-    Q, R = np.linalg.qr(H)
+    Q, R = qr_tall(H)
     k1 = S1.size
     top = np.hstack([np.diag(S1), G])
     bottom = np.hstack([np.zeros((R.shape[0], k1)), R])

@@ -51,3 +51,15 @@ def test_fit_model_energy_and_centred_form_unchanged():
     C = B - B.mean(axis=1, keepdims=True)
     np.testing.assert_allclose(m.S, np.linalg.svd(C, compute_uv=False)[:8], rtol=1e-10)
     assert m.energy == pytest.approx(float((C**2).sum()), rel=1e-12)
+
+
+@pytest.mark.parametrize("decades", [0, 4, 10, 20])
+def test_qr_tall_is_a_qr_at_any_conditioning(decades):
+    from btfstore.empca import qr_tall
+
+    rng = np.random.default_rng(decades)
+    A = rng.standard_normal((2000, 24)) * np.logspace(0, -decades, 24)
+    Q, R = qr_tall(A)
+    np.testing.assert_allclose(Q.T @ Q, np.eye(24), atol=1e-12)
+    assert np.allclose(np.triu(R), R)
+    np.testing.assert_allclose(Q @ R, A, atol=1e-13 * np.abs(A).max())
