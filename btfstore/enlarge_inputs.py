@@ -272,7 +272,8 @@ def sample_svd(
     method
         ``"numpy"``: read the matrix and use :func:`numpy.linalg.svd`;
         ``"empca"`` / ``"merge"``: out of core through
-        :func:`btfstore.compress.compress_btf` (``layout="fmf"``);
+        :func:`btfstore.compress.compress_btf` (``layout="fmf"``), whose
+        factors are kept in ``<crop_path>.svd.h5`` (group ``btf_factors/sample``);
         ``"auto"``: numpy up to :data:`IN_MEMORY_SVD_BYTES`, else eigenspace
         merging (one pass over the data).
     color_model
@@ -297,10 +298,15 @@ def sample_svd(
         return SampleSVD(U[:, :k], S[:k], Vt[:k].reshape(k, ny, nx), config)
     if method not in ("empca", "merge"):
         raise SchemaError(f"unknown SVD method {method!r}; use auto, numpy, empca or merge")
+    # the factors go to a small store beside the crop: an atomic update of the
+    # crop itself would copy the whole (multi-GB) file first
+    factors_path = os.fspath(crop_path) + ".svd.h5"
+    if os.path.exists(factors_path):
+        os.remove(factors_path)
     report = compress_btf(
         crop_path,
         group,
-        crop_path,
+        factors_path,
         "btf_factors/sample",
         ranks=(int(rank),),
         method=method,
@@ -310,14 +316,14 @@ def sample_svd(
         factor_dtype="float64",
         **options,
     )
-    with open_h5(crop_path) as f:
+    with open_h5(factors_path) as f:
         g = f[report.group]
         k = int(g["rank"][0])
         U = np.asarray(g["U"][0, :, :k], np.float64)
         S = np.asarray(g["S"][0, :k], np.float64)
         V = np.asarray(g["V"][0, :k], np.float64)
         if "mean" in g:
-            raise SchemaError(f"{where(crop_path, report.group)}: expected an uncentred SVD")
+            raise SchemaError(f"{where(factors_path, report.group)}: expected an uncentred SVD")
     return SampleSVD(U, S, V, dict(report.color_model or {"name": "rgb"}))
 
 

@@ -193,3 +193,22 @@ def test_bias_is_the_mean_signed_error_per_channel(wood_store, inputs):
     shift = (U @ delta.reshape(delta.shape[0], -1)).reshape(-1, 3, 256)
     np.testing.assert_allclose(bias, shift.mean(axis=(0, 2)), atol=1e-9)
     assert err == pytest.approx(abrdf_rmse_columns(np.zeros((192, 256)), shift.reshape(192, 256)))
+
+
+@pytest.mark.parametrize("method", ["merge", "empca"])
+def test_out_of_core_sample_svd_matches_numpy_and_leaves_the_crop_alone(
+    wood_store, tmp_path, method
+):
+    from btfstore.enlarge_inputs import crop_btf, sample_svd
+
+    crop = tmp_path / "crop.h5"
+    group = crop_btf(wood_store, "btf/wood", "4,0,16,16", crop, compression="none")
+    before = crop.read_bytes()
+    ref = sample_svd(crop, group, 8, method="numpy")
+    got = sample_svd(crop, group, 8, method=method)
+    assert crop.read_bytes() == before  # factors go to crop.h5.svd.h5, not into the crop
+    assert (tmp_path / "crop.h5.svd.h5").exists()
+    # merge is one pass (measured 4e-4 / 1e-3 here), EM-PCA converges (3e-13 / 1e-8)
+    np.testing.assert_allclose(got.S, ref.S, rtol=2e-3)
+    P = got.U @ got.U.T @ ref.U  # the same rank-8 subspace
+    assert np.linalg.norm(P - ref.U) / np.linalg.norm(ref.U) < 5e-3
