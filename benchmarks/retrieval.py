@@ -18,6 +18,12 @@
    FAISS index in memory at a time). Target: one weighted-Canberra NHOG query
    over 10k images < 50 ms on 2 cores.
 
+Measured (2026-12-16, under the benchmark lock, other jobs loading the 2 cores):
+full run 10 min 14 s (load 5-7.5, 100k store 10 GiB written in 87 s); quick run at
+10k (load 2.6-3.3, wall = CPU time, i.e. about one core free): VA-NHOG (69% of the
+cells active) 56.0 ms median packed float32 and 47.4 ms packed float16, against
+96.0 ms for the previous kernels in the same run; FAISS Canberra 557 ms.
+
     python benchmarks/retrieval.py            # full PACS subset, 400 words, 1k/10k/100k
     python benchmarks/retrieval.py --quick    # 3 images per class, 50 words, 1k/10k
     python benchmarks/retrieval.py --quick --sizes 1000 --repeats 2   # smoke test
