@@ -55,8 +55,11 @@ def is_hdf5(path: str | os.PathLike) -> bool:
         return False
 
 
-def open_h5(path: str | os.PathLike, mode: str = "r") -> Any:
-    """Open ``path`` with h5py, turning every failure into a :class:`StoreError`."""
+def open_h5(path: str | os.PathLike, mode: str = "r", **h5py_options: Any) -> Any:
+    """Open ``path`` with h5py, turning every failure into a :class:`StoreError`.
+
+    ``h5py_options`` go to :class:`h5py.File` (e.g. ``swmr=True`` for a SWMR reader).
+    """
     import h5py
 
     path = Path(path)
@@ -70,7 +73,7 @@ def open_h5(path: str | os.PathLike, mode: str = "r") -> Any:
             "try `cgstore convert` with --from"
         )
     try:
-        return h5py.File(path, mode)
+        return h5py.File(path, mode, **h5py_options)
     except OSError as exc:
         if getattr(exc, "errno", None) == 11 or "unable to lock file" in str(exc).lower():
             raise StoreError(
@@ -378,12 +381,24 @@ class StoreWriter:
             if group_coords:
                 g.attrs["coordinates"] = group_coords
 
-    def append(self, group: str, dim: str, arrays: Mapping[str, Any]) -> int:
-        """Append along unlimited ``dim`` of ``group``; returns the new length.
+    def truncate(self, group: str, dim: str, length: int) -> int:
+        """Cut every variable of ``group`` along unlimited ``dim`` to ``length``; returns it.
 
-        Every variable that has ``dim`` must be given, with matching trailing
-        shapes; the file is flushed afterwards.
+        The inverse of :meth:`append` for a resumed stream (frames after its
+        last checkpoint are dropped). Growing is refused: that is an append.
         """
+        g = self._unlimited_group(group, dim)
+        n_old = g.dimensions[dim].size
+        if not 0 <= int(length) <= n_old:
+            raise SchemaError(
+                f"{where(self.path, g.name)}: cannot truncate {dim!r} of length {n_old} "
+                f"to {length}; expected 0 <= length <= {n_old}"
+            )
+        g.resize_dimension(dim, int(length))
+        self._file.flush()
+        return int(length)
+
+    def _unlimited_group(self, group: str, dim: str) -> Any:
         group = "/" + group.strip("/")
         try:
             g = self._file[group]
@@ -391,6 +406,16 @@ class StoreWriter:
             raise StoreError(f"{where(self.path, group)}: no such group to append to") from None
         if dim not in g.dimensions or not g.dimensions[dim].isunlimited():
             raise SchemaError(f"{where(self.path, group)}: {dim!r} is not an unlimited dimension")
+        return g
+
+    def append(self, group: str, dim: str, arrays: Mapping[str, Any]) -> int:
+        """Append along unlimited ``dim`` of ``group``; returns the new length.
+
+        Every variable that has ``dim`` must be given, with matching trailing
+        shapes; the file is flushed afterwards.
+        """
+        group = "/" + group.strip("/")
+        g = self._unlimited_group(group, dim)
         n_old = g.dimensions[dim].size
         needed = sorted(n for n, v in g.variables.items() if dim in v.dimensions)
         missing = sorted(set(needed) - set(arrays))
@@ -435,10 +460,10 @@ class StoreWriter:
         return n_new
 
 
-def _open_h5netcdf(path: Path, mode: str) -> Any:
+def _open_h5netcdf(path: Path, mode: str, libver: str | None = None) -> Any:
     import h5netcdf
 
-    f = h5netcdf.File(path, mode)
+    f = h5netcdf.File(path, mode, **({"libver": libver} if libver else {}))
     if mode == "w":
         f.attrs[VERSION_ATTR] = STORE_VERSION
         f.attrs["Conventions"] = "CF-1.10"
@@ -447,9 +472,11 @@ def _open_h5netcdf(path: Path, mode: str) -> Any:
 
 
 @contextlib.contextmanager
-def _writer(work_path: Path, path: Path, mode: str) -> Iterator[StoreWriter]:
+def _writer(
+    work_path: Path, path: Path, mode: str, libver: str | None = None
+) -> Iterator[StoreWriter]:
     """A :class:`StoreWriter` on ``work_path`` (``path`` in messages), closed on exit."""
-    writer = StoreWriter(_open_h5netcdf(work_path, mode), path, work_path)
+    writer = StoreWriter(_open_h5netcdf(work_path, mode, libver), path, work_path)
     try:
         yield writer
     finally:
@@ -457,8 +484,14 @@ def _writer(work_path: Path, path: Path, mode: str) -> Iterator[StoreWriter]:
 
 
 @contextlib.contextmanager
-def create(path: str | os.PathLike, *, overwrite: bool = False) -> Iterator[StoreWriter]:
+def create(
+    path: str | os.PathLike, *, overwrite: bool = False, libver: str | None = None
+) -> Iterator[StoreWriter]:
     """Create a new store atomically.
+
+    ``libver="latest"`` writes HDF5's newest file format (superblock 3), which
+    SWMR needs; HDF5 1.8-era readers cannot open it, so the default keeps the
+    earliest format every netCDF-4 library reads.
 
     Examples
     --------
@@ -471,7 +504,10 @@ def create(path: str | os.PathLike, *, overwrite: bool = False) -> Iterator[Stor
     >>> [d.group for d in list_datasets(path)]
     ['/btf/ones']
     """
-    with atomic_file(path, overwrite=overwrite) as tmp, _writer(tmp, Path(path), "w") as st:
+    with (
+        atomic_file(path, overwrite=overwrite) as tmp,
+        _writer(tmp, Path(path), "w", libver) as st,
+    ):
         yield st
 
 

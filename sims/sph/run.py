@@ -317,14 +317,12 @@ def run_scene(
 
 
 def _truncate_frames(path: Path, group: str, n: int) -> None:
-    with store.open_h5(path, "a") as f:
-        g = f[group]
-        for dset in g.values():
-            dims = [d[0].name.rsplit("/", 1)[-1] if len(d) else "" for d in dset.dims]
-            if dims and dims[0] == "frame" and dset.shape[0] > n:
-                dset.resize(n, axis=0)
-        if "frame" in g and g["frame"].shape[0] > n:
-            g["frame"].resize((n,))
+    """Drop the frames written after the checkpoint ``n`` frames in (a killed run's tail)."""
+    with store.open_h5(path) as f:
+        stored = int(f[group]["time"].shape[0])
+    if stored > n:
+        with store.append(path) as st:
+            st.truncate(group, "frame", n)
 
 
 def load_checkpoint(path: str | os.PathLike, group: str | None = None) -> tuple[Solver, dict, int]:

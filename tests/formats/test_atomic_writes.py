@@ -153,3 +153,40 @@ def test_append_rejects_inconsistent_blocks(sample_store, sample_datasets, chang
     with pytest.raises(SchemaError, match=message):
         with store.append(sample_store) as st:
             st.append("particles/falling_cube", "frame", frame)
+
+
+def test_truncate_drops_trailing_frames_of_every_frame_variable(sample_store, sample_datasets):
+    from formats.errors import SchemaError
+
+    ds = sample_datasets["particles/falling_cube"]
+    n = ds.sizes["frame"]
+    assert n >= 2
+    with store.append(sample_store) as st:
+        assert st.truncate("particles/falling_cube", "frame", n - 1) == n - 1
+        with pytest.raises(SchemaError, match=r"cannot truncate 'frame' of length \d+ to \d+"):
+            st.truncate("particles/falling_cube", "frame", n + 5)
+        with pytest.raises(SchemaError, match="'particle' is not an unlimited dimension"):
+            st.truncate("particles/falling_cube", "particle", 1)
+    with store.open_dataset(sample_store, "particles/falling_cube") as back:
+        assert back.sizes["frame"] == n - 1
+        np.testing.assert_array_equal(back.position.values, ds.position.values[: n - 1])
+        np.testing.assert_array_equal(back.time.values, ds.time.values[: n - 1])
+
+
+def test_create_with_the_latest_file_format(tmp_path, sample_datasets):
+    import h5py
+
+    ds = sample_datasets["particles/falling_cube"]
+    paths = {}
+    for libver in (None, "latest"):
+        paths[libver] = tmp_path / f"{libver}.h5"
+        with store.create(paths[libver], libver=libver) as st:
+            st.write_dataset("particles/falling_cube", ds)
+    # byte 8 of an HDF5 file is its superblock version: 3 (what SWMR needs) only on request
+    assert paths["latest"].read_bytes()[8] == 3
+    assert paths[None].read_bytes()[8] in (0, 2)
+    path = paths["latest"]
+    with h5py.File(path) as f:
+        assert f.attrs["history"] == "written by cgstore"
+    with store.open_h5(path, swmr=True) as f:
+        assert "particles/falling_cube/position" in f
