@@ -20,8 +20,10 @@ from .matrix import BTFMatrix
 
 
 def _projection_block(matrix: BTFMatrix, y0: int, y1: int, U: np.ndarray) -> tuple[float, float]:
+    from .empca import t_matmul
+
     B = matrix.read(y0, y1)
-    R = U @ (U.T @ B) - B
+    R = U @ t_matmul(U, B) - B
     return float(np.einsum("ij,ij->", R, R)), float(np.einsum("ij,ij->", B, B))
 
 
