@@ -353,7 +353,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--material-ranks", default=None, help="per-material ranks, e.g. 200,100,100")
     ap.add_argument("--steps", type=int, default=None, help="Algorithm 1 step budget")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--blas-threads", type=int, default=1)
+    ap.add_argument(
+        "--blas-threads", type=int, default=2, help="BLAS threads (the target machine has 2 cores)"
+    )
     ap.add_argument("--workdir", default=None, help="where the database is written (temp dir)")
     ap.add_argument(
         "--compression",
