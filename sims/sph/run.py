@@ -162,24 +162,6 @@ def _write_checkpoint(path: Path, group: str, solver: Solver, frame: int) -> Non
         f.flush()
 
 
-def _is_lock_error(exc: BaseException) -> bool:
-    text = str(exc).lower()
-    return "lock" in text or "resource temporarily unavailable" in text
-
-
-def _while_locked(fn: Callable[[], None], timeout_s: float = 60.0) -> None:
-    """Run ``fn``, retrying while a reader holds the HDF5 file lock."""
-    deadline = _time.monotonic() + timeout_s
-    while True:
-        try:
-            fn()
-            return
-        except (StoreError, OSError) as exc:
-            if not _is_lock_error(exc) or _time.monotonic() > deadline:
-                raise
-            _time.sleep(0.01)
-
-
 class _LockedAppender:
     """Default writer: open, append one frame (or checkpoint), close; retry on the lock."""
 
@@ -191,10 +173,10 @@ class _LockedAppender:
             with store.append(self.path) as st:
                 st.append(self.group, "frame", arrays)
 
-        _while_locked(append_frame)
+        _swmr.when_unlocked(append_frame)
 
     def checkpoint(self, solver: Solver, frame: int) -> None:
-        _while_locked(lambda: _write_checkpoint(self.path, self.group, solver, frame))
+        _swmr.when_unlocked(lambda: _write_checkpoint(self.path, self.group, solver, frame))
 
     def close(self) -> None:
         pass

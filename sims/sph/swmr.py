@@ -78,15 +78,20 @@ def create_store(path: Path, group: str, ds: Any, *, overwrite: bool) -> None:
             write_record(h5[group], h5[group].attrs["checkpoint"])
 
 
-def _when_unlocked(fn: Any, timeout_s: float = 60.0) -> Any:
+def is_lock_error(exc: BaseException) -> bool:
+    """Whether ``exc`` says another process holds the HDF5 file lock."""
+    text = str(exc).lower()
+    return "lock" in text or "resource temporarily unavailable" in text
+
+
+def when_unlocked(fn: Any, timeout_s: float = 60.0) -> Any:
     """``fn()``, retried while another process holds the HDF5 file lock."""
     deadline = _time.monotonic() + timeout_s
     while True:
         try:
             return fn()
         except (StoreError, OSError) as exc:
-            text = str(exc).lower()
-            if "lock" not in text or _time.monotonic() > deadline:
+            if not is_lock_error(exc) or _time.monotonic() > deadline:
                 raise
             _time.sleep(0.01)
 
@@ -132,7 +137,7 @@ class SwmrAppender:
         self.path, self.group = Path(path), group
         clear_status_flags(self.path)
         # SWMR readers lock the file while it is not (yet) in SWMR-write mode
-        self._f = _when_unlocked(lambda: h5py.File(self.path, "r+", libver="latest"))
+        self._f = when_unlocked(lambda: h5py.File(self.path, "r+", libver="latest"))
         self._g = self._f[group]
         self._vars = frame_variables(self._g)
         self._f.swmr_mode = True
@@ -174,7 +179,7 @@ class SwmrAppender:
             with store.open_h5(self.path, "a") as f:
                 f[self.group].attrs["checkpoint"] = json.dumps(record)
 
-        _when_unlocked(update_attribute)
+        when_unlocked(update_attribute)
 
 
 def open_swmr(path: str | os.PathLike, group: str | None = None, *, timeout_s: float = 10.0):
