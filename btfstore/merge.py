@@ -92,12 +92,12 @@ def thin_left_svd(B: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
     A tall block (``n >= 4 w``, the leaf of a merge: 22801 rows x a few
     hundred texels) goes through the Gram matrix, 10-20x faster than LAPACK's
     SVD of the tall matrix: ``B^T B = V diag(S^2) V^T``, ``Y = B V_k``, then
-    CholeskyQR of ``Y`` and a k x k SVD (``Y = Q R``, ``R = W diag(S) Z^T``,
-    ``U = Q W``), so ``U`` is orthonormal to rounding. The Gram route squares
-    the condition number; it is used only when every kept singular value is
-    at least :data:`GRAM_MIN_RATIO` of the largest (then the error of ``U`` is
-    about ``eps / ratio^2 ~ 1e-4`` at worst, rounding level for the usual
-    ratios of 1e-3) and the Cholesky factor exists; otherwise (rank-deficient,
+    a thin QR of ``Y`` (:func:`~btfstore.empca.qr_tall`) and a k x k SVD
+    (``Y = Q R``, ``R = W diag(S) Z^T``, ``U = Q W``), so ``U`` is orthonormal
+    to rounding. The Gram route squares the condition number; it is used only
+    when every kept singular value is at least :data:`GRAM_MIN_RATIO` of the
+    largest (then the error of ``U`` is about ``eps / ratio^2 ~ 1e-4`` at
+    worst, rounding level for the usual ratios of 1e-3); otherwise (rank-deficient,
     all-zero or narrow blocks) ``numpy.linalg.svd`` of ``B``.
 
     Examples
@@ -117,15 +117,9 @@ def thin_left_svd(B: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
         evals, evecs = np.linalg.eigh(gram)
         top = evals[::-1][:k]
         if top[0] > 0 and top[-1] >= top[0] * GRAM_MIN_RATIO**2:
-            Y = B @ evecs[:, ::-1][:, :k]
-            try:
-                R = np.linalg.cholesky(t_matmul(Y, Y)).T  # Y^T Y = R^T R
-            except np.linalg.LinAlgError:
-                R = None
-            if R is not None:
-                Q = np.linalg.solve(R.T, Y.T).T  # Y R^-1
-                W, S, _ = np.linalg.svd(R)
-                return Q @ W, S
+            Q, R = qr_tall(B @ evecs[:, ::-1][:, :k])
+            W, S, _ = np.linalg.svd(R)
+            return Q @ W, S
     U, S, _ = np.linalg.svd(B, full_matrices=False)
     return U[:, :k], S[:k]
 
