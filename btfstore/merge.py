@@ -90,7 +90,7 @@ def thin_left_svd(B: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
     """Leading ``k`` left singular vectors and values of ``B`` (n, w), float64.
 
     A tall block (``n >= 4 w``, the leaf of a merge: 22801 rows x a few
-    hundred texels) goes through the Gram matrix, 10-20x faster than LAPACK's
+    hundred texels) goes through the Gram matrix, 7-9x faster than LAPACK's
     SVD of the tall matrix: ``B^T B = V diag(S^2) V^T``, ``Y = B V_k``, then
     a thin QR of ``Y`` (:func:`~btfstore.empca.qr_tall`) and a k x k SVD
     (``Y = Q R``, ``R = W diag(S) Z^T``, ``U = Q W``), so ``U`` is orthonormal
