@@ -7,6 +7,14 @@ A swap replaces the ``r`` rows of one measured unit by ``r`` others:
 - :class:`DenseKappa` updates ``G`` (``O(r k^2)``) and takes all eigenvalues
   of ``G'`` (``O(k^3)``); exact, robust for rank-deficient ``G``, best for
   small k.
+- :class:`SpectralKappa` (the default) keeps the eigendecomposition
+  ``G = V diag(lam) V^T`` and the swaps kept since it was taken, as columns
+  ``Y = V^T W^T``; a proposal's extreme eigenvalues come from exact
+  eigenvalue counts of ``diag(lam) + Y T Y^T`` (:mod:`btfstore.eigen_counts`),
+  ``O(r k^2)`` for ``Y`` plus ``O(k m^2)`` per count (``m`` columns, a few
+  dozen counts), and ``G`` is decomposed again (``O(k^3)``) only after
+  enough kept swaps make ``m`` large. No iteration that may stall, and
+  rank-deficient ``G`` is scored like the dense tracker does.
 - :class:`InverseKappa` also keeps ``G^-1`` and updates it with the Woodbury
   identity, ``G'^-1 = G^-1 - Y S^-1 Y^T`` (``Y = G^-1 W^T``,
   ``S = D + W Y``, 2r x 2r). Both extreme eigenvalues come from Lanczos
@@ -54,7 +62,10 @@ class DenseKappa:
         self.score = gram_score(self.G)
         self._pending: np.ndarray | None = None
 
-    def propose(self, old_rows: np.ndarray, new_rows: np.ndarray) -> Score:
+    def propose(
+        self, old_rows: np.ndarray, new_rows: np.ndarray, bound: Score | None = None
+    ) -> Score:
+        """Exact score of the swap (``bound`` is not used)."""
         self._pending = self.G - old_rows.T @ old_rows + new_rows.T @ new_rows
         return gram_score(self._pending)
 
@@ -114,7 +125,10 @@ class InverseKappa:
             return (1, math.inf)
         return (0, float(math.sqrt(lam_max * lam_inv)))
 
-    def propose(self, old_rows: np.ndarray, new_rows: np.ndarray) -> Score:
+    def propose(
+        self, old_rows: np.ndarray, new_rows: np.ndarray, bound: Score | None = None
+    ) -> Score:
+        """Exact score of the swap (``bound`` is not used)."""
         W = np.vstack([new_rows, old_rows])
         d = np.r_[np.ones(len(new_rows)), -np.ones(len(old_rows))]
         Y = self.Ginv @ W.T  # (k, 2r)
@@ -139,13 +153,93 @@ class InverseKappa:
         self.score, self._pending = score, None
 
 
-def make_tracker(G: np.ndarray, method: str = "auto", *, dense_max: int = 768):
-    """A kappa tracker for ``G``: ``"dense"``, ``"woodbury"``, or ``"auto"`` (by size and rank)."""
-    if method == "dense" or (method == "auto" and G.shape[0] <= dense_max):
+class SpectralKappa:
+    """kappa from exact eigenvalue counts on ``eig(G)`` plus the kept swaps (see module doc).
+
+    Parameters
+    ----------
+    G
+        Gram matrix (any rank).
+    rtol
+        Relative accuracy of the two extreme eigenvalues (bisection on counts).
+    max_columns
+        Decompose ``G`` again once the kept swaps' columns would exceed this
+        many (default ``max(24, 4 r)`` for ``r`` rows per swap).
+    """
+
+    name = "spectral"
+
+    def __init__(
+        self, G: np.ndarray, *, rtol: float = 1e-13, max_columns: int | None = None
+    ) -> None:
+        self.rtol = float(rtol)
+        self.max_columns = max_columns
+        self.reset(G)
+
+    def reset(self, G: np.ndarray) -> None:
+        self.G = np.array(G, np.float64)
+        self.lam, self.V = np.linalg.eigh(self.G)
+        k = self.G.shape[0]
+        self.Y = np.zeros((k, 0))
+        self.t = np.zeros(0)
+        self.score = self._score(self.Y, self.t)
+        self._pending: tuple | None = None
+
+    def _score(self, Y: np.ndarray, t: np.ndarray, bound: Score | None = None) -> Score:
+        from .eigen_counts import extreme_eigenvalues
+
+        kb = bound[1] if bound is not None and bound[0] == 0 and math.isfinite(bound[1]) else 0.0
+        lam_max, n_zero, low, exact = extreme_eigenvalues(self.lam, Y, t, self.rtol, kb)
+        if not exact:  # proved worse than the bound: a lower bound of the score
+            return (0, float(math.sqrt(lam_max / low)))
+        if n_zero >= self.lam.size or not low > 0:
+            return (int(n_zero), math.inf)
+        return (int(n_zero), float(math.sqrt(lam_max / low)))
+
+    def propose(
+        self, old_rows: np.ndarray, new_rows: np.ndarray, bound: Score | None = None
+    ) -> Score:
+        """Score of the swap; with ``bound``, a score above ``bound`` may be a lower bound only."""
+        W = np.vstack([new_rows, old_rows])
+        d = np.r_[np.ones(len(new_rows)), -np.ones(len(old_rows))]
+        Z = W @ self.V  # (2r, k): rows V^T w
+        Y = np.ascontiguousarray(np.hstack([self.Y, Z.T]))
+        t = np.r_[self.t, d]
+        self._pending = (W, d, Y, t)
+        return self._score(Y, t, bound)
+
+    def accept(self, score: Score) -> None:
+        assert self._pending is not None
+        W, d, Y, t = self._pending
+        self.G = self.G + W.T @ (d[:, None] * W)
+        cap = self.max_columns or max(24, 2 * len(d))
+        if Y.shape[1] + len(d) > cap:
+            self.reset(self.G)  # the next proposal would carry too many columns
+            return
+        self.Y, self.t = Y, t
+        self.score, self._pending = score, None
+
+
+def make_tracker(
+    G: np.ndarray,
+    method: str = "auto",
+    *,
+    rows_per_swap: int = 1,
+    dense_max: int = 64,
+):
+    """A kappa tracker for ``G``.
+
+    ``method`` is ``"dense"``, ``"spectral"``, ``"woodbury"`` or ``"auto"``:
+    dense for ``k <= dense_max`` or when a swap moves so many rows
+    (``m = 2 r``, ``50 m^2 >= k^2``, e.g. whole dome views) that counting
+    costs more than an eigensolver; spectral otherwise.
+    """
+    k = G.shape[0]
+    m = 2 * int(rows_per_swap)
+    if method == "dense" or (method == "auto" and (k <= dense_max or 50 * m * m >= k * k)):
         return DenseKappa(G)
-    try:
-        return InverseKappa(G)
-    except np.linalg.LinAlgError:
-        if method == "woodbury":
-            raise
-        return DenseKappa(G)  # a singular start: only the dense score can rank it
+    if method in ("auto", "spectral"):
+        return SpectralKappa(G)
+    if method != "woodbury":
+        raise ValueError(f"unknown kappa method {method!r}; use auto, dense, spectral or woodbury")
+    return InverseKappa(G)  # LinAlgError for a singular G

@@ -294,7 +294,7 @@ def optimise_plan(
     refresh: int = 200,
     seed: int = 0,
     kappa_method: str = "auto",
-    dense_max: int = 768,
+    dense_max: int = 64,
     init: Plan | None = None,
     progress: Callable[[int, float], None] | None = None,
 ) -> Plan:
@@ -325,9 +325,11 @@ def optimise_plan(
         accepted swaps.
     kappa_method
         ``"dense"`` (all eigenvalues of the updated Gram matrix, O(k^3) per
-        step), ``"woodbury"`` (Woodbury-updated inverse + warm-started
-        Lanczos, O(k^2) per step) or ``"auto"`` (dense up to ``dense_max``
-        vectors or while the plan is rank-deficient); see
+        step), ``"spectral"`` (exact eigenvalue counts on the last
+        eigendecomposition plus the kept swaps, O(r k^2) per step),
+        ``"woodbury"`` (Woodbury-updated inverse + warm-started Lanczos; kept
+        for comparison) or ``"auto"`` (dense up to ``dense_max`` vectors or for
+        swaps of many rows, spectral otherwise); see
         :mod:`btfstore.kappa_tracking`.
     seed
         Seed of the :class:`numpy.random.Generator`.
@@ -398,7 +400,12 @@ def optimise_plan(
             raise SchemaError("the start plan measures some (light, view) pair twice")
     in_plan = np.zeros(units.shape[0], bool)
     in_plan[chosen] = True
-    tracker = make_tracker(gram(chosen), kappa_method, dense_max=dense_max)
+    def new_tracker():
+        return make_tracker(
+            gram(chosen), kappa_method, rows_per_swap=per_unit * A.shape[1], dense_max=dense_max
+        )
+
+    tracker = new_tracker()
     score = tracker.score
     report = PlanReport(
         initial_kappa=kappa_exact(measured_rows(U, units[chosen].ravel(), patch_size))
@@ -415,7 +422,7 @@ def optimise_plan(
         new = int(rng.integers(units.shape[0]))
         while in_plan[new]:
             new = int(rng.integers(units.shape[0]))
-        s_new = tracker.propose(unit_rows(int(chosen[i])), unit_rows(new))
+        s_new = tracker.propose(unit_rows(int(chosen[i])), unit_rows(new), bound=score)
         if s_new <= score:
             improved = s_new[0] < score[0] or s_new[1] < score[1] * (1 - tol)
             in_plan[chosen[i]] = False
@@ -424,13 +431,8 @@ def optimise_plan(
             tracker.accept(s_new)
             score = s_new
             report.accepted += 1
-            if report.accepted % max(refresh, 1) == 0 or (
-                kappa_method == "auto"
-                and tracker.name == "dense"
-                and k > dense_max
-                and score[0] == 0
-            ):  # drift control, or leave the dense tracker once the start is full-rank
-                tracker = make_tracker(gram(chosen), kappa_method, dense_max=dense_max)
+            if report.accepted % max(refresh, 1) == 0:  # drift control
+                tracker = new_tracker()
                 score = tracker.score
             if improved:
                 since = 0
