@@ -211,6 +211,32 @@ def gemm_comparison(n_dir, k, ns, ny, nx, p, block_rows, seed) -> dict[str, Any]
     }
 
 
+def kappa_methods(label, model, ns, steps, seed) -> list[dict[str, Any]]:
+    """Algorithm 1 with each kappa tracker on the same basis and seed: time, swaps kept, kappa."""
+    from btfstore.sampling_plans import plan_for_model
+
+    rows = []
+    for method in ("dense", "woodbury", "spectral"):
+        with Phase() as ph:
+            plan = plan_for_model(model, ns, steps=steps, seed=seed, kappa_method=method)
+        r = plan.report
+        rows.append(
+            {
+                "model": label,
+                "k": model.ranks[0],
+                "method": r.kappa_method,
+                "steps": r.steps,
+                "ms / step": 1e3 * ph.seconds / max(r.steps, 1),
+                "accepted": r.accepted,
+                "final kappa": r.final_kappa,
+            }
+        )
+    base = rows[0]["ms / step"]
+    for row in rows:
+        row["speed-up vs dense"] = base / row["ms / step"]
+    return rows
+
+
 # --------------------------------------------------------------------------- figures
 
 
@@ -467,6 +493,12 @@ def main(argv: list[str] | None = None) -> int:
         plans_by_class[cls] = plans
         print(f"  {cls}: done ({time.strftime('%H:%M:%S')})", flush=True)
 
+    # the kappa trackers of Algorithm 1 side by side (first class, both models)
+    kappa_rows = []
+    for label in ("ABRDF", "ABTF"):
+        m = plans_by_class[classes[0]][label][0]
+        kappa_rows += kappa_methods(label, m, pm_count, max(50, steps // 10), args.seed)
+
     # timed end-to-end reconstruction into a store (first class, both models)
     from btfstore.reconstruct import reconstruct, stored_measurement
 
@@ -530,6 +562,12 @@ def main(argv: list[str] | None = None) -> int:
         )
 
     # report
+    md: list[str] = []
+
+    def out(text: str) -> None:
+        print(text)
+        md.append(text)
+
     t1_cols = (
         ["class", "FMF"]
         + [f"ABRDF {k}" for k in table1_ranks]
@@ -540,18 +578,34 @@ def main(argv: list[str] | None = None) -> int:
         f"{m} {c}" for m in ("ABRDF", "ABTF") for c in ["k", "proj"] + names
     ]
     k_cols = ["class"] + [f"{m} {c} kappa" for m in ("ABRDF", "ABTF") for c in names]
-    print("\n## Table 1: log Y relative projection errors [%] (FMF: own 128 eigen-ABRDFs)\n")
-    print(markdown_table(t1_rows, t1_cols))
-    print(f"\n## Table 2: log Y relative reconstruction errors [%] from {pm_count} samples\n")
-    print(markdown_table(t2_rows, t2_cols))
-    print("\n## kappa(M U) of the plans (log Y basis)\n")
-    print(markdown_table(t2_rows, k_cols))
-    print("\n## Run time and peak RSS\n")
-    print(markdown_table(timings, ["class", "model", "phase", "s", "peak MB", "note"]))
-    print("\n## Step budget of Algorithm 1 (ABRDF, " + structured + ")\n")
-    print(markdown_table(budget_rows, ["steps", "plan s", "error %"]))
-    print("\n## Reconstruction vs one GEMM of the same shapes (float32, one channel)\n")
-    print(
+    out("\n## Table 1: log Y relative projection errors [%] (FMF: own 128 eigen-ABRDFs)\n")
+    out(markdown_table(t1_rows, t1_cols))
+    out(f"\n## Table 2: log Y relative reconstruction errors [%] from {pm_count} samples\n")
+    out(markdown_table(t2_rows, t2_cols))
+    out("\n## kappa(M U) of the plans (log Y basis)\n")
+    out(markdown_table(t2_rows, k_cols))
+    out("\n## Run time and peak RSS\n")
+    out(markdown_table(timings, ["class", "model", "phase", "s", "peak MB", "note"]))
+    out("\n## kappa tracking in Algorithm 1 (same basis, seed and steps per model)\n")
+    out(
+        markdown_table(
+            kappa_rows,
+            [
+                "model",
+                "k",
+                "method",
+                "steps",
+                "ms / step",
+                "speed-up vs dense",
+                "accepted",
+                "final kappa",
+            ],
+        )
+    )
+    out("\n## Step budget of Algorithm 1 (ABRDF, " + structured + ")\n")
+    out(markdown_table(budget_rows, ["steps", "plan s", "error %"]))
+    out("\n## Reconstruction vs one GEMM of the same shapes (float32, one channel)\n")
+    out(
         markdown_table(
             perf_rows,
             ["model", "shape", "reconstruct s", "GEMM s", "ratio", "GEMM GFLOP", "target ratio"],
@@ -573,9 +627,9 @@ def main(argv: list[str] | None = None) -> int:
             r["class"] for r in t2_rows if better(r, "ABTF optimised", "ABTF pmap7")
         ],
     }
-    print("\n## Claims\n")
+    out("\n## Claims\n")
     for claim, where_true in verdict.items():
-        print(f"- {claim}: {len(where_true)}/{len(t2_rows)} classes ({', '.join(where_true)})")
+        out(f"- {claim}: {len(where_true)}/{len(t2_rows)} classes ({', '.join(where_true)})")
     payload = {
         "config": {
             "classes": classes,
@@ -593,12 +647,14 @@ def main(argv: list[str] | None = None) -> int:
         "table2": t2_rows,
         "timings": timings,
         "budget": budget_rows,
+        "kappa_methods": kappa_rows,
         "samples_series": samples_series,
         "perf": perf_rows,
         "claims": verdict,
     }
     path = save(name, payload)
-    print(f"\nwrote {path} and {name}_{{samples,time,figure4}}.png in {RESULTS}")
+    (RESULTS / f"{name}.md").write_text("\n".join(md) + "\n")
+    print(f"\nwrote {path}, {name}.md and {name}_{{samples,time,figure4}}.png in {RESULTS}")
     return 0
 
 

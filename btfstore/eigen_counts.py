@@ -27,7 +27,6 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-
 #: Poles closer to ``mu`` than this times ``max(lam_max, |mu|)`` are kept out of ``C(mu)``.
 NEAR = 1e-3
 #: At most this many near poles go into the bordered matrix (the nearest ones).

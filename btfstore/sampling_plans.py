@@ -400,6 +400,7 @@ def optimise_plan(
             raise SchemaError("the start plan measures some (light, view) pair twice")
     in_plan = np.zeros(units.shape[0], bool)
     in_plan[chosen] = True
+
     def new_tracker():
         return make_tracker(
             gram(chosen), kappa_method, rows_per_swap=per_unit * A.shape[1], dense_max=dense_max
