@@ -90,11 +90,30 @@ def _pct(x: float | None) -> str | float:
 
 # --------------------------------------------------------------------------- experiment
 
+#: Block products of the error passes (the solve and every sum stay float64): float32 halves
+#: their time and changes the reported errors by ~1e-6 of their value.
+DTYPE = np.float32
+_PROJ: dict[tuple, float] = {}
+
+
+def projection_error(model, entry, rank: int | None = None) -> float:
+    """Projection error of a test material on a model's first ``rank`` vectors (memoised).
+
+    Table 1 asks for 1024 and 2048 ABTFs and Table 2 for 1.5 n_s; when the
+    data caps all of them at one rank, the error pass runs once.
+    """
+    from btfstore.sparse_errors import model_projection_error
+
+    k = min(int(rank or model.ranks[0]), model.ranks[0])
+    key = (model.cluster, model.patch_size, model.fit_stride, entry.path, entry.group, k)
+    if key not in _PROJ:
+        _PROJ[key] = model_projection_error(model, entry.path, entry.group, rank=k, dtype=DTYPE)
+    return _PROJ[key]
+
 
 def table1_row(cls, entry, abrdf, abtf, ranks, abtf_ranks, fmf_rank) -> dict[str, Any]:
     from btfstore.matrix import BTFMatrix
     from btfstore.merge import fit_model
-    from btfstore.sparse_errors import model_projection_error
 
     row: dict[str, Any] = {"class": cls}
     B = BTFMatrix(entry.path, entry.group, channels=(0,), color_model=abrdf.color_model)
@@ -103,19 +122,19 @@ def table1_row(cls, entry, abrdf, abtf, ranks, abtf_ranks, fmf_rank) -> dict[str
     row["FMF"] = _pct(np.linalg.norm(data - own.U @ (own.U.T @ data)) / np.linalg.norm(data))
     for k in ranks:
         ok = k <= abrdf.ranks[0]
-        row[f"ABRDF {k}"] = _pct(
-            model_projection_error(abrdf, entry.path, entry.group, rank=k) if ok else None
-        )
+        row[f"ABRDF {k}"] = _pct(projection_error(abrdf, entry, k) if ok else None)
+    row["ABRDF max rank"] = abrdf.ranks[0]
+    row["ABRDF max"] = _pct(projection_error(abrdf, entry))
     for k in abtf_ranks:
         kk = min(k, abtf.ranks[0])
-        row[f"ABTF {k}"] = _pct(model_projection_error(abtf, entry.path, entry.group, rank=kk))
+        row[f"ABTF {k}"] = _pct(projection_error(abtf, entry, kk))
         row[f"ABTF {k} rank"] = kk
     return row
 
 
 def table2_row(cls, entry, models, ns, steps, seed, timings) -> tuple[dict[str, Any], dict]:
     from btfstore.sampling_plans import plan_for_model, random_plan
-    from btfstore.sparse_errors import model_projection_error, reconstruction_error
+    from btfstore.sparse_errors import reconstruction_error
 
     row: dict[str, Any] = {"class": cls, "samples": ns}
     plans: dict[str, Any] = {}
@@ -123,7 +142,7 @@ def table2_row(cls, entry, models, ns, steps, seed, timings) -> tuple[dict[str, 
         k = int(min(model.ranks[0], max(1, frac * ns)))
         m = model.truncated(k)
         row[f"{label} k"] = k
-        row[f"{label} proj"] = _pct(model_projection_error(m, entry.path, entry.group))
+        row[f"{label} proj"] = _pct(projection_error(model, entry, k))
         pm = plan_for_model(m, device="pmap7")
         rnd = random_plan(pm.n_samples, n_light=m.n_light, n_view=m.n_view, seed=seed)
         with Phase() as ph:
@@ -150,7 +169,7 @@ def table2_row(cls, entry, models, ns, steps, seed, timings) -> tuple[dict[str, 
             plan.kappa = model_kappa(m, plan)
             try:
                 with Phase() as ph:
-                    err = reconstruction_error(m, entry.path, entry.group, plan=plan)
+                    err = reconstruction_error(m, entry.path, entry.group, plan=plan, dtype=DTYPE)
                 row[f"{label} {name}"] = _pct(err)
                 if name == "optimised":
                     timings.append(
@@ -191,7 +210,7 @@ def gemm_comparison(n_dir, k, ns, ny, nx, p, block_rows, seed) -> dict[str, Any]
         a, b = halo_rows(y0, y1, ny, p) if p > 1 else (y0, y1)
         images = rng.standard_normal((ns, 1, b - a, nx)).astype(np.float32)
         t0 = time.perf_counter()
-        out = recon.coded_block(images)[..., y0 - a : y1 - a, :]
+        out = recon.coded_block(images, rows=(y0 - a, y1 - a))
         t_rec += time.perf_counter() - t0
         m = PatchGrid(b - a, nx, p, 1).count if p > 1 else (b - a) * nx
         C = rng.standard_normal((k, m)).astype(np.float32)
@@ -259,7 +278,7 @@ def figure_samples(entry, models, counts, steps, seed) -> dict[str, Any]:
                     else random_plan(ns, n_light=m.n_light, n_view=m.n_view, seed=seed)
                 )
                 try:
-                    err = reconstruction_error(m, entry.path, entry.group, plan=plan)
+                    err = reconstruction_error(m, entry.path, entry.group, plan=plan, dtype=DTYPE)
                 except Exception:  # noqa: BLE001
                     err = float("nan")
                 out.setdefault(f"{label} {name} (k={k})", []).append((ns, err))
@@ -281,7 +300,7 @@ def figure_budget(entry, model, ns, budgets, seed) -> list[dict[str, Any]]:
         )
         seconds = time.perf_counter() - t0
         try:
-            err = reconstruction_error(model, entry.path, entry.group, plan=plan)
+            err = reconstruction_error(model, entry.path, entry.group, plan=plan, dtype=DTYPE)
         except Exception:  # noqa: BLE001
             err = float("nan")
         rows.append({"steps": b, "plan s": seconds, "error %": 100 * err})
@@ -376,6 +395,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--size", type=int, default=None, help="texels per side")
     ap.add_argument("--direction-step", type=int, default=None, help="every n-th Dome I direction")
     ap.add_argument("--patch", type=int, default=3)
+    ap.add_argument(
+        "--fit-stride",
+        type=int,
+        default=None,
+        help="step between ABTF training patches (default p: no overlap, as the paper)",
+    )
     ap.add_argument("--material-ranks", default=None, help="per-material ranks, e.g. 200,100,100")
     ap.add_argument("--steps", type=int, default=None, help="Algorithm 1 step budget")
     ap.add_argument("--seed", type=int, default=0)
@@ -458,7 +483,15 @@ def main(argv: list[str] | None = None) -> int:
         models = []
         for p in (1, args.patch):
             with Phase() as ph:
-                models.append(fit_cluster(members, patch_size=p, rank=2048, material_ranks=ranks_m))
+                models.append(
+                    fit_cluster(
+                        members,
+                        patch_size=p,
+                        fit_stride=args.fit_stride if p > 1 else None,
+                        rank=2048,
+                        material_ranks=ranks_m,
+                    )
+                )
             timings.append(
                 {
                     "class": cls,
@@ -571,6 +604,7 @@ def main(argv: list[str] | None = None) -> int:
     t1_cols = (
         ["class", "FMF"]
         + [f"ABRDF {k}" for k in table1_ranks]
+        + ["ABRDF max", "ABRDF max rank"]
         + ["ABTF 1024", "ABTF 1024 rank", "ABTF 2048", "ABTF 2048 rank"]
     )
     names = ["pmap7", "random", "optimised", "optimised from pmap7"]
@@ -637,6 +671,7 @@ def main(argv: list[str] | None = None) -> int:
             "size": size,
             "directions": len(sampling),
             "patch": args.patch,
+            "fit_stride": args.fit_stride or args.patch,
             "material_ranks": ranks_m,
             "steps": steps,
             "quick": q,

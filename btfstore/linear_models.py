@@ -2,7 +2,9 @@
 
 For each training material and each range-reduced channel (log Y, U/Y, V/Y)
 an eigenspace model is fitted to its columns — ABRDFs (``patch_size`` 1) or
-non-overlapping p x p ABTF patches — block by block over texel rows
+p x p ABTF patches (non-overlapping as in the paper; ``fit_stride < p`` takes
+overlapping ones, for crops too small to hold as many patches as the rank
+asks) — block by block over texel rows
 (:func:`btfstore.merge.fit_model` per block, merged pairwise in a tree). The
 per-material models (paper: 200 / 100 / 100 components) are then merged per
 cluster (:func:`btfstore.merge.merge_tree`) into the cluster basis (paper:
@@ -69,6 +71,8 @@ class LinearModel:
         Name of the sampling.
     plan
         Optional :class:`btfstore.sampling_plans.Plan`.
+    fit_stride
+        Step between the origins of the training patches (``p``: no overlap).
     """
 
     cluster: str
@@ -85,6 +89,10 @@ class LinearModel:
     plan: Any = None
     fit_seconds: float = float("nan")
     extra: dict[str, Any] = field(default_factory=dict)
+    fit_stride: int = 0
+
+    def __post_init__(self) -> None:
+        self.fit_stride = int(self.fit_stride or self.patch_size)
 
     @property
     def n_light(self) -> int:
@@ -119,19 +127,30 @@ class LinearModel:
         return replace(self, bases=bases, plan=None)
 
 
-def _aligned_ranges(ny: int, p: int, rows_per_block: int) -> list[tuple[int, int]]:
-    """Texel-row blocks of whole patch rows (rows past the last full patch row are dropped)."""
-    usable = (ny // p) * p
-    step = max(p, (max(rows_per_block, 1) // p) * p)
-    return [(y0, min(usable, y0 + step)) for y0 in range(0, usable, step)]
+def _aligned_ranges(
+    ny: int, p: int, origins_per_block: int, stride: int | None = None
+) -> list[tuple[int, int]]:
+    """Texel-row blocks ``(y0, y1)`` holding whole rows of patches with origins ``0, s, 2s, ...``.
+
+    Each block reads from its first patch-origin row to its last origin row
+    plus ``p`` (consecutive blocks overlap by ``p - s`` rows when ``s < p``);
+    texel rows past the last full patch are dropped.
+    """
+    s = int(stride or p)
+    n_origins = (ny - p) // s + 1
+    per = max(1, int(origins_per_block))
+    return [(i * s, (min(n_origins, i + per) - 1) * s + p) for i in range(0, n_origins, per)]
 
 
-def fit_patch_block(matrix: BTFMatrix, y0: int, y1: int, p: int, q: int) -> EigenModel:
-    """Eigenspace model (at most ``q`` components) of the non-overlapping patches of one block."""
+def fit_patch_block(
+    matrix: BTFMatrix, y0: int, y1: int, p: int, q: int, stride: int | None = None
+) -> EigenModel:
+    """Eigenspace model (at most ``q`` components) of the patches of one block (stride ``s``)."""
     B = matrix.read(y0, y1)
     nl, nv, _, _, nx = matrix.shape5
     images = B.reshape(nl * nv, y1 - y0, nx)
-    cols = extract_patches(images, PatchGrid(y1 - y0, nx, p, p)) if p > 1 else B
+    grid = PatchGrid(y1 - y0, nx, p, int(stride or p))
+    cols = extract_patches(images, grid) if p > 1 else B
     return fit_model(cols, q)
 
 
@@ -149,6 +168,7 @@ def material_model(
     rank: int,
     *,
     patch_size: int = 1,
+    fit_stride: int | None = None,
     color_model: dict[str, Any] | None = None,
     rows_per_block: int | None = None,
     oversample: int = 10,
@@ -165,11 +185,15 @@ def material_model(
     rank
         Components kept (capped by the rows and the number of columns).
     patch_size
-        p; patches are taken without overlap.
+        p.
+    fit_stride
+        Step between patch origins (default ``p``: without overlap, as the
+        paper; ``1``: every patch, ``p**2`` times the columns).
     color_model
         Range reduction configuration (``None``: data as stored).
     rows_per_block
-        Texel rows per block (rounded down to a multiple of p, at least p).
+        Texel rows per block (for ABTFs scaled down so a block holds about as
+        many values as an ABRDF block).
     oversample
         Extra components kept while merging blocks.
     scheduler
@@ -187,12 +211,16 @@ def material_model(
         raise SchemaError(
             f"{where(path, group)}: patch size {p} exceeds the {ny} x {nx} texels of the material"
         )
+    s = int(fit_stride or p)
+    if not 1 <= s <= p:
+        raise SchemaError(f"fit stride {s} must lie in 1 ... p = {p}")
     rows = rows_per_block or int(matrix.rows_per_block or ny)
-    if p > 1:  # patch columns are p**2 times taller: keep the block bounded
-        rows = max(p, rows // (p * p))
-    ranges = _aligned_ranges(ny, p, rows)
+    # a row of patch origins holds nx / s columns p**2 tall: p**2 / s values per texel;
+    # keep a block about as large as `rows` texel rows of ABRDFs (and as before for s = p)
+    per = max(1, rows * s // p**4) if p > 1 else rows
+    ranges = _aligned_ranges(ny, p, per, s)
     q = int(rank + max(oversample, 0))
-    model = get_runner(scheduler).map_tree(fit_patch_block, _Merge(q), matrix, ranges, p, q)
+    model = get_runner(scheduler).map_tree(fit_patch_block, _Merge(q), matrix, ranges, p, q, s)
     k = min(rank, model.S.size)
     return EigenModel(model.U[:, :k], model.S[:k], model.count, model.energy)
 
@@ -233,6 +261,7 @@ def fit_cluster(
     entries: Sequence[MaterialEntry],
     *,
     patch_size: int = 1,
+    fit_stride: int | None = None,
     rank: int = 2048,
     material_ranks: Sequence[int] = (200, 100, 100),
     color_model: str | dict[str, Any] | None = "yuv_log",
@@ -249,6 +278,9 @@ def fit_cluster(
         Training materials (one sampling).
     patch_size
         p of the ABTFs (1: ABRDFs; the paper uses 3).
+    fit_stride
+        Step between training patch origins (default p, no overlap, as the
+        paper; smaller for crops with fewer patches than ``material_ranks``).
     rank
         Vectors of each cluster basis (paper: 2048); capped by the data.
     material_ranks
@@ -312,6 +344,7 @@ def fit_cluster(
                     c,
                     int(ranks[c]),
                     patch_size=patch_size,
+                    fit_stride=fit_stride,
                     color_model=config,
                     rows_per_block=rows_per_block,
                     scheduler=scheduler,
@@ -334,6 +367,7 @@ def fit_cluster(
         view_phi=info["view_phi"],
         sampling=info["sampling"],
         fit_seconds=time.perf_counter() - t0,
+        fit_stride=int(fit_stride or patch_size),
     )
 
 
@@ -364,6 +398,7 @@ def basis_datasets(model: LinearModel, prefix: str | None = None) -> dict[str, A
             "view_phi": model.view_phi,
             "data_energy": float(b.energy),
             "data_columns": int(b.count),
+            "fit_stride": int(model.fit_stride),
         }
         if model.color_model is not None:
             attrs["color_model"] = json.dumps(model.color_model)
@@ -487,6 +522,7 @@ def read_model(path: str | os.PathLike, prefix: str | None = None) -> LinearMode
     model = LinearModel(
         cluster=str(attrs.get("cluster", prefix.rsplit("/", 1)[-1])),
         patch_size=int(attrs["patch_size"]),
+        fit_stride=int(attrs.get("fit_stride", 0)),
         channels=names,
         bases=bases,
         training=training,

@@ -37,7 +37,7 @@ import numpy as np
 from formats.errors import NumericalError, SchemaError
 
 from .measurements import ArrayMeasurement, StoredMeasurement, _space_of, stored_measurement
-from .patches import PatchGrid, blend_patches, extract_patches, halo_rows
+from .patches import PatchGrid, extract_patches, halo_rows
 from .sampling_plans import MAX_KAPPA, Plan, check_sample_count, measured_rows
 from .sparse_solve import (
     DEFAULT_RCOND,
@@ -108,18 +108,51 @@ class Reconstructor:
         grid = PatchGrid(by, nx, p, 1)
         return self.P[channel] @ extract_patches(images, grid), grid
 
-    def coded_block(self, coded: np.ndarray) -> np.ndarray:
-        """Reconstructed coded values (n_light, n_view, channels, by, nx) of a measured block."""
+    def coded_block(
+        self,
+        coded: np.ndarray,
+        channels: list[int] | None = None,
+        rows: tuple[int, int] | None = None,
+    ) -> np.ndarray:
+        """Reconstructed coded values (n_light, n_view, channels, rows, nx) of a measured block.
+
+        ``channels`` restricts the work to some coded channels (e.g. ``[0]``
+        for an error in log Y); ``rows = (r0, r1)`` to texel rows ``r0:r1`` of
+        the block (the rest is a halo that only supplies patches).
+
+        ABTFs are blended inside one product: texel ``t`` averages
+        ``U_o c_{t - o}`` over the patch offsets ``o``, which is
+        ``U.reshape(n_dir, p^2 k) @ S`` with ``S`` stacking, per offset, the
+        coefficients of the patch with origin ``t - o`` (zero where it does
+        not exist), divided by the texel's coverage — the flops of ``U @ C``
+        for the patches without its ``p^2``-times larger output or a blend pass.
+        """
         ns, nc, by, nx = coded.shape
-        out = np.empty((self.n_light * self.n_view, nc, by, nx), np.float64)
-        for c in range(nc):
+        r0, r1 = rows if rows is not None else (0, by)
+        chans = list(range(nc)) if channels is None else [int(c) for c in channels]
+        n_dir = self.n_light * self.n_view
+        p = self.patch_size
+        out = np.empty((n_dir, len(chans), r1 - r0, nx), np.float64)
+        for i, c in enumerate(chans):
             C, grid = self.coefficients(coded, c)
-            X = self.U[c] @ C
             if grid is None:
-                out[:, c] = X.reshape(-1, by, nx)
-            else:
-                out[:, c] = blend_patches(X, grid)
-        return out.reshape(self.n_light, self.n_view, nc, by, nx)
+                out[:, i] = (self.U[c] @ C[:, r0 * nx : r1 * nx]).reshape(n_dir, r1 - r0, nx)
+                continue
+            k = C.shape[0]
+            gy, gx = grid.shape
+            Cw = C.reshape(k, gy, gx)
+            S = np.zeros((p * p, k, r1 - r0, nx), C.dtype)
+            for py in range(p):
+                # output row y (block coordinates) takes the patch with origin row y - py
+                lo, hi = max(r0, py), min(r1, py + gy)
+                if hi <= lo:
+                    continue
+                for px in range(p):
+                    S[py * p + px, :, lo - r0 : hi - r0, px : px + gx] = Cw[:, lo - py : hi - py]
+            X = self.U[c].reshape(n_dir, p * p * k) @ S.reshape(p * p * k, -1)
+            cov = grid.coverage()[r0:r1]
+            out[:, i] = X.reshape(n_dir, r1 - r0, nx) / cov[None]
+        return out.reshape(self.n_light, self.n_view, len(chans), r1 - r0, nx)
 
     def residual_sums(self, coded: np.ndarray) -> np.ndarray:
         """(channels, 2): ``||M U C - B~||^2`` and ``||B~||^2`` of a measured block."""
@@ -215,12 +248,23 @@ def make_reconstructor(
 
 
 def reconstruct_rows(
-    measurement: Any, recon: Reconstructor, y0: int, y1: int, *, decode: bool = True
+    measurement: Any,
+    recon: Reconstructor,
+    y0: int,
+    y1: int,
+    *,
+    decode: bool = True,
+    channels: list[int] | None = None,
 ) -> np.ndarray:
-    """Reconstructed (n_light, n_view, channels, y1 - y0, nx) float32 of texel rows ``y0:y1``."""
+    """Reconstructed (n_light, n_view, channels, y1 - y0, nx) float32 of texel rows ``y0:y1``.
+
+    ``channels`` (coded, only with ``decode=False``) restricts the work to those channels.
+    """
+    if channels is not None and decode and recon.color_model is not None:
+        raise ValueError("decoding needs every coded channel; pass decode=False with channels")
     ny = measurement.shape[0]
     a, b = halo_rows(y0, y1, ny, recon.patch_size) if recon.patch_size > 1 else (y0, y1)
-    coded = recon.coded_block(measurement.read(a, b))[:, :, :, y0 - a : y1 - a]
+    coded = recon.coded_block(measurement.read(a, b), channels, rows=(y0 - a, y1 - a))
     if decode and recon.color_model is not None:
         from formats.color_models import color_model_from_config
 

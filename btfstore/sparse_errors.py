@@ -41,8 +41,12 @@ def relative_error(estimate: np.ndarray, reference: np.ndarray) -> float:
 
 
 def project_abtf(images: np.ndarray, U: np.ndarray, p: int) -> np.ndarray:
-    """Project every p x p patch of (n, ny, nx) images onto ``U`` and blend: (n, ny, nx)."""
+    """Project every p x p patch of (n, ny, nx) images onto ``U`` and blend: (n, ny, nx).
+
+    The products run in ``U``'s dtype.
+    """
     n, ny, nx = images.shape
+    images = np.asarray(images, U.dtype)
     if p == 1:
         X = images.reshape(n, -1)
         return (U @ (U.T @ X)).reshape(n, ny, nx)
@@ -60,13 +64,18 @@ def _abtf_projection_block(
     B = matrix.read(a, b)
     images = B.reshape(nl * nv, b - a, nx)
     proj = project_abtf(images, U, p)[:, y0 - a : y1 - a]
-    ref = images[:, y0 - a : y1 - a]
-    R = proj - ref
+    ref = np.asarray(images[:, y0 - a : y1 - a], np.float64)
+    R = proj - ref  # float64 whatever the product dtype
     return float(np.sum(R * R)), float(np.sum(ref * ref))
 
 
 def abtf_projection_error(
-    matrix: BTFMatrix, U: np.ndarray, patch_size: int, *, scheduler: Any = None
+    matrix: BTFMatrix,
+    U: np.ndarray,
+    patch_size: int,
+    *,
+    scheduler: Any = None,
+    dtype: Any = np.float64,
 ) -> float:
     """Relative projection error of a one-channel BTF matrix onto an ABTF basis (all patches).
 
@@ -78,10 +87,12 @@ def abtf_projection_error(
         (n * p**2, k) eigen-ABTFs.
     patch_size
         p (1 gives the ABRDF projection error).
+    dtype
+        Of the block products (float32: half the time; the sums stay float64).
     """
     from .distributed import get_runner
 
-    U = np.asarray(U, np.float64)
+    U = np.asarray(U, dtype)
     r2, b2 = get_runner(scheduler).map_reduce(
         _abtf_projection_block, matrix, matrix.block_ranges(), U, int(patch_size)
     )
@@ -96,11 +107,12 @@ def model_projection_error(
     channel: int = 0,
     rank: int | None = None,
     scheduler: Any = None,
+    dtype: Any = np.float64,
 ) -> float:
     """Table 1: projection error of a stored test material on a model's channel basis."""
     matrix = BTFMatrix(os.fspath(path), group, channels=(channel,), color_model=model.color_model)
     return abtf_projection_error(
-        matrix, model.basis(channel, rank), model.patch_size, scheduler=scheduler
+        matrix, model.basis(channel, rank), model.patch_size, scheduler=scheduler, dtype=dtype
     )
 
 
@@ -109,9 +121,10 @@ def _reconstruction_block(
 ) -> tuple[float, float]:
     from .reconstruct import reconstruct_rows
 
-    est = reconstruct_rows(measurement, recon, y0, y1, decode=False)  # (nl, nv, nc, by, nx)
+    # only the compared channel is reconstructed: (nl, nv, 1, by, nx)
+    est = reconstruct_rows(measurement, recon, y0, y1, decode=False, channels=[channel])
     ref = matrix.read(y0, y1)  # (nl * nv, by * nx) of the channel
-    e = np.asarray(est[:, :, channel], np.float64).reshape(ref.shape[0], -1)
+    e = np.asarray(est[:, :, 0], np.float64).reshape(ref.shape[0], -1)
     R = e - ref
     return float(np.sum(R * R)), float(np.sum(ref * ref))
 
@@ -127,6 +140,7 @@ def reconstruction_error(
     rcond: float | None = None,
     noise: Any = None,
     scheduler: Any = None,
+    dtype: Any = np.float64,
 ) -> float:
     """Table 2: reconstruct a stored full BTF from its plan samples; error in one coded channel.
 
@@ -141,6 +155,9 @@ def reconstruction_error(
     noise
         Optional callable ``noise(images) -> images`` applied to the linear
         measured images (e.g. shot noise).
+    dtype
+        Of the block products (float32: half the time; the solve and the
+        error sums stay float64).
     """
     from .distributed import get_runner
     from .reconstruct import (
@@ -151,7 +168,7 @@ def reconstruction_error(
     )
 
     recon = make_reconstructor(
-        model, plan, rank=rank, rcond=DEFAULT_RCOND if rcond is None else rcond
+        model, plan, rank=rank, rcond=DEFAULT_RCOND if rcond is None else rcond, dtype=dtype
     )
     plan = plan if plan is not None else model.plan
     measurement: Any = stored_measurement(path, group, model, plan)

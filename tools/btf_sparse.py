@@ -20,6 +20,13 @@ def _echo_json(data: object) -> None:
 @click.option(
     "--patch", "patch", default=1, show_default=True, help="ABTF patch size p (1: ABRDFs)."
 )
+@click.option(
+    "--fit-stride",
+    default=None,
+    type=int,
+    help="Step between training patch origins (default p: no overlap, as the paper; "
+    "1: every patch, for crops holding fewer patches than the material ranks).",
+)
 @click.option("--rank", default=2048, show_default=True, help="Basis vectors per channel.")
 @click.option(
     "--material-ranks",
@@ -43,6 +50,7 @@ def fit_basis(
     db: tuple[str, ...],
     cluster: str,
     patch: int,
+    fit_stride: int | None,
     rank: int,
     material_ranks: str,
     color_model: str,
@@ -73,6 +81,7 @@ def fit_basis(
             model = fit_cluster(
                 members,
                 patch_size=patch,
+                fit_stride=fit_stride,
                 rank=rank,
                 material_ranks=ranks,
                 color_model=None if color_model == "rgb" else color_model,
@@ -87,6 +96,7 @@ def fit_basis(
         "groups": groups,
         "cluster": cluster,
         "patch_size": patch,
+        "fit_stride": model.fit_stride,
         "ranks": model.ranks,
         "training_materials": model.training,
         "seconds": model.fit_seconds,

@@ -16,12 +16,12 @@ def _coded(entry, channel, model):
     return BTFMatrix(entry.path, entry.group, channels=(channel,), color_model=model.color_model)
 
 
-def _cluster_matrix(members, c, model, p):
+def _cluster_matrix(members, c, model, p, stride=None):
     blocks = []
     for e in members:
         B = _coded(e, c, model).read(0, 8)
         if p > 1:
-            B = extract_patches(B.reshape(-1, 8, 8), PatchGrid(8, 8, p, p))
+            B = extract_patches(B.reshape(-1, 8, 8), PatchGrid(8, 8, p, stride or p))
         blocks.append(B)
     return np.hstack(blocks)
 
@@ -45,6 +45,29 @@ def test_cluster_basis_equals_svd_of_the_concatenated_data(tiny_db, tiny_models)
             # the same subspace as the SVD's leading vectors
             cosines = np.linalg.svd(W[:, :k].T @ U, compute_uv=False)
             np.testing.assert_allclose(cosines, 1, atol=1e-6)
+
+
+@pytest.mark.parametrize("rows_per_block", [None, 162])
+def test_overlapping_training_patches_equal_the_svd_of_all_patches(tiny_db, rows_per_block):
+    """fit_stride=1: every 3x3 patch (36 per 8x8 material), also over blocks of 2 patch rows."""
+    train, _ = tiny_db.split(1)
+    members = train.cluster("leather")
+    model = fit_cluster(
+        members,
+        patch_size=3,
+        fit_stride=1,
+        rank=60,
+        material_ranks=[36],
+        rows_per_block=rows_per_block,  # 162 = 2 rows of patch origins per block (halo of 2)
+    )
+    assert model.fit_stride == 1
+    for c in range(3):
+        D = _cluster_matrix(members, c, model, 3, stride=1)
+        assert D.shape[1] == 2 * 36
+        s = np.linalg.svd(D, compute_uv=False)
+        np.testing.assert_allclose(model.bases[c].S, s[: model.ranks[c]], rtol=1e-8)
+    with pytest.raises(SchemaError, match="fit stride 4"):
+        fit_cluster(members, patch_size=3, fit_stride=4, rank=8, material_ranks=[4])
 
 
 def test_truncated_per_material_fits_stay_near_the_optimum(tiny_db, tiny_models):
@@ -73,6 +96,7 @@ def test_model_round_trip(tmp_path, tiny_models):
     assert groups == [f"/btf_basis/leather/{n}" for n in ("logY", "U_Y", "V_Y")]
     back = read_model(tmp_path / "b.h5")
     assert back.patch_size == 3 and back.channels == model.channels
+    assert back.fit_stride == 3  # the paper's non-overlapping training patches
     assert back.color_model == model.color_model and back.plan is None
     np.testing.assert_allclose(back.basis(1), model.basis(1), atol=1e-6)  # stored float32
     np.testing.assert_array_equal(back.light_theta, model.light_theta)
