@@ -173,6 +173,7 @@ def material_model(
     rows_per_block: int | None = None,
     oversample: int = 10,
     scheduler: Any = None,
+    fit_bytes: int = 512 * 2**20,
 ) -> EigenModel:
     """Eigenspace model of one coded channel of one stored material (ABRDFs or p x p ABTFs).
 
@@ -192,8 +193,10 @@ def material_model(
     color_model
         Range reduction configuration (``None``: data as stored).
     rows_per_block
-        Texel rows per block (for ABTFs scaled down so a block holds about as
-        many values as an ABRDF block).
+        Texel rows per block; for ABTFs a block holds as many patch columns
+        as that many texel rows hold ABRDFs (``rows * s`` patch-origin rows).
+        Default: blocks of about ``fit_bytes`` of float64 columns (a 32 x 32
+        Dome I material is one block).
     oversample
         Extra components kept while merging blocks.
     scheduler
@@ -214,10 +217,15 @@ def material_model(
     s = int(fit_stride or p)
     if not 1 <= s <= p:
         raise SchemaError(f"fit stride {s} must lie in 1 ... p = {p}")
-    rows = rows_per_block or int(matrix.rows_per_block or ny)
-    # a row of patch origins holds nx / s columns p**2 tall: p**2 / s values per texel;
-    # keep a block about as large as `rows` texel rows of ABRDFs (and as before for s = p)
-    per = max(1, rows * s // p**4) if p > 1 else rows
+    if rows_per_block:
+        # a row of patch origins holds about nx / s patch columns: as many columns as
+        # `rows_per_block` texel rows hold ABRDFs
+        per = max(1, int(rows_per_block) * s) if p > 1 else int(rows_per_block)
+    else:
+        # blocks of about fit_bytes of float64 columns: fewer, larger blocks mean fewer
+        # merges, and every merge of these tall models costs O(rows k^2) whatever its width
+        cols_per_row = nx if p == 1 else (nx - p) // s + 1
+        per = max(1, int(fit_bytes) // (8 * nl * nv * p * p * cols_per_row))
     ranges = _aligned_ranges(ny, p, per, s)
     q = int(rank + max(oversample, 0))
     model = get_runner(scheduler).map_tree(fit_patch_block, _Merge(q), matrix, ranges, p, q, s)

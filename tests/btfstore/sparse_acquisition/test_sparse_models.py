@@ -47,7 +47,7 @@ def test_cluster_basis_equals_svd_of_the_concatenated_data(tiny_db, tiny_models)
             np.testing.assert_allclose(cosines, 1, atol=1e-6)
 
 
-@pytest.mark.parametrize("rows_per_block", [None, 162])
+@pytest.mark.parametrize("rows_per_block", [None, 2])
 def test_overlapping_training_patches_equal_the_svd_of_all_patches(tiny_db, rows_per_block):
     """fit_stride=1: every 3x3 patch (36 per 8x8 material), also over blocks of 2 patch rows."""
     train, _ = tiny_db.split(1)
@@ -58,7 +58,7 @@ def test_overlapping_training_patches_equal_the_svd_of_all_patches(tiny_db, rows
         fit_stride=1,
         rank=60,
         material_ranks=[36],
-        rows_per_block=rows_per_block,  # 162 = 2 rows of patch origins per block (halo of 2)
+        rows_per_block=rows_per_block,  # 2: blocks of 2 patch-origin rows (overlapping by 2)
     )
     assert model.fit_stride == 1
     for c in range(3):
