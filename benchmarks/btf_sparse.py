@@ -197,7 +197,10 @@ def gemm_comparison(n_dir, k, ns, ny, nx, p, block_rows, seed) -> dict[str, Any]
 
     rng = np.random.default_rng(seed)
     rows = n_dir * p * p
-    U = np.linalg.qr(rng.standard_normal((rows, k)).astype(np.float32))[0]
+    # a Gaussian basis scaled to unit-norm columns (kappa ~1.2 at these shapes): the timing of
+    # the products does not depend on exact orthonormality, and this needs no QR of 1.7 GB
+    U = rng.standard_normal((rows, k), dtype=np.float32)
+    U *= np.float32(1.0 / np.sqrt(rows))
     dirs = np.sort(rng.choice(n_dir, ns, replace=False))
     MU = measured_rows(U, dirs, p).astype(np.float64)
     P = np.linalg.pinv(MU).astype(np.float32)
@@ -307,7 +310,43 @@ def figure_budget(entry, model, ns, budgets, seed) -> list[dict[str, Any]]:
     return rows
 
 
-def figure4(entries, plans_by_class, path_png) -> None:
+FIG4_COLUMNS = [
+    "ground truth",
+    "ABRDF pmap7",
+    "ABRDF optimised",
+    "ABTF optimised",
+    "ABTF pmap7",
+    "20x |truth - ABTF opt.|",
+]
+
+
+def figure4_images(entry, plans) -> list[np.ndarray]:
+    """One class's row of Figure 4: (3, y, x) linear RGB images at light 45 deg, view 20 deg."""
+    from btfstore.reconstruct import make_reconstructor, reconstruct_rows, stored_measurement
+    from formats import store
+
+    m0 = plans["ABRDF"][0]
+    li = int(np.argmin(np.abs(m0.light_theta - np.radians(45))))
+    vi = int(np.argmin(np.abs(m0.view_theta - np.radians(20))))
+    ds = store.open_dataset(entry.path, entry.group)
+    truth = np.asarray(ds.reflectance[li, vi].values, np.float64)  # (3, y, x)
+    ds.close()
+    ny = truth.shape[1]
+    images = [truth]
+    for label, which in (("ABRDF", 1), ("ABRDF", 2), ("ABTF", 2), ("ABTF", 1)):
+        m, plan = plans[label][0], plans[label][which]
+        try:
+            rec = make_reconstructor(m, plan)
+            meas = stored_measurement(entry.path, entry.group, m, plan)
+            img = reconstruct_rows(meas, rec, 0, ny)[li, vi].astype(np.float64)
+        except Exception:  # noqa: BLE001
+            img = np.zeros_like(truth)
+        images.append(img)
+    images.append(20 * np.abs(truth - images[3]))
+    return images
+
+
+def figure4(rows: list[tuple[str, list[np.ndarray]]], path_png) -> None:
     """Ground truth, ABRDF pmap7/optimised, ABTF optimised/pmap7, 20x |truth - ABTF optimised|."""
     import matplotlib
 
@@ -315,43 +354,17 @@ def figure4(entries, plans_by_class, path_png) -> None:
     import matplotlib.pyplot as plt
 
     from btfstore.preview import tone_map
-    from btfstore.reconstruct import make_reconstructor, reconstruct_rows, stored_measurement
-    from formats import store
 
-    cols = [
-        "ground truth",
-        "ABRDF pmap7",
-        "ABRDF optimised",
-        "ABTF optimised",
-        "ABTF pmap7",
-        "20x |truth - ABTF opt.|",
-    ]
+    cols = FIG4_COLUMNS
     fig, axes = plt.subplots(
-        len(entries), len(cols), figsize=(2.2 * len(cols), 2.2 * len(entries)), squeeze=False
+        len(rows), len(cols), figsize=(2.2 * len(cols), 2.2 * len(rows)), squeeze=False
     )
-    for r, (cls, entry) in enumerate(entries):
-        plans = plans_by_class[cls]
-        m0 = plans["ABRDF"][0]
-        li = int(np.argmin(np.abs(m0.light_theta - np.radians(45))))
-        vi = int(np.argmin(np.abs(m0.view_theta - np.radians(20))))
-        ds = store.open_dataset(entry.path, entry.group)
-        truth = np.asarray(ds.reflectance[li, vi].values, np.float64)  # (3, y, x)
-        ds.close()
-        ny = truth.shape[1]
-        images = [truth]
-        for label, which in (("ABRDF", 1), ("ABRDF", 2), ("ABTF", 2), ("ABTF", 1)):
-            m, plan = plans[label][0], plans[label][which]
-            try:
-                rec = make_reconstructor(m, plan)
-                meas = stored_measurement(entry.path, entry.group, m, plan)
-                img = reconstruct_rows(meas, rec, 0, ny)[li, vi].astype(np.float64)
-            except Exception:  # noqa: BLE001
-                img = np.zeros_like(truth)
-            images.append(img)
-        images.append(20 * np.abs(truth - images[3]))
+    for r, (cls, images) in enumerate(rows):
         for c, img in enumerate(images):
             ax = axes[r, c]
-            ax.imshow(tone_map(np.moveaxis(img, 0, -1), 1.0), interpolation="nearest")
+            with np.errstate(over="ignore", invalid="ignore"):
+                shown = tone_map(np.moveaxis(np.nan_to_num(img, posinf=0.0), 0, -1), 1.0)
+            ax.imshow(shown, interpolation="nearest")
             ax.set_xticks([])
             ax.set_yticks([])
             if r == 0:
@@ -475,8 +488,11 @@ def main(argv: list[str] | None = None) -> int:
         }
     )
     train, test = db.split(1)
-    t1_rows, t2_rows, plans_by_class, fig4_entries = [], [], {}, []
-    models_by_class = {}
+    t1_rows, t2_rows, fig4_rows = [], [], []
+    cls0 = classes[0]
+    structured = next((c for c in ("leather", "stone", "carpet", "gravel") if c in classes), cls0)
+    entry_s = models_s = None
+    kappa_rows: list[dict[str, Any]] = []
     table1_ranks = [128, 256, 512, 1024, 2048]
     for cls in classes:
         members = train.cluster(cls)
@@ -503,8 +519,6 @@ def main(argv: list[str] | None = None) -> int:
                 }
             )
         entry = test.cluster(cls)[0]
-        models_by_class[cls] = (entry, models)
-        fig4_entries.append((cls, entry))
         t1_rows.append(
             table1_row(
                 cls,
@@ -523,40 +537,35 @@ def main(argv: list[str] | None = None) -> int:
         pm_count = pm.n_samples
         row, plans = table2_row(cls, entry, models, pm_count, steps, args.seed, timings)
         t2_rows.append(row)
-        plans_by_class[cls] = plans
+        fig4_rows.append((cls, figure4_images(entry, plans)))
+        if cls == cls0:
+            # the kappa trackers of Algorithm 1 side by side, and a timed end-to-end
+            # reconstruction into a btf store (first class, both models)
+            from btfstore.reconstruct import reconstruct, stored_measurement
+
+            for label in ("ABRDF", "ABTF"):
+                m, _, opt, _ = plans[label]
+                kappa_rows += kappa_methods(label, m, pm_count, max(50, steps // 10), args.seed)
+                meas = stored_measurement(entry.path, entry.group, m, opt)
+                with Phase() as ph:
+                    rep = reconstruct(m, meas, work / f"rec_{label}.h5", plan=opt, overwrite=True)
+                timings.append(
+                    {
+                        "class": cls,
+                        "model": label,
+                        "phase": "reconstruct -> btf store",
+                        "s": ph.seconds,
+                        "peak MB": ph.peak,
+                        "note": f"kappa {rep.kappa[0]:.3g}, residual {rep.residual[0]:.3g}",
+                    }
+                )
+        if cls == structured:  # the figures' class; other models are dropped (GBs each)
+            entry_s, models_s = entry, models
+        del models, plans
         print(f"  {cls}: done ({time.strftime('%H:%M:%S')})", flush=True)
-
-    # the kappa trackers of Algorithm 1 side by side (first class, both models)
-    kappa_rows = []
-    for label in ("ABRDF", "ABTF"):
-        m = plans_by_class[classes[0]][label][0]
-        kappa_rows += kappa_methods(label, m, pm_count, max(50, steps // 10), args.seed)
-
-    # timed end-to-end reconstruction into a store (first class, both models)
-    from btfstore.reconstruct import reconstruct, stored_measurement
-
-    cls0 = classes[0]
-    entry0 = models_by_class[cls0][0]
-    for label in ("ABRDF", "ABTF"):
-        m, _, opt, _ = plans_by_class[cls0][label]
-        meas = stored_measurement(entry0.path, entry0.group, m, opt)
-        with Phase() as ph:
-            rep = reconstruct(m, meas, work / f"rec_{label}.h5", plan=opt, overwrite=True)
-        timings.append(
-            {
-                "class": cls0,
-                "model": label,
-                "phase": "reconstruct -> btf store",
-                "s": ph.seconds,
-                "peak MB": ph.peak,
-                "note": f"kappa {rep.kappa[0]:.3g}, residual {rep.residual[0]:.3g}",
-            }
-        )
 
     # figures
     RESULTS.mkdir(parents=True, exist_ok=True)
-    structured = next((c for c in ("leather", "stone", "carpet", "gravel") if c in classes), cls0)
-    entry_s, models_s = models_by_class[structured]
     counts = sorted({int(pm_count * f) for f in (0.25, 0.5, 1.0, 2.0)})
     samples_series = figure_samples(entry_s, models_s, counts, steps, args.seed)
     plot_lines(
@@ -581,8 +590,19 @@ def main(argv: list[str] | None = None) -> int:
         f"{structured}: time vs error over the step budget",
         RESULTS / f"{name}_time.png",
     )
-    figure4(fig4_entries, plans_by_class, RESULTS / f"{name}_figure4.png")
+    figure4(fig4_rows, RESULTS / f"{name}_figure4.png")
+    del entry_s, models_s
+    import gc
 
+    gc.collect()
+
+    def write_report(perf_rows: list[dict[str, Any]]) -> None:
+        report(
+            name, args, q, size, sampling, ranks_m, steps, perf, classes, pm_count, structured,
+            t1_rows, t2_rows, timings, kappa_rows, budget_rows, samples_series, perf_rows,
+        )  # fmt: skip
+
+    write_report([])  # the tables and figures, before the long GEMM comparison
     # performance: reconstruction vs GEMM of the same shapes
     perf_rows = []
     for p in (1, args.patch):
@@ -593,8 +613,17 @@ def main(argv: list[str] | None = None) -> int:
                 perf["n_dir"], k, perf["ns"], side, side, p, max(1, 8 // p) * 4, args.seed
             )
         )
+        print(f"  GEMM comparison p={p}: done ({time.strftime('%H:%M:%S')})", flush=True)
+    write_report(perf_rows)
+    return 0
 
-    # report
+
+def report(
+    name, args, q, size, sampling, ranks_m, steps, perf, classes, pm_count, structured,
+    t1_rows, t2_rows, timings, kappa_rows, budget_rows, samples_series, perf_rows,
+) -> None:  # fmt: skip
+    """Print the tables, write ``results/<name>.json`` and ``.md``."""
+    table1_ranks = [128, 256, 512, 1024, 2048]
     md: list[str] = []
 
     def out(text: str) -> None:
@@ -690,7 +719,6 @@ def main(argv: list[str] | None = None) -> int:
     path = save(name, payload)
     (RESULTS / f"{name}.md").write_text("\n".join(md) + "\n")
     print(f"\nwrote {path}, {name}.md and {name}_{{samples,time,figure4}}.png in {RESULTS}")
-    return 0
 
 
 if __name__ == "__main__":
