@@ -339,8 +339,8 @@ def figure4_images(entry, plans) -> list[np.ndarray]:
             rec = make_reconstructor(m, plan)
             meas = stored_measurement(entry.path, entry.group, m, plan)
             img = reconstruct_rows(meas, rec, 0, ny)[li, vi].astype(np.float64)
-        except Exception:  # noqa: BLE001
-            img = np.zeros_like(truth)
+        except Exception:  # noqa: BLE001 - e.g. a reconstruction that overflows; shown as such
+            img = np.full_like(truth, np.nan)
         images.append(img)
     images.append(20 * np.abs(truth - images[3]))
     return images
@@ -362,9 +362,11 @@ def figure4(rows: list[tuple[str, list[np.ndarray]]], path_png) -> None:
     for r, (cls, images) in enumerate(rows):
         for c, img in enumerate(images):
             ax = axes[r, c]
-            with np.errstate(over="ignore", invalid="ignore"):
-                shown = tone_map(np.moveaxis(np.nan_to_num(img, posinf=0.0), 0, -1), 1.0)
+            failed = bool(np.isnan(img).all())
+            shown = tone_map(np.moveaxis(np.nan_to_num(img), 0, -1), 1.0)
             ax.imshow(shown, interpolation="nearest")
+            if failed:
+                ax.set_xlabel("fails (overflows)", fontsize=7)
             ax.set_xticks([])
             ax.set_yticks([])
             if r == 0:

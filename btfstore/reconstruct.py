@@ -268,8 +268,27 @@ def reconstruct_rows(
     if decode and recon.color_model is not None:
         from formats.color_models import color_model_from_config
 
-        coded = color_model_from_config(recon.color_model).decode(coded, axis=2)
+        with np.errstate(over="ignore"):
+            coded = color_model_from_config(recon.color_model).decode(coded, axis=2)
+    _check_float32_range(coded, y0, recon)
     return np.asarray(coded, np.float32)
+
+
+def _check_float32_range(values: np.ndarray, y0: int, recon: Reconstructor) -> None:
+    """Raise where a reconstructed value is not finite in float32 (say which and how many)."""
+    big = np.finfo(np.float32).max
+    bad = ~(np.abs(values) <= big)  # also NaN
+    if not bad.any():
+        return
+    li, vi, c, y, x = (int(i[0]) for i in np.nonzero(bad))
+    raise NumericalError(
+        f"reconstruction: {int(bad.sum())} values of texel rows {y0}:{y0 + values.shape[3]} "
+        f"are not finite in float32 (first at light {li}, view {vi}, channel {c}, "
+        f"texel ({y0 + y}, {x}): {float(values[li, vi, c, y, x]):.3g}); the linear model "
+        f"extrapolates far outside the data there (kappa(M U) = "
+        f"{', '.join(f'{k:.3g}' for k in recon.kappa)}) — use an optimised plan, more samples, "
+        "an ABTF model or fewer basis vectors"
+    )
 
 
 def coefficient_rows(measurement: Any, recon: Reconstructor, y0: int, y1: int) -> np.ndarray:

@@ -127,3 +127,23 @@ def test_explicit_rcond_drops_small_singular_values_like_numpy():
     assert r.rank == rank == 4
     np.testing.assert_allclose(r.X, ref, atol=1e-9)
     assert r.kappa == pytest.approx(1e7, rel=1e-6)
+
+
+def test_a_reconstruction_that_overflows_float32_is_refused_with_its_location():
+    """A log-Y reconstruction far outside the data decodes to > float32 max: a clear error."""
+    from btfstore.reconstruct import ArrayMeasurement, Reconstructor, reconstruct_rows
+    from formats.color_models import get_color_model
+    from formats.errors import NumericalError
+
+    config = get_color_model("yuv_log").config()
+    n_dir, ns, k = 4, 3, 2
+    U = np.ones((n_dir, k))
+    U[3] = 400.0  # direction 3 (light 1, view 1) extrapolates to log Y ~ 400
+    P = np.full((k, ns), 1.0 / (k * ns))
+    recon = Reconstructor([U, U * 0, U * 0], [P, P, P], 1, 2, 2, [1.0, 1.0, 1.0], [k] * 3, config)
+    images = np.full((ns, 3, 2, 2), np.e)  # linear RGB, log Y ~ 1
+    meas = ArrayMeasurement(images, config)
+    with pytest.raises(NumericalError, match=r"light 1, view 1, channel \d.*kappa"):
+        reconstruct_rows(meas, recon, 0, 2)
+    coded = reconstruct_rows(meas, recon, 0, 2, decode=False)  # the coded values are finite
+    assert np.isfinite(coded).all() and coded[1, 1, 0].min() > 300
