@@ -222,6 +222,10 @@ def gemm_comparison(n_dir, k, ns, ny, nx, p, block_rows, seed) -> dict[str, Any]
         t_gemm += time.perf_counter() - t0
         flops_gemm += 2.0 * rows * k * m
         del out, X
+    # the blocked GEMMs include the patches of every block's halo rows; the GEMM of the whole
+    # image's shape (every patch once) is timed at the same rate
+    whole = PatchGrid(ny, nx, p, 1).count if p > 1 else ny * nx
+    t_whole = t_gemm * (2.0 * rows * k * whole) / flops_gemm if flops_gemm else float("nan")
     return {
         "model": "ABTF" if p > 1 else "ABRDF",
         "shape": f"{n_dir} dirs x {ny}x{nx} texels, {ns} samples, k={k}, p={p}",
@@ -229,6 +233,8 @@ def gemm_comparison(n_dir, k, ns, ny, nx, p, block_rows, seed) -> dict[str, Any]
         "GEMM s": t_gemm,
         "ratio": t_rec / t_gemm if t_gemm > 0 else float("nan"),
         "GEMM GFLOP": flops_gemm / 1e9,
+        "whole-image GEMM s": t_whole,
+        "ratio to whole-image GEMM": t_rec / t_whole if t_whole > 0 else float("nan"),
         "target ratio": 2.0,
     }
 
@@ -673,7 +679,17 @@ def report(
     out(
         markdown_table(
             perf_rows,
-            ["model", "shape", "reconstruct s", "GEMM s", "ratio", "GEMM GFLOP", "target ratio"],
+            [
+                "model",
+                "shape",
+                "reconstruct s",
+                "GEMM s",
+                "ratio",
+                "GEMM GFLOP",
+                "whole-image GEMM s",
+                "ratio to whole-image GEMM",
+                "target ratio",
+            ],
         )
     )
 

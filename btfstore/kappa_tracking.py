@@ -230,13 +230,15 @@ def make_tracker(
     """A kappa tracker for ``G``.
 
     ``method`` is ``"dense"``, ``"spectral"``, ``"woodbury"`` or ``"auto"``:
-    dense for ``k <= dense_max`` or when a swap moves so many rows
-    (``m = 2 r``, ``50 m^2 >= k^2``, e.g. whole dome views) that counting
-    costs more than an eigensolver; spectral otherwise.
+    dense for ``k <= dense_max`` or ``k < 100 m`` (``m = 2 r`` columns per
+    swap: counting costs ``O(k m^2)`` a count, the eigensolver ``O(k^3)``);
+    spectral otherwise. Measured (``benchmarks/btf_sparse.py``, 200 steps):
+    spectral 3.3x faster than dense at k = 800, m = 2; dense 1.7x faster at
+    k = 400, m = 18 (3 x 3 ABTFs) and about equal at k = 256, m = 2.
     """
     k = G.shape[0]
     m = 2 * int(rows_per_swap)
-    if method == "dense" or (method == "auto" and (k <= dense_max or 50 * m * m >= k * k)):
+    if method == "dense" or (method == "auto" and (k <= dense_max or k < 100 * m)):
         return DenseKappa(G)
     if method in ("auto", "spectral"):
         return SpectralKappa(G)

@@ -71,10 +71,10 @@ def test_singular_start_is_scored_like_the_dense_tracker():
     assert isinstance(t, SpectralKappa) and t.score[0] == 3
     assert t.score[1] == pytest.approx(DenseKappa(G).score[1], rel=1e-10)
     # auto: dense for small k or for swaps of many rows (whole dome views), spectral otherwise
-    G100 = np.eye(100)
-    assert isinstance(make_tracker(G100, "auto", dense_max=64), SpectralKappa)
-    assert isinstance(make_tracker(G100, "auto", dense_max=128), DenseKappa)
-    assert isinstance(make_tracker(G100, "auto", rows_per_swap=8), DenseKappa)
+    G400 = np.eye(400)
+    assert isinstance(make_tracker(G400, "auto", dense_max=64), SpectralKappa)
+    assert isinstance(make_tracker(G400, "auto", dense_max=512), DenseKappa)
+    assert isinstance(make_tracker(G400, "auto", rows_per_swap=9), DenseKappa)  # 3x3 ABTFs
     with pytest.raises(np.linalg.LinAlgError):
         make_tracker(G, "woodbury")
     with pytest.raises(ValueError, match="unknown kappa method"):
