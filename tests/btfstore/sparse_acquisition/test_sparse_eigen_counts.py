@@ -52,7 +52,6 @@ def test_numerically_zero_eigenvalues_are_counted():
     rng = np.random.default_rng(1)
     k = 30
     lam = np.sort(rng.uniform(0.5, 2.0, k))
-    V = np.linalg.qr(rng.standard_normal((k, 3)))[0]
     # remove three whole eigen-directions' worth: G' = diag(lam) - sum lam_i e_i e_i^T
     Y = np.zeros((k, 3))
     Y[[0, 4, 9], [0, 1, 2]] = np.sqrt(lam[[0, 4, 9]])
@@ -62,7 +61,6 @@ def test_numerically_zero_eigenvalues_are_counted():
     assert exact and n_zero == 3
     assert low == pytest.approx(ev[0], rel=1e-12)
     assert lam_max == pytest.approx(ev[-1], rel=1e-12)
-    del V
 
 
 def test_kappa_bound_stops_only_when_kappa_exceeds_it():
