@@ -131,25 +131,14 @@ class Reconstructor:
         r0, r1 = rows if rows is not None else (0, by)
         chans = list(range(nc)) if channels is None else [int(c) for c in channels]
         n_dir = self.n_light * self.n_view
-        p = self.patch_size
         out = np.empty((n_dir, len(chans), r1 - r0, nx), np.float64)
         for i, c in enumerate(chans):
             C, grid = self.coefficients(coded, c)
             if grid is None:
                 out[:, i] = (self.U[c] @ C[:, r0 * nx : r1 * nx]).reshape(n_dir, r1 - r0, nx)
                 continue
-            k = C.shape[0]
-            gy, gx = grid.shape
-            Cw = C.reshape(k, gy, gx)
-            S = np.zeros((p * p, k, r1 - r0, nx), C.dtype)
-            for py in range(p):
-                # output row y (block coordinates) takes the patch with origin row y - py
-                lo, hi = max(r0, py), min(r1, py + gy)
-                if hi <= lo:
-                    continue
-                for px in range(p):
-                    S[py * p + px, :, lo - r0 : hi - r0, px : px + gx] = Cw[:, lo - py : hi - py]
-            X = self.U[c].reshape(n_dir, p * p * k) @ S.reshape(p * p * k, -1)
+            S = stacked_coefficients(C, grid, r0, r1)
+            X = self.U[c].reshape(n_dir, -1) @ S.reshape(S.shape[0] * S.shape[1], -1)
             cov = grid.coverage()[r0:r1]
             out[:, i] = X.reshape(n_dir, r1 - r0, nx) / cov[None]
         return out.reshape(self.n_light, self.n_view, len(chans), r1 - r0, nx)
@@ -172,6 +161,25 @@ class Reconstructor:
         return out
 
     sample_dirs: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+
+
+def stacked_coefficients(C: np.ndarray, grid: PatchGrid, r0: int, r1: int) -> np.ndarray:
+    """(p^2, k, r1 - r0, nx): per offset ``o = (py, px)``, at texel ``t`` of rows ``r0:r1``
+    (block coordinates), the coefficients of the patch with origin ``t - o`` (0 where there is
+    none). ``sum_o U_o S_o / coverage`` is the blended ABTF reconstruction."""
+    p = grid.p
+    k = C.shape[0]
+    gy, gx = grid.shape
+    Cw = C.reshape(k, gy, gx)
+    S = np.zeros((p * p, k, r1 - r0, grid.nx), C.dtype)
+    for py in range(p):
+        # texel row y takes the patch with origin row y - py, if that patch exists
+        lo, hi = max(r0, py), min(r1, py + gy)
+        if hi <= lo:
+            continue
+        for px in range(p):
+            S[py * p + px, :, lo - r0 : hi - r0, px : px + gx] = Cw[:, lo - py : hi - py]
+    return S
 
 
 def _rows_of(U: np.ndarray, dirs: np.ndarray, p: int) -> np.ndarray:
@@ -312,20 +320,8 @@ def coefficient_rows(measurement: Any, recon: Reconstructor, y0: int, y1: int) -
         if grid is None:
             out[c, :k] = C.reshape(k, y1 - y0, nx)
             continue
-        gy, gx = grid.shape
-        Cw = C.reshape(k, gy, gx)
-        ys, xs = np.arange(y0, y1), np.arange(nx)
-        for py in range(p):
-            oy = ys - py
-            vy = (oy >= 0) & (oy <= ny - p)
-            for px in range(p):
-                ox = xs - px
-                vx = (ox >= 0) & (ox <= nx - p)
-                o = py * p + px
-                sub = Cw[:, oy[vy] - a][:, :, ox[vx]]
-                block = np.zeros((k, y1 - y0, nx))
-                block[:, np.nonzero(vy)[0][:, None], np.nonzero(vx)[0][None, :]] = sub
-                out[c, o * k : (o + 1) * k] = block / cov[None]
+        S = stacked_coefficients(C, grid, y0 - a, y1 - a) / cov[None, None]
+        out[c, : p * p * k] = S.reshape(p * p * k, y1 - y0, nx)
     return out
 
 
