@@ -120,7 +120,7 @@ def render_cylinder(
     the axis; per pixel the local light and view directions pick the
     nearest sampled (light, view) pair (no interpolation).
     """
-    from btfstore.sampling import nearest_directions
+    from cgstore.btfstore.sampling import nearest_directions
 
     k, H, W = Z.shape
     u = (np.arange(pixels) + 0.5) / pixels * 2 - 1  # across the cylinder
@@ -157,8 +157,7 @@ def write_renders(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from btfstore.preview import tone_map
+    from cgstore.btfstore.preview import tone_map
 
     fig, axes = plt.subplots(2, len(panels), figsize=(2.6 * len(panels), 5.4))
     for j, (name, flat, cyl) in enumerate(panels):
@@ -205,12 +204,12 @@ def run(
     store_dir: Path | None = None,
     directions_step: int = 1,
 ) -> dict[str, Any]:
-    from btfstore import generator, sampling
-    from btfstore.enlarge import enlarge_btf
-    from btfstore.enlarge_error import region_rmse
-    from btfstore.enlarge_inputs import crop_btf, parse_region, sample_svd
-    from btfstore.materials import make_material
-    from formats.color_models import color_model_from_config
+    from cgstore.btfstore import generator, sampling
+    from cgstore.btfstore.enlarge import enlarge_btf
+    from cgstore.btfstore.enlarge_error import region_rmse
+    from cgstore.btfstore.enlarge_inputs import crop_btf, parse_region, sample_svd
+    from cgstore.btfstore.materials import make_material
+    from cgstore.formats.color_models import color_model_from_config
 
     cfg = SETTINGS[setting]
     dirs = sampling.dome1()

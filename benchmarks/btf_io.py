@@ -39,8 +39,8 @@ from _report import markdown_table, save  # noqa: E402
 
 def make_factors(n_dirs: int, side: int, ranks: tuple[int, ...], seed: int = 0) -> Any:
     """A ``btf_factors`` dataset with orthonormal factors (float16 U, float32 V)."""
-    from formats.color_models import get_color_model
-    from formats.schemas import btf_factors
+    from cgstore.formats.color_models import get_color_model
+    from cgstore.formats.schemas import btf_factors
 
     rng = np.random.default_rng(seed)
     rows, cols, k = n_dirs * n_dirs, side * side, max(ranks)
@@ -89,7 +89,7 @@ def anchor_read(path: Path, ds: Any) -> tuple[list[np.ndarray], list[np.ndarray]
 
 def anchor_decode(ds: Any) -> np.ndarray:
     """Plain numpy: per group einsum in float32, concatenate, undo the colour model."""
-    from formats.color_models import color_model_from_config
+    from cgstore.formats.color_models import color_model_from_config
 
     n_l, n_v, h, w = ds.sizes["light"], ds.sizes["view"], ds.sizes["y"], ds.sizes["x"]
     parts = []
@@ -113,9 +113,9 @@ def timed(fn: Any, repeat: int) -> tuple[float, Any]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from formats.btf_decode import decode_dataset, decode_factors
-    from formats.readers.ubo2014 import read_ubo2014, write_ubo2014
-    from formats.store import write_datasets
+    from cgstore.formats.btf_decode import decode_dataset, decode_factors
+    from cgstore.formats.readers.ubo2014 import read_ubo2014, write_ubo2014
+    from cgstore.formats.store import write_datasets
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="small size (seconds)")

@@ -97,7 +97,7 @@ def cycle_rmse_deg(t, y, model, starts, ends):
 
 
 def run_case(label, t, head, eye, cycles, truth_amp=None, truth=None):
-    from sims.gaze import fit
+    from cgstore.sims.gaze import fit
 
     rows = []
     starts, ends = cycles.start, cycles.end
@@ -173,7 +173,7 @@ def run_case(label, t, head, eye, cycles, truth_amp=None, truth=None):
 def synthetic(
     n_cycles: int, seed: int = 0, eye_noise_deg: float = 0.3, blink_fraction: float = 0.0
 ):
-    from sims.gaze import model
+    from cgstore.sims.gaze import model
 
     ch = model.Character(alpha=1.8, sigma_h_s=0.075, sigma_e_s=0.055, t_e_s=0.035)
     sc = model.SCENES["walking"]
@@ -208,8 +208,8 @@ def main() -> None:
     n = sizes[0]
     t, head, eye, cyc, amp, truth = synthetic(n, seed=1, eye_noise_deg=1.5, blink_fraction=0.3)
     rows += run_case(f"noisy eye + blinks {n}", t, head, eye, cyc, truth_amp=amp, truth=truth)
-    from formats.readers.c3d import read_c3d_trial
-    from sims.gaze import gait, signals
+    from cgstore.formats.readers.c3d import read_c3d_trial
+    from cgstore.sims.gaze import gait, signals
 
     ds = read_c3d_trial(PIG)
     head = signals.head_pitch_from_markers(ds)

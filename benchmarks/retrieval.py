@@ -65,9 +65,9 @@ def subset_tree(src: Path, dst: Path, per_class: int) -> Path:
 
 
 def protocol(tree: Path, out: Path, args) -> dict:
-    from retrieval.describe import Parameters
-    from retrieval.evaluate import DISPLAY, evaluate_index
-    from retrieval.index import build_index
+    from cgstore.retrieval.describe import Parameters
+    from cgstore.retrieval.evaluate import DISPLAY, evaluate_index
+    from cgstore.retrieval.index import build_index
 
     params = Parameters(
         descriptors=("spsift", "gist", "nhog"),
@@ -158,9 +158,8 @@ def synthetic_store(path: Path, base: dict, n: int, seed: int, chunk: int = 2048
     so memory stays one block whatever ``n`` (the store is written uncompressed).
     """
     import dask.array as da
-
-    from formats import store
-    from formats.schemas import descriptors as schema
+    from cgstore.formats import store
+    from cgstore.formats.schemas import descriptors as schema
 
     nbase = len(base["nhog"])
 
@@ -203,8 +202,7 @@ def _faiss_from_store(path: Path, variable: str, make):
     3x the data (13 GiB at 100k NHOG instead of 6.5).
     """
     import faiss
-
-    from formats.blocks import iter_blocks, variable_info
+    from cgstore.formats.blocks import iter_blocks, variable_info
 
     shape = variable_info(path, "descriptors", variable)["shape"]
     n, dim = shape[0], int(np.prod(shape[1:]))
@@ -224,8 +222,7 @@ def _latency_at(n: int, path: Path, q: dict, w: dict, repeats: int) -> list[dict
     import gc
 
     import faiss
-
-    from retrieval.search import PackedIndex, search_store
+    from cgstore.retrieval.search import PackedIndex, search_store
 
     slow = max(3, repeats // 4) if n > 20_000 else repeats  # streamed and FAISS at 100k
     rows, ours = [], {}
@@ -310,9 +307,8 @@ def _latency_at(n: int, path: Path, q: dict, w: dict, repeats: int) -> list[dict
 def latency(index: Path, tmp: Path, sizes: list[int], repeats: int, seed: int) -> dict:
     """Query latency of cgstore's search and FAISS at each size, on synthetic stores."""
     import faiss
-
-    from retrieval.describe import query_weights
-    from retrieval.index import read_index
+    from cgstore.retrieval.describe import query_weights
+    from cgstore.retrieval.index import read_index
 
     faiss.omp_set_num_threads(2)
     params, a = read_index(index)

@@ -72,8 +72,8 @@ base.cleanup()
 
 
 def run_cgstore_dam_break(resolution: int, steps: int, threads: int = 1) -> dict:
-    from sims.sph.scenes import build_scene, dam_break
-    from sims.sph.solver import Solver
+    from cgstore.sims.sph.scenes import build_scene, dam_break
+    from cgstore.sims.sph.solver import Solver
 
     sc = dam_break(column_width_m=L, resolution=resolution, dim=3)
     sc["solver"]["dt"] = DT
@@ -174,8 +174,8 @@ def run_pysph(steps: int, target_fluid: int) -> dict:
 
 
 def _melting_child(target: int, steps: int) -> dict:
-    from sims.sph.scenes import build_scene, ice_cube_warm_air
-    from sims.sph.solver import Solver
+    from cgstore.sims.sph.scenes import build_scene, ice_cube_warm_air
+    from cgstore.sims.sph.solver import Solver
 
     # the tank is 0.24 m wide: choose the spacing that gives ~target particles
     spacing = 0.24 / round(target ** (1 / 3))
@@ -224,10 +224,9 @@ def run_sleeping(steps: int, spacing: float = 0.01, settle: int = 300) -> dict:
     melt fraction differ.
     """
     import numpy as np
-
-    from sims.sph.scenes import build_scene, ice_cube_warm_air
-    from sims.sph.solver import Solver
-    from sims.sph.state import AIR, ICE
+    from cgstore.sims.sph.scenes import build_scene, ice_cube_warm_air
+    from cgstore.sims.sph.solver import Solver
+    from cgstore.sims.sph.state import AIR, ICE
 
     res = {}
     for sleeping in (False, True):

@@ -41,8 +41,8 @@ def _plt():
 
 
 def _state(x, phase, temp, mat, dx, dim, fixed=None):
-    from sims.sph.phase import enthalpy_from_temperature
-    from sims.sph.state import ParticleState
+    from cgstore.sims.sph.phase import enthalpy_from_temperature
+    from cgstore.sims.sph.state import ParticleState
 
     n = len(x)
     phase = np.asarray(phase, np.int8)
@@ -59,8 +59,8 @@ def _state(x, phase, temp, mat, dx, dim, fixed=None):
 
 
 def gaussian(dx: float) -> dict:
-    from sims.sph.solver import Solver, SolverSettings
-    from sims.sph.state import WATER, Materials
+    from cgstore.sims.sph.solver import Solver, SolverSettings
+    from cgstore.sims.sph.state import WATER, Materials
 
     L, s0, amp, base = 1.0, 0.08, 5.0, 20.0
     g = (np.arange(int(round(L / dx))) + 0.5) * dx
@@ -110,10 +110,9 @@ def gaussian(dx: float) -> dict:
 
 
 def neumann_lambda(mat) -> float:
+    from cgstore.sims.sph.state import ICE, WATER
     from scipy.optimize import brentq
     from scipy.special import erf, erfc
-
-    from sims.sph.state import ICE, WATER
 
     kl, ks = mat.conductivity[WATER], mat.conductivity[ICE]
     cl, cs = mat.heat_capacity[WATER], mat.heat_capacity[ICE]
@@ -132,8 +131,8 @@ def neumann_lambda(mat) -> float:
 
 
 def stefan(dx: float) -> dict:
-    from sims.sph.solver import Solver, SolverSettings
-    from sims.sph.state import ICE, WATER, Materials
+    from cgstore.sims.sph.solver import Solver, SolverSettings
+    from cgstore.sims.sph.state import ICE, WATER, Materials
 
     mat = Materials.default()
     lam = neumann_lambda(mat)
@@ -179,8 +178,8 @@ def stefan(dx: float) -> dict:
 
 
 def hydrostatic(dx: float) -> dict:
-    from sims.sph.scenes import build_scene
-    from sims.sph.solver import Solver
+    from cgstore.sims.sph.scenes import build_scene
+    from cgstore.sims.sph.solver import Solver
 
     sc = {
         "name": "column",
@@ -235,8 +234,8 @@ def _csv(name):
 
 
 def dam(resolution: int) -> dict:
-    from sims.sph.scenes import build_scene, dam_break
-    from sims.sph.solver import Solver
+    from cgstore.sims.sph.scenes import build_scene, dam_break
+    from cgstore.sims.sph.solver import Solver
 
     L = 0.146
     b = build_scene(dam_break(column_width_m=L, resolution=resolution, tank_widths=5.0))

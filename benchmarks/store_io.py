@@ -55,7 +55,7 @@ def make_data(size_mb: int, seed: int = 0) -> np.ndarray:
 
 
 def _btf(data: np.ndarray):
-    from formats.schemas import btf
+    from cgstore.formats.schemas import btf
 
     n = data.shape[0]
     th = np.linspace(0, 1.4, n)
@@ -84,10 +84,9 @@ def _timed(fn) -> float:
 def run(size_mb: int, folder: Path) -> list[dict]:
     import h5py
     import xarray as xr
-
-    from formats import store
-    from formats.blocks import iter_blocks
-    from formats.compression import Compression, chunk_shape
+    from cgstore.formats import store
+    from cgstore.formats.blocks import iter_blocks
+    from cgstore.formats.compression import Compression, chunk_shape
 
     data = make_data(size_mb)
     mb = data.nbytes / 2**20

@@ -54,7 +54,7 @@ def material_model(
     method
         ``"empca"`` or ``"merge"``.
     """
-    from formats.color_models import get_color_model
+    from cgstore.formats.color_models import get_color_model
 
     config = get_color_model(color_model).config() if isinstance(color_model, str) else color_model
     matrix = BTFMatrix(
@@ -122,7 +122,7 @@ def fit_database(
     global_rank
         Components of the global basis (paper: 2048).
     """
-    from formats.color_models import get_color_model
+    from cgstore.formats.color_models import get_color_model
 
     config = get_color_model(color_model).config()
     out = DatabaseBases(list(channel_names))
@@ -159,7 +159,7 @@ def basis_dataset(
     sampling: str | None = None,
 ) -> Any:
     """A validated ``btf_basis`` dataset of a model (uncentred unless it has a mean)."""
-    from formats.schemas import btf_basis
+    from cgstore.formats.schemas import btf_basis
 
     attrs: dict[str, Any] = {}
     if cluster is not None:
@@ -180,7 +180,7 @@ def basis_dataset(
 
 def write_bases(path: str | os.PathLike, bases: DatabaseBases, *, overwrite: bool = False) -> list:
     """Write every cluster and global basis as ``btf_basis/<cluster>/<channel>`` groups."""
-    from formats import store
+    from cgstore.formats import store
 
     def safe(name: str) -> str:
         return name.replace("/", "_")

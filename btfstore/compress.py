@@ -24,8 +24,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-
-from formats.errors import SchemaError, where
+from cgstore.formats.errors import SchemaError, where
 
 from .empca import SVDResult, empca
 from .matrix import BTFMatrix
@@ -66,7 +65,7 @@ class CompressionReport:
 
 
 def _source_metadata(path: str | os.PathLike, group: str) -> Any:
-    from formats import store
+    from cgstore.formats import store
 
     ds = store.open_dataset(path, group, decode=False)
     kind = ds.attrs.get("cgstore_kind")
@@ -211,9 +210,9 @@ def compress_btf(
     -------
     CompressionReport
     """
-    from formats import store
-    from formats.color_models import color_model_from_config, get_color_model
-    from formats.schemas import btf_factors
+    from cgstore.formats import store
+    from cgstore.formats.color_models import color_model_from_config, get_color_model
+    from cgstore.formats.schemas import btf_factors
 
     group = store.resolve_group(path, group)
     src = _source_metadata(path, group)
@@ -316,7 +315,7 @@ def compress_btf(
         sampling=src.attrs.get("sampling", "custom"),
         color_model=json.dumps(config) if config is not None else None,
         source_file=f"{os.fspath(path)}:{group}",
-        reader=f"btfstore.compress ({method}, {layout})",
+        reader=f"cgstore.btfstore.compress ({method}, {layout})",
     )
     if ds.attrs.get("color_model") is None:
         ds.attrs.pop("color_model", None)

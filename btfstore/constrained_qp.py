@@ -33,8 +33,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-
-from formats.errors import NumericalError, SchemaError
+from cgstore.formats.errors import NumericalError, SchemaError
 
 
 @dataclass

@@ -19,8 +19,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-
-from formats.errors import SchemaError, where
+from cgstore.formats.errors import SchemaError, where
 
 #: The paper's nine material classes.
 PAPER_CLASSES = (
@@ -164,7 +163,7 @@ def scan(
     SchemaError
         A store holds no ``btf`` dataset, or a material has no label.
     """
-    from formats import store
+    from cgstore.formats import store
 
     entries = []
     for path in paths:
@@ -220,7 +219,7 @@ def generate_database(
     >>> len(db), db.classes()
     (4, ['wood', 'metal'])
     """
-    from formats import store
+    from cgstore.formats import store
 
     from .generator import column_chunks, generated_btf
     from .materials import make_material

@@ -194,9 +194,8 @@ def connect(scheduler: Any = None, *, timeout_s: float = 10.0) -> Iterator[Runne
     if not isinstance(scheduler, str):
         yield get_runner(scheduler)
         return
+    from cgstore.formats.errors import StoreError
     from distributed import Client
-
-    from formats.errors import StoreError
 
     try:
         client = Client(scheduler, timeout=f"{timeout_s}s")

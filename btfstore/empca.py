@@ -46,8 +46,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-
-from formats.errors import NumericalError, where
+from cgstore.formats.errors import NumericalError, where
 
 from .matrix import BTFMatrix
 

@@ -34,8 +34,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-
-from formats.errors import SchemaError
+from cgstore.formats.errors import SchemaError
 
 from .constrained_qp import AlternationResult, alternate_synthesis_and_qp
 from .enlarge_inputs import EnlargementInputs, Region, SampleSVD, prepare_inputs
@@ -125,8 +124,8 @@ class EnlargementResult:
 
 def factors_dataset(result: EnlargementResult, Z: np.ndarray | None = None) -> Any:
     """The ``btf_factors`` dataset of ``U_S`` and a synthesised Sigma V^T (default the final)."""
-    from formats.schemas import btf_factors
-    from formats.store import open_dataset
+    from cgstore.formats.schemas import btf_factors
+    from cgstore.formats.store import open_dataset
 
     inp = result.inputs
     Z = result.Z_final if Z is None else Z
@@ -158,7 +157,7 @@ def factors_dataset(result: EnlargementResult, Z: np.ndarray | None = None) -> A
         sampling=sampling,
         color_model=json.dumps(inp.sample.color_model),
         source_file=f"{inp.source['file']}:{inp.source['group']}",
-        reader="btfstore.enlarge (Steinhausen et al. Algorithm 1)",
+        reader="cgstore.btfstore.enlarge (Steinhausen et al. Algorithm 1)",
         enlargement=json.dumps(params),
     )
 
@@ -167,7 +166,7 @@ def write_factors(
     ds: Any, out_path: str | os.PathLike, out_group: str, *, overwrite: bool = False
 ) -> str:
     """Write a dataset into a new store or (atomically) into an existing one."""
-    from formats import store
+    from cgstore.formats import store
 
     out = os.fspath(out_path)
     if os.path.exists(out):

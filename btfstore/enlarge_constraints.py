@@ -19,8 +19,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-
-from formats.errors import SchemaError
+from cgstore.formats.errors import SchemaError
 
 if TYPE_CHECKING:
     from .enlarge_inputs import Region
@@ -124,8 +123,8 @@ def read_constraint_images(
         is the mean over every light of that view (Eq. 10, averaged in linear
         RGB before coding).
     """
-    from formats.blocks import iter_blocks
-    from formats.color_models import color_model_from_config
+    from cgstore.formats.blocks import iter_blocks
+    from cgstore.formats.color_models import color_model_from_config
 
     model = color_model_from_config(color_model)
     from .enlarge_inputs import btf_extent

@@ -14,8 +14,7 @@ import os
 from typing import Any
 
 import numpy as np
-
-from formats.errors import NumericalError, where
+from cgstore.formats.errors import NumericalError, where
 
 from .enlarge_inputs import Region, check_region, crop_btf, parse_region, sample_svd
 
@@ -45,8 +44,8 @@ def _column_sums(
     color_model: dict[str, Any],
     max_bytes: int,
 ) -> tuple[np.ndarray, int, np.ndarray]:
-    from formats.blocks import iter_blocks
-    from formats.color_models import color_model_from_config
+    from cgstore.formats.blocks import iter_blocks
+    from cgstore.formats.color_models import color_model_from_config
 
     model = color_model_from_config(color_model)
     totals, count = np.zeros(len(Zs)), 0

@@ -33,8 +33,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-
-from formats.errors import SchemaError, where
+from cgstore.formats.errors import SchemaError, where
 
 from .enlarge_constraints import (  # noqa: F401 (re-exported)
     CONSTRAINT_KINDS,
@@ -158,7 +157,7 @@ class EnlargementInputs:
 
 
 def _btf_dataset(path: str | os.PathLike, group: str | None) -> tuple[str, Any]:
-    from formats import store
+    from cgstore.formats import store
 
     group = store.resolve_group(path, group)
     ds = store.open_dataset(path, group, chunks={})
@@ -210,8 +209,8 @@ def crop_btf(
     str
         The group written.
     """
-    from formats import store
-    from formats.schemas import btf
+    from cgstore.formats import store
+    from cgstore.formats.schemas import btf
 
     region = parse_region(region)
     group, ds = _btf_dataset(path, group)
@@ -233,7 +232,7 @@ def crop_btf(
             channel=[str(c) for c in ds["channel"].values],
             color_space="linear_rgb",
             source_file=f"{os.fspath(path)}:{group} region {region.as_text()}",
-            reader="btfstore.enlarge_inputs.crop_btf",
+            reader="cgstore.btfstore.enlarge_inputs.crop_btf",
             **attrs,
         )
         with store.create(out_path, overwrite=overwrite) as st:
@@ -279,8 +278,8 @@ def sample_svd(
     color_model
         Range reduction (the paper's ``yuv_log``).
     """
-    from formats.color_models import get_color_model
-    from formats.store import open_h5
+    from cgstore.formats.color_models import get_color_model
+    from cgstore.formats.store import open_h5
 
     from .compress import compress_btf
     from .matrix import BTFMatrix

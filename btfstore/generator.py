@@ -364,9 +364,8 @@ def generated_btf(
     import json
 
     import dask.array as da
+    from cgstore.formats.schemas import btf
     from dask.base import tokenize
-
-    from formats.schemas import btf
 
     if isinstance(material, str):
         material = make_material(material, size, seed=seed, **params)
@@ -403,7 +402,7 @@ def generated_btf(
         if renderer.lights.name == renderer.views.name
         else f"lights {renderer.lights.name}, views {renderer.views.name}",
         device="cgstore procedural generator (GGX + height-field shadowing)",
-        reader="btfstore.generator",
+        reader="cgstore.btfstore.generator",
         image_origin="top-left",
         generator_params=json.dumps(material.params, sort_keys=True),
     )
@@ -433,7 +432,7 @@ def write_generated(
     >>> p = os.path.join(tempfile.mkdtemp(), "g.h5")
     >>> write_generated(p, "btf/wood", "wood", ubo2003(), ubo2003(), size=4)
     """
-    from formats import store
+    from cgstore.formats import store
 
     ds = generated_btf(material, lights, views, size=size, seed=seed, **params)
     nl, nv = ds.sizes["light"], ds.sizes["view"]

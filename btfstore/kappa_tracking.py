@@ -116,8 +116,12 @@ class InverseKappa:
             lam, vec = np.linalg.eigh((M + M.T) / 2)
             return float(lam[-1]), vec[:, -1]
         op = LinearOperator((k, k), matvec=matvec, dtype=np.float64)
-        lam, vec = eigsh(op, k=1, which="LA", v0=v0, tol=self.tol, ncv=min(k, 20))
-        return float(lam[0]), vec[:, 0]
+        _, vec = eigsh(op, k=1, which="LA", v0=v0, tol=self.tol, ncv=min(k, 20))
+        v = vec[:, 0]
+        # The Rayleigh quotient of the Ritz vector: its error is quadratic in the vector's,
+        # where ARPACK's own Ritz value drifts by ~1e-6 once rounding makes the operator
+        # slightly non-symmetric.
+        return float(v @ matvec(v) / (v @ v)), v
 
     @staticmethod
     def _score(lam_max: float, lam_inv: float) -> Score:
@@ -134,7 +138,7 @@ class InverseKappa:
         Y = self.Ginv @ W.T  # (k, 2r)
         S = np.diag(d) + W @ Y
         try:
-            Sinv = np.linalg.inv(S)
+            Sinv = np.linalg.inv((S + S.T) / 2)  # symmetric in exact arithmetic: keep it so
         except np.linalg.LinAlgError:
             self._pending = None
             return (1, math.inf)

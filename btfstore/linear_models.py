@@ -29,8 +29,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-
-from formats.errors import SchemaError, where
+from cgstore.formats.errors import SchemaError, where
 
 from .database import MaterialEntry
 from .matrix import BTFMatrix
@@ -234,7 +233,7 @@ def material_model(
 
 
 def _check_same_sampling(entries: Sequence[MaterialEntry]) -> dict[str, Any]:
-    from formats import store
+    from cgstore.formats import store
 
     ref: dict[str, Any] | None = None
     for e in entries:
@@ -319,7 +318,7 @@ def fit_cluster(
     """
     import time
 
-    from formats.color_models import color_model_from_config, get_color_model
+    from cgstore.formats.color_models import color_model_from_config, get_color_model
 
     if not entries:
         raise SchemaError("fit_cluster: no training materials")
@@ -385,7 +384,7 @@ def _safe(name: str) -> str:
 
 def basis_datasets(model: LinearModel, prefix: str | None = None) -> dict[str, Any]:
     """``{group: btf_basis dataset}`` of a model (one group per channel)."""
-    from formats.schemas import btf_basis
+    from cgstore.formats.schemas import btf_basis
 
     prefix = prefix or f"btf_basis/{_safe(model.cluster)}"
     out = {}
@@ -427,7 +426,7 @@ def basis_datasets(model: LinearModel, prefix: str | None = None) -> dict[str, A
 
 
 def _space(config: dict[str, Any]) -> str:
-    from formats.color_models import color_model_from_config
+    from cgstore.formats.color_models import color_model_from_config
 
     return color_model_from_config(config).color_space
 
@@ -440,7 +439,7 @@ def write_model(
     overwrite: bool = False,
 ) -> list[str]:
     """Write a model's ``btf_basis`` groups (new store, or replacing groups of an existing one)."""
-    from formats import store
+    from cgstore.formats import store
 
     datasets = basis_datasets(model, prefix)
     path = os.fspath(path)
@@ -453,7 +452,7 @@ def write_model(
 
 def model_groups(path: str | os.PathLike) -> dict[str, list[str]]:
     """``{cluster prefix: [channel groups in channel order]}`` of the bases in a store."""
-    from formats import store
+    from cgstore.formats import store
 
     out: dict[str, list[tuple[int, str]]] = {}
     with store.open_h5(path) as f:
@@ -481,7 +480,7 @@ def read_model(path: str | os.PathLike, prefix: str | None = None) -> LinearMode
         No or several models and no ``prefix``, or a group lacks the attributes
         written by :func:`write_model`.
     """
-    from formats import store
+    from cgstore.formats import store
 
     from .sampling_plans import Plan
 

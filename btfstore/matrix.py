@@ -17,9 +17,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-
-from formats.blocks import iter_blocks, variable_info
-from formats.errors import NumericalError, SchemaError, where
+from cgstore.formats.blocks import iter_blocks, variable_info
+from cgstore.formats.errors import NumericalError, SchemaError, where
 
 
 @dataclass(frozen=True)
@@ -172,7 +171,7 @@ class BTFMatrix:
         ]
         data = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=3)
         if self.color_model is not None:
-            from formats.color_models import color_model_from_config
+            from cgstore.formats.color_models import color_model_from_config
 
             data = color_model_from_config(self.color_model).encode(
                 data.astype(np.float64, copy=False), axis=2

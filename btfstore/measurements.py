@@ -12,8 +12,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-
-from formats.errors import NumericalError, SchemaError, where
+from cgstore.formats.errors import NumericalError, SchemaError, where
 
 from .sampling_plans import Plan
 
@@ -42,7 +41,7 @@ class StoredMeasurement:
 
     def read(self, y0: int, y1: int) -> np.ndarray:
         """(n_s, channels, y1 - y0, nx) coded float64 images of texel rows ``y0:y1``."""
-        from formats.store import open_h5
+        from cgstore.formats.store import open_h5
 
         light = np.asarray(self.light)
         view = np.asarray(self.view)
@@ -62,7 +61,7 @@ class StoredMeasurement:
                 f"{y0}:{y1} hold NaN or Inf"
             )
         if self.color_model is not None:
-            from formats.color_models import color_model_from_config
+            from cgstore.formats.color_models import color_model_from_config
 
             out = color_model_from_config(self.color_model).encode(out, axis=1)
         return out
@@ -84,7 +83,7 @@ class ArrayMeasurement:
         if not np.all(np.isfinite(out)):
             raise NumericalError(f"measured images of rows {y0}:{y1} hold NaN or Inf")
         if self.color_model is not None:
-            from formats.color_models import color_model_from_config
+            from cgstore.formats.color_models import color_model_from_config
 
             out = color_model_from_config(self.color_model).encode(out, axis=1)
         return out
@@ -101,7 +100,7 @@ def stored_measurement(
         A planned direction is not in the store (within ``atol_rad``), or the
         data's colour space does not match the basis.
     """
-    from formats import store
+    from cgstore.formats import store
 
     from .sampling import Sampling, angular_distance, nearest_directions
 
@@ -142,6 +141,6 @@ def stored_measurement(
 
 
 def _space_of(config: dict[str, Any]) -> str:
-    from formats.color_models import color_model_from_config
+    from cgstore.formats.color_models import color_model_from_config
 
     return color_model_from_config(config).color_space

@@ -17,8 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
-from formats.errors import NumericalError, SchemaError
+from cgstore.formats.errors import NumericalError, SchemaError
 
 
 def patch_corners(height: int, width: int, n: int, step: int = 1) -> tuple[np.ndarray, np.ndarray]:

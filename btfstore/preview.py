@@ -12,8 +12,7 @@ import os
 from typing import Any
 
 import numpy as np
-
-from formats.errors import SchemaError, where
+from cgstore.formats.errors import SchemaError, where
 
 
 def tone_map(rgb: np.ndarray, exposure: float = 1.0) -> np.ndarray:
@@ -29,7 +28,7 @@ def tone_map(rgb: np.ndarray, exposure: float = 1.0) -> np.ndarray:
 
 
 def _kind(path: Any, group: str) -> tuple[str, dict[str, Any]]:
-    from formats.store import open_h5
+    from cgstore.formats.store import open_h5
 
     with open_h5(path) as f:
         attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f[group].attrs.items()}
@@ -38,8 +37,8 @@ def _kind(path: Any, group: str) -> tuple[str, dict[str, Any]]:
 
 def read_images(path: str | os.PathLike, group: str, pairs: list[tuple[int, int]]) -> np.ndarray:
     """Linear images (pair, y, x, channel) of the (light, view) index pairs."""
-    from formats.btf_decode import decode_factors, model_of
-    from formats.store import open_h5, resolve_group
+    from cgstore.formats.btf_decode import decode_factors, model_of
+    from cgstore.formats.store import open_h5, resolve_group
 
     group = resolve_group(path, group)
     kind, attrs = _kind(path, group)
@@ -60,8 +59,8 @@ def read_images(path: str | os.PathLike, group: str, pairs: list[tuple[int, int]
 
 def read_abrdf(path: str | os.PathLike, group: str, y: int, x: int) -> np.ndarray:
     """Linear ABRDF (light, view, channel) of texel (y, x)."""
-    from formats.btf_decode import decode_factors, model_of
-    from formats.store import open_h5, resolve_group
+    from cgstore.formats.btf_decode import decode_factors, model_of
+    from cgstore.formats.store import open_h5, resolve_group
 
     group = resolve_group(path, group)
     kind, attrs = _kind(path, group)
@@ -111,8 +110,7 @@ def write_preview(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from formats.store import atomic_file, open_h5, resolve_group
+    from cgstore.formats.store import atomic_file, open_h5, resolve_group
 
     group = resolve_group(path, group)
     with open_h5(path) as f:

@@ -33,8 +33,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-
-from formats.errors import NumericalError, SchemaError
+from cgstore.formats.errors import NumericalError, SchemaError
 
 from .measurements import ArrayMeasurement, StoredMeasurement, _space_of, stored_measurement
 from .patches import PatchGrid, extract_patches, halo_rows
@@ -274,7 +273,7 @@ def reconstruct_rows(
     a, b = halo_rows(y0, y1, ny, recon.patch_size) if recon.patch_size > 1 else (y0, y1)
     coded = recon.coded_block(measurement.read(a, b), channels, rows=(y0 - a, y1 - a))
     if decode and recon.color_model is not None:
-        from formats.color_models import color_model_from_config
+        from cgstore.formats.color_models import color_model_from_config
 
         with np.errstate(over="ignore"):
             coded = color_model_from_config(recon.color_model).decode(coded, axis=2)
@@ -433,8 +432,8 @@ def reconstruct(
     -------
     ReconstructionReport
     """
-    from formats import store
-    from formats.schemas import btf, btf_factors
+    from cgstore.formats import store
+    from cgstore.formats.schemas import btf, btf_factors
 
     from .distributed import get_runner
 
@@ -479,7 +478,7 @@ def reconstruct(
             channel=("R", "G", "B") if decoded and nc == 3 else coded_names,
             color_space="linear_rgb" if decoded else space,
             sampling=model.sampling,
-            reader="btfstore.reconstruct",
+            reader="cgstore.btfstore.reconstruct",
             source_file=_source_name(measurement),
             **({} if decoded or config is None else {"color_model": json.dumps(config)}),
         )
@@ -502,7 +501,7 @@ def reconstruct(
             rank=[Uc.shape[1] * p2 for Uc in recon.U],
             color_space=space,
             sampling=model.sampling,
-            reader="btfstore.reconstruct",
+            reader="cgstore.btfstore.reconstruct",
             source_file=_source_name(measurement),
             **({"color_model": json.dumps(config)} if config is not None else {}),
         )

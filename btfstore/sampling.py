@@ -16,8 +16,7 @@ import os
 from dataclasses import dataclass
 
 import numpy as np
-
-from formats.errors import FormatError
+from cgstore.formats.errors import FormatError
 
 #: Dome I rings: (theta [deg], number of directions, phi of the first [deg]).
 DOME1_RINGS: tuple[tuple[float, int, float], ...] = (

@@ -37,8 +37,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-
-from formats.errors import NumericalError, SchemaError
+from cgstore.formats.errors import NumericalError, SchemaError
 
 from .kappa_tracking import make_tracker
 
@@ -207,7 +206,7 @@ class Plan:
         self, path: str | os.PathLike, model: Any, *, overwrite: bool = False
     ) -> None:
         """Write the samples as CSV: ``light,view,theta_l_deg,phi_l_deg,theta_v_deg,phi_v_deg``."""
-        from formats.store import atomic_file
+        from cgstore.formats.store import atomic_file
 
         ang = self.angles_deg(model.light_theta, model.light_phi, model.view_theta, model.view_phi)
         with atomic_file(path, overwrite=overwrite) as tmp:

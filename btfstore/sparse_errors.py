@@ -174,7 +174,7 @@ def reconstruction_error(
     measurement: Any = stored_measurement(path, group, model, plan)
     if noise is not None:
         ny, nx = measurement.shape
-        from formats.color_models import color_model_from_config
+        from cgstore.formats.color_models import color_model_from_config
 
         coded = measurement.read(0, ny)
         linear = (

@@ -13,8 +13,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
-from formats.errors import NumericalError
+from cgstore.formats.errors import NumericalError
 
 from .sampling_plans import MAX_KAPPA, Plan
 

@@ -31,8 +31,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-
-from formats.errors import NumericalError, SchemaError
+from cgstore.formats.errors import NumericalError, SchemaError
 
 
 def match_histogram(values: np.ndarray, reference: np.ndarray) -> np.ndarray:

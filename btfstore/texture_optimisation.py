@@ -38,8 +38,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-
-from formats.errors import NumericalError, SchemaError
+from cgstore.formats.errors import NumericalError, SchemaError
 
 from .patch_search import PatchIndex, patch_corners
 

@@ -21,7 +21,7 @@ from xarray.backends import BackendEntrypoint
 from .errors import StoreError
 
 #: Decoders applied on open, by kind: ``"module:function"`` taking and returning a Dataset.
-DECODERS: dict[str, str] = {"btf_factors": "formats.btf_decode:decode_dataset"}
+DECODERS: dict[str, str] = {"btf_factors": "cgstore.formats.btf_decode:decode_dataset"}
 
 
 def _path_of(filename_or_obj: Any) -> Path:

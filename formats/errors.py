@@ -25,6 +25,10 @@ class SchemaError(CgstoreError):
     """A dataset does not match the schema declared for its kind."""
 
 
+class ParameterError(CgstoreError, ValueError):
+    """An argument (a library parameter or a command-line option) is out of its allowed range."""
+
+
 class NumericalError(CgstoreError):
     """A computation produced NaN/Inf, lost conditioning, or failed to converge."""
 

@@ -96,12 +96,12 @@ def _load_plugins() -> None:
     import importlib
     import pkgutil
 
-    import formats
+    from cgstore import formats
 
     _PLUGINS_LOADED = True
     for info in pkgutil.iter_modules(formats.__path__):
         if info.name.startswith("paraview_"):
-            importlib.import_module(f"formats.{info.name}")
+            importlib.import_module(f"cgstore.formats.{info.name}")
 
 
 def parse_frames(spec: str | Sequence[int] | None, n_frames: int) -> list[int]:

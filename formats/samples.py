@@ -59,7 +59,7 @@ def sample_btf(n_dirs: int = 13, size: int = 32, seed: int = 0) -> Any:
         sampling=f"fibonacci ({n_dirs})",
         device="synthetic",
         image_origin="top-left",
-        reader="formats.samples",
+        reader="cgstore.formats.samples",
     )
 
 
@@ -164,7 +164,7 @@ def sample_gaze(duration_s: float = 4.0, seed: int = 0) -> Any:
         },
         trial="synthetic walk",
         device="synthetic",
-        reader="formats.samples",
+        reader="cgstore.formats.samples",
     )
 
 

@@ -23,8 +23,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
-
-from formats.errors import SchemaError
+from cgstore.formats.errors import SchemaError
 
 from .fhog import fhog, hog_grid, hog_weight_region, nhog
 from .gist import gist

@@ -16,8 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-
-from formats.errors import FormatError, StoreError
+from cgstore.formats.errors import FormatError, StoreError
 
 from .describe import METRIC_OF, query_weights, va_sp_sift
 from .imageio import read_image, sha256_file

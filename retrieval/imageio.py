@@ -12,8 +12,7 @@ import os
 from pathlib import Path
 
 import numpy as np
-
-from formats.errors import FormatError
+from cgstore.formats.errors import FormatError
 
 #: File extensions the index builder picks up when given a folder.
 IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm")

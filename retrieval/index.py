@@ -27,8 +27,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from formats.errors import CgstoreError, FormatError, StoreError
+from cgstore.formats.errors import CgstoreError, FormatError, StoreError
 
 from .describe import Parameters, describe_image
 from .imageio import IMAGE_EXTENSIONS, read_image, sha256_file
@@ -223,7 +222,7 @@ def read_index(path: str | os.PathLike, group: str = DEFAULT_GROUP) -> tuple[Par
     StoreError
         Missing file or group, or not a ``descriptors`` dataset.
     """
-    from formats import store
+    from cgstore.formats import store
 
     ds = store.open_dataset(path, group=group)
     try:
@@ -253,8 +252,8 @@ def write_index(
     ``rows`` holds ``label``, ``domain``, ``source``, ``checksum`` and the
     descriptor arrays (``image`` first), ``weights`` and ``vocabulary``.
     """
-    from formats import store
-    from formats.schemas import descriptors as schema
+    from cgstore.formats import store
+    from cgstore.formats.schemas import descriptors as schema
 
     dt = np.dtype(params.dtype)
     desc = {
@@ -288,7 +287,7 @@ def write_index(
 def _train_vocabulary(
     records: list[ImageRecord], params: Parameters, pool: Any, progress: bool = False
 ) -> np.ndarray:
-    from formats.progress import progress_bar
+    from cgstore.formats.progress import progress_bar
 
     from .sift_pyramid import kmeans_vocabulary
 
@@ -464,7 +463,7 @@ def _describe_all(
     checkpoint: Callable[[], None],
 ) -> None:
     """Describe the ``todo`` images in batches, checkpointing after each batch."""
-    from formats.progress import progress_bar
+    from cgstore.formats.progress import progress_bar
 
     with progress_bar(len(todo), "index", enabled=progress, unit="img") as bar:
         for b0 in range(0, len(todo), max(1, checkpoint_every)):

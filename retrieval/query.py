@@ -9,8 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
-from formats.errors import StoreError
+from cgstore.formats.errors import StoreError
 
 from .describe import METRIC_OF, describe_image, query_weights, va_sp_sift
 from .imageio import read_image
@@ -53,8 +52,7 @@ def query_image(
     (:func:`retrieval.search.search_sharded`).
     """
     import h5py
-
-    from formats import store
+    from cgstore.formats import store
 
     from .describe import Parameters
 
@@ -157,7 +155,7 @@ def _result_images(result: QueryResult) -> list[np.ndarray | None]:
 
 def contact_sheet_html(result: QueryResult, path: str | os.PathLike) -> None:
     """Write a self-contained HTML page: query, its saliency map, then the ranked results."""
-    from formats.store import atomic_file
+    from cgstore.formats.store import atomic_file
 
     def tile(png: bytes | None, caption: str) -> str:
         img = (
@@ -195,8 +193,7 @@ def contact_sheet_png(result: QueryResult, path: str | os.PathLike) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from formats.store import atomic_file
+    from cgstore.formats.store import atomic_file
 
     imgs = [result.query_image, result.saliency, *_result_images(result)]
     caps = ["query", "saliency"] + [

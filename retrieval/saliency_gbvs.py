@@ -33,9 +33,8 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
+from cgstore.formats.errors import NumericalError
 from numba import njit
-
-from formats.errors import NumericalError
 
 from .imageio import as_rgb_uint8
 from .weights import normalise_map

@@ -325,7 +325,7 @@ def search_store(
     (what a shard of :func:`search_sharded` does). Memory: one block
     (``max_bytes``) plus the results.
     """
-    from formats.blocks import iter_blocks, variable_info
+    from cgstore.formats.blocks import iter_blocks, variable_info
 
     info = variable_info(path, group, variable)
     shape = info["shape"]
@@ -430,8 +430,8 @@ class PackedIndex:
         exceed ``memory_budget`` bytes (then search the store with
         :func:`search_store`, which streams it, or pack it as float16).
         """
-        from formats.blocks import iter_blocks, variable_info
-        from formats.errors import StoreError
+        from cgstore.formats.blocks import iter_blocks, variable_info
+        from cgstore.formats.errors import StoreError
 
         info = variable_info(path, group, variable)
         shape = tuple(info["shape"])
@@ -531,7 +531,7 @@ def search_sharded(
     ``distributed.Client`` the shards run on its workers, otherwise on the
     local Dask scheduler.
     """
-    from formats.blocks import variable_info
+    from cgstore.formats.blocks import variable_info
 
     n = variable_info(path, group, variable)["shape"][0]
     edges = np.linspace(0, n, max(1, min(n_shards, n)) + 1).round().astype(int)

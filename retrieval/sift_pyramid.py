@@ -21,8 +21,7 @@ pooled.
 from __future__ import annotations
 
 import numpy as np
-
-from formats.errors import NumericalError
+from cgstore.formats.errors import NumericalError
 
 from .imageio import as_rgb_uint8
 

@@ -10,8 +10,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-
-from formats.errors import NumericalError
+from cgstore.formats.errors import NumericalError
 
 
 def normalise_map(saliency: np.ndarray) -> np.ndarray:

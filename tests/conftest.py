@@ -19,14 +19,14 @@ def data_dir() -> Path:
 
 @pytest.fixture(scope="session")
 def sample_datasets() -> dict:
-    from formats.samples import sample_store_datasets
+    from cgstore.formats.samples import sample_store_datasets
 
     return sample_store_datasets(seed=0)
 
 
 @pytest.fixture()
 def sample_store(tmp_path: Path, sample_datasets: dict) -> Path:
-    from formats import store
+    from cgstore.formats import store
 
     path = tmp_path / "sample.h5"
     store.write_datasets(path, sample_datasets)

@@ -1,4 +1,4 @@
-"""Run the ``Examples`` block of every module of the five packages (one test per module)."""
+"""Run the ``Examples`` block of every module of the ``cgstore`` package (one test per module)."""
 
 from __future__ import annotations
 
@@ -9,17 +9,15 @@ from pathlib import Path
 
 import pytest
 
-PACKAGES = ("formats", "btfstore", "sims", "retrieval", "tools")
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _modules() -> list[str]:
-    names = []
-    for package in PACKAGES:
-        pkg = importlib.import_module(package)
-        names.append(package)
-        for info in pkgutil.walk_packages(pkg.__path__, prefix=f"{package}."):
-            names.append(info.name)
+    import cgstore
+
+    names = ["cgstore"]
+    for info in pkgutil.walk_packages(cgstore.__path__, prefix="cgstore."):
+        names.append(info.name)
     return sorted(names)
 
 

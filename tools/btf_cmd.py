@@ -13,7 +13,7 @@ command = click.Group(
 
 def _indices(text: str | None) -> list[int] | slice | None:
     """``"0,5,9"`` -> list, ``"2:10"`` -> slice, ``None``/``"all"`` -> None."""
-    from formats.errors import CgstoreError
+    from cgstore.formats.errors import CgstoreError
 
     if text is None or text == "all":
         return None
@@ -27,7 +27,7 @@ def _indices(text: str | None) -> list[int] | slice | None:
 
 
 def _region(text: str | None) -> tuple[int, int, int, int] | None:
-    from formats.errors import CgstoreError
+    from cgstore.formats.errors import CgstoreError
 
     if text is None:
         return None
@@ -66,8 +66,8 @@ def generate(
 ) -> None:
     """Render a procedural material CLASS (wood, fabric/carpet, stone, leather, metal) as a
     BTF into the new store OUT, block by block."""
-    from btfstore import generator, sampling
-    from formats.errors import CgstoreError
+    from cgstore.btfstore import generator, sampling
+    from cgstore.formats.errors import CgstoreError
 
     dirs = sampling.dome1() if sampling_name == "dome1" else sampling.ubo2003()
     group = group or f"btf/{material_class}{seed:02d}"
@@ -155,8 +155,8 @@ def compress(
     import json
     import sys
 
-    from btfstore.compress import compress_btf
-    from btfstore.distributed import connect
+    from cgstore.btfstore.compress import compress_btf
+    from cgstore.btfstore.distributed import connect
 
     options: dict = {"tol": tol, "max_iter": max_iter} if method == "empca" else {}
     if use_float32 and method == "empca":
@@ -221,10 +221,9 @@ def decode(
     """Decode (a subset of) compressed factors in IN into a btf dataset in the new store OUT.
     Only the rows, tiles and components the request touches are read."""
     import numpy as np
-
-    from formats import store
-    from formats.btf_decode import decode_factors
-    from formats.schemas import btf
+    from cgstore.formats import store
+    from cgstore.formats.btf_decode import decode_factors
+    from cgstore.formats.schemas import btf
 
     group = store.resolve_group(inp, group)
     li, vi, reg = _indices(lights), _indices(views), _region(region)
@@ -273,8 +272,8 @@ def preview(
     force: bool,
 ) -> None:
     """Write PNG: images for chosen (light, view) pairs and one texel's ABRDF (light x view)."""
-    from btfstore.preview import write_preview
-    from formats.errors import CgstoreError
+    from cgstore.btfstore.preview import write_preview
+    from cgstore.formats.errors import CgstoreError
 
     try:
         pair_list = (
@@ -297,11 +296,11 @@ def _attach_topic_commands() -> None:
     import importlib
     import pkgutil
 
-    import tools
+    from cgstore import tools
 
     for info in sorted(pkgutil.iter_modules(tools.__path__), key=lambda i: i.name):
         if info.name.startswith("btf_") and not info.name.endswith("_cmd"):
-            module = importlib.import_module(f"tools.{info.name}")
+            module = importlib.import_module(f"cgstore.tools.{info.name}")
             for cmd in getattr(module, "commands", ()):
                 command.add_command(cmd)
 

@@ -63,11 +63,11 @@ def fit_basis(
     as_json: bool,
 ) -> None:
     """Fit a cluster's eigen-ABRDF (--patch 1) or eigen-ABTF basis from the stores DB..."""
-    from btfstore.compress import parse_ranks
-    from btfstore.database import Database, scan
-    from btfstore.distributed import connect
-    from btfstore.linear_models import fit_cluster, write_model
-    from formats.progress import progress_bar
+    from cgstore.btfstore.compress import parse_ranks
+    from cgstore.btfstore.database import Database, scan
+    from cgstore.btfstore.distributed import connect
+    from cgstore.btfstore.linear_models import fit_cluster, write_model
+    from cgstore.formats.progress import progress_bar
 
     database = scan(db, default=cluster if unlabelled else None)
     members = database.cluster(cluster)
@@ -140,10 +140,10 @@ def plan(
     as_json: bool,
 ) -> None:
     """Choose the measured (light, view) pairs for BASIS (Algorithm 1 or the pmap7 baseline)."""
-    from btfstore.linear_models import read_model, write_model
-    from btfstore.sampling_plans import plan_for_model
-    from formats.errors import CgstoreError
-    from formats.progress import progress_bar
+    from cgstore.btfstore.linear_models import read_model, write_model
+    from cgstore.btfstore.sampling_plans import plan_for_model
+    from cgstore.formats.errors import CgstoreError
+    from cgstore.formats.progress import progress_bar
 
     model = read_model(basis, group)
     if rank is not None:
@@ -162,7 +162,7 @@ def plan(
     target = out or basis
     prefix = group or None
     if prefix is None:
-        from btfstore.linear_models import model_groups
+        from cgstore.btfstore.linear_models import model_groups
 
         prefix = next(iter(model_groups(basis)))
     write_model(target, model, prefix=prefix, overwrite=force and target != basis)
@@ -238,13 +238,12 @@ def reconstruct(
 ) -> None:
     """Reconstruct the full BTF from MEASUREMENT (images at PLAN's directions) into OUT."""
     import numpy as np
-
-    from btfstore.distributed import connect
-    from btfstore.linear_models import read_model
-    from btfstore.reconstruct import reconstruct as run
-    from btfstore.reconstruct import stored_measurement
-    from formats.errors import SchemaError
-    from formats.progress import progress_bar
+    from cgstore.btfstore.distributed import connect
+    from cgstore.btfstore.linear_models import read_model
+    from cgstore.btfstore.reconstruct import reconstruct as run
+    from cgstore.btfstore.reconstruct import stored_measurement
+    from cgstore.formats.errors import SchemaError
+    from cgstore.formats.progress import progress_bar
 
     model = read_model(basis, group)
     planned = read_model(plan_store, plan_group)

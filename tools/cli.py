@@ -18,7 +18,7 @@ from collections.abc import Sequence
 
 import click
 
-import tools
+from cgstore import tools
 
 
 class _CommandFinder(click.Group):
@@ -28,7 +28,7 @@ class _CommandFinder(click.Group):
         found = {}
         for info in pkgutil.iter_modules(tools.__path__):
             if info.name.endswith("_cmd"):
-                found[info.name[: -len("_cmd")].replace("_", "-")] = f"tools.{info.name}"
+                found[info.name[: -len("_cmd")].replace("_", "-")] = f"cgstore.tools.{info.name}"
         return found
 
     def list_commands(self, ctx: click.Context) -> list[str]:
@@ -57,7 +57,7 @@ def cli(debug: bool) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code (the console script exits with it)."""
-    from formats.errors import CgstoreError
+    from cgstore.formats.errors import CgstoreError
 
     args = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in args

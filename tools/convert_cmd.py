@@ -9,7 +9,7 @@ def _parse_options(items: tuple[str, ...]) -> dict[str, object]:
     """``KEY=VALUE`` strings to a dict; values are JSON where they parse, else strings."""
     import json
 
-    from formats.errors import CgstoreError
+    from cgstore.formats.errors import CgstoreError
 
     options: dict[str, object] = {}
     for item in items:
@@ -25,7 +25,7 @@ def _parse_options(items: tuple[str, ...]) -> dict[str, object]:
 
 class _FormatHelp(click.Command):
     def format_epilog(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
-        from formats.registry import formats
+        from cgstore.formats.registry import formats
 
         rows = []
         for name, fmt in formats().items():
@@ -82,7 +82,7 @@ def command(
 
     The write is atomic, and TARGET is never overwritten without --force.
     """
-    from formats.convert import convert
+    from cgstore.formats.convert import convert
 
     opts = _parse_options(options)
     if eye:

@@ -20,9 +20,9 @@ def command(out_dir: str, seed: int) -> None:
     trial and a descriptor index, print its inspect report and what to try next."""
     from pathlib import Path
 
-    from formats import store
-    from formats.inspect import describe_store, format_report
-    from formats.samples import sample_store_datasets
+    from cgstore.formats import store
+    from cgstore.formats.inspect import describe_store, format_report
+    from cgstore.formats.samples import sample_store_datasets
 
     folder = Path(out_dir)
     folder.mkdir(parents=True, exist_ok=True)

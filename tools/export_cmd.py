@@ -28,7 +28,7 @@ def paraview_cmd(store, out, fmt, frames, group, surfaces, force) -> None:
     Particle runs: pvd, vtkhdf or xdmf; gaze trials (markers, head and gaze
     vectors, obstacles): pvd.
     """
-    from formats.paraview import export_paraview
+    from cgstore.formats.paraview import export_paraview
 
     r = export_paraview(
         store, out, fmt=fmt, group=group, frames=frames, surfaces=surfaces, overwrite=force

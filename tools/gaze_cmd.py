@@ -12,7 +12,7 @@ command = click.Group(
 
 
 def _group(store_path: str, trial: str) -> str:
-    from formats.store import resolve_group
+    from cgstore.formats.store import resolve_group
 
     trial = trial.strip("/")
     candidates = [trial] if trial.startswith("gaze/") else [f"gaze/{trial}", trial]
@@ -27,7 +27,7 @@ def _group(store_path: str, trial: str) -> str:
 
 def _obstacle(text: str) -> list[float]:
     """``X`` (along the path), ``X,Y,Z`` or ``X,Y,Z,SALIENCY`` -> [x, y, z, saliency]."""
-    from formats.errors import CgstoreError
+    from cgstore.formats.errors import CgstoreError
 
     try:
         vals = [float(v) for v in text.split(",")]
@@ -89,9 +89,8 @@ def fit_command(
     import math
 
     import numpy as np
-
-    from formats import store as st
-    from sims.gaze.pipeline import fit_dataset
+    from cgstore.formats import store as st
+    from cgstore.sims.gaze.pipeline import fit_dataset
 
     group = _group(store, trial)
     ds = st.open_dataset(store, group).load()
@@ -206,10 +205,10 @@ def generate_command(
     import math
     from pathlib import Path
 
-    from formats import registry
-    from formats.errors import CgstoreError
-    from sims.gaze.generate import to_dataset
-    from sims.gaze.model import Attention, Character, Obstacle, generate_scene
+    from cgstore.formats import registry
+    from cgstore.formats.errors import CgstoreError
+    from cgstore.sims.gaze.generate import to_dataset
+    from cgstore.sims.gaze.model import Attention, Character, Obstacle, generate_scene
 
     obs = []
     for text in obstacles:
@@ -251,8 +250,8 @@ def generate_command(
 @click.option("--max-cycles", default=12, show_default=True)
 def plot_command(store: str, trial: str, out: str, max_cycles: int) -> None:
     """Plot measured vs model head/eye pitch per cycle of a fitted TRIAL as a PNG."""
-    from formats import store as st
-    from sims.gaze.plots import plot_fit
+    from cgstore.formats import store as st
+    from cgstore.sims.gaze.plots import plot_fit
 
     group = _group(store, trial)
     ds = st.open_dataset(store, group).load()

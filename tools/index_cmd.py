@@ -44,9 +44,9 @@ def build_cmd(
     force,
 ) -> None:
     """Index IMAGES... (files or domain/class/file folders) into OUT.h5 (the last path)."""
-    from formats.errors import StoreError
-    from retrieval.describe import Parameters
-    from retrieval.index import build_index
+    from cgstore.formats.errors import StoreError
+    from cgstore.retrieval.describe import Parameters
+    from cgstore.retrieval.index import build_index
 
     if len(paths) < 2:
         raise StoreError("give one or more image files or folders and then the OUT.h5 store")
@@ -102,7 +102,7 @@ def query_cmd(
     """Rank the images of STORE by similarity to IMAGE."""
     from pathlib import Path
 
-    from retrieval.query import contact_sheet_html, contact_sheet_png, query_image
+    from cgstore.retrieval.query import contact_sheet_html, contact_sheet_png, query_image
 
     result = query_image(
         store,
@@ -148,8 +148,8 @@ def evaluate_cmd(store, query_domains, ks, methods, as_json, group) -> None:
     import json
     from dataclasses import asdict
 
-    from formats.errors import CgstoreError
-    from retrieval.evaluate import evaluate_index, format_table
+    from cgstore.formats.errors import CgstoreError
+    from cgstore.retrieval.evaluate import evaluate_index, format_table
 
     try:
         cut = tuple(int(x) for x in ks.split(",") if x.strip())

@@ -18,9 +18,9 @@ def command(file: str, group: str | None, as_json: bool, stats: bool) -> None:
     """
     import json
 
-    from formats.errors import SchemaError
-    from formats.inspect import describe_store, format_report
-    from formats.schemas import summarize
+    from cgstore.formats.errors import SchemaError
+    from cgstore.formats.inspect import describe_store, format_report
+    from cgstore.formats.schemas import summarize
 
     report = describe_store(file, group, stats=stats, progress=True)
     if as_json:

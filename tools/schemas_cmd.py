@@ -10,8 +10,8 @@ import click
 def command(kind: str | None) -> None:
     """Print the schema of KIND (or of every kind) as markdown: dimensions,
     variables with dtypes and units, attributes and default chunks."""
-    from formats.schemas import SCHEMAS, get_schema
-    from formats.schemas._docs import schema_markdown
+    from cgstore.formats.schemas import SCHEMAS, get_schema
+    from cgstore.formats.schemas._docs import schema_markdown
 
     kinds = [get_schema(kind)] if kind else list(SCHEMAS.values())
     click.echo("\n".join(schema_markdown(s) for s in kinds))

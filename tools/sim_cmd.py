@@ -10,7 +10,7 @@ command = click.Group("sim", help="SPH ice melting with a particle air model.")
 @command.command("scenes")
 def scenes_cmd() -> None:
     """List the built-in scenes."""
-    from sims.sph.scenes import DESCRIPTIONS
+    from cgstore.sims.sph.scenes import DESCRIPTIONS
 
     for name, text in DESCRIPTIONS.items():
         click.echo(f"{name:26s} {text}")
@@ -32,8 +32,8 @@ def scenes_cmd() -> None:
 )
 def run_cmd(scene, out, steps, frame_every, spacing, group, force, no_progress, swmr) -> None:
     """Run SCENE (a built-in name or a .json/.toml file) into the store OUT."""
-    from sims.sph.run import run_scene
-    from sims.sph.scenes import load_scene
+    from cgstore.sims.sph.run import run_scene
+    from cgstore.sims.sph.scenes import load_scene
 
     sc = load_scene(scene)
     if steps is not None:
@@ -54,7 +54,7 @@ def run_cmd(scene, out, steps, frame_every, spacing, group, force, no_progress, 
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
 def resume_cmd(store, group, steps, no_progress) -> None:
     """Continue the run in STORE from its last complete frame."""
-    from sims.sph.run import resume_run
+    from cgstore.sims.sph.run import resume_run
 
     r = resume_run(store, group, steps=steps, progress=not no_progress)
     click.echo(f"{r.path}:{r.group}: {r.frames} frames, {r.steps} steps, t = {r.time_s:.6g} s")
@@ -68,8 +68,7 @@ def resume_cmd(store, group, steps, no_progress) -> None:
 def stats_cmd(store, group, plot, axis) -> None:
     """Melt fraction, ice mass, temperatures, surge front and kinetic energy per frame."""
     import numpy as np
-
-    from sims.sph.analytics import plot_stats, run_stats
+    from cgstore.sims.sph.analytics import plot_stats, run_stats
 
     st = run_stats(store, group, axis=axis)
     click.echo("frame  time_s        melt_frac  ice_mass_kg  front_m     kinetic_J")

@@ -9,7 +9,7 @@ import click
 @click.argument("file", type=click.Path(dir_okay=False))
 def command(file: str) -> None:
     """Check every dataset of FILE against the schema of its kind (exit 1 on a violation)."""
-    from formats.inspect import validate_store
+    from cgstore.formats.inspect import validate_store
 
     report = validate_store(file)
     for g in report["groups"]:

@@ -142,7 +142,7 @@ def read_physio(
         trial=trial or common.trial_name(path, strip=("physio",)),
         source_file=str(path),
         device=device or "eye tracker (BIDS)",
-        reader="formats.readers.bids_eyetrack",
+        reader="cgstore.formats.readers.bids_eyetrack",
         bids_sidecar=json.dumps(meta),
     )
     return common.annotate_clocks(ds, {"eye": info})

@@ -314,7 +314,7 @@ def read_bvh_trial(path: Path, *, units: str = "cm", trial: str | None = None) -
         trial=trial or common.trial_name(path),
         source_file=str(path),
         device="skeleton animation (BVH)",
-        reader=f"formats.readers.bvh (bvhio {version('bvhio')})",
+        reader=f"cgstore.formats.readers.bvh (bvhio {version('bvhio')})",
         bvh_units=str(units),
     )
     info = {

@@ -185,7 +185,7 @@ def read_c3d_trial(
         trial=trial or common.trial_name(path),
         source_file=str(path),
         device="motion capture (C3D)",
-        reader=f"formats.readers.c3d ({content.backend})",
+        reader=f"cgstore.formats.readers.c3d ({content.backend})",
         skipped_points=sorted(skip & set(content.labels)),
         point_units_in_file=content.units,
     )

@@ -183,7 +183,7 @@ def read_eyelink(
         trial=trial or common.trial_name(path),
         source_file=str(path),
         device="SR Research EyeLink",
-        reader="formats.readers.eyelink_asc",
+        reader="cgstore.formats.readers.eyelink_asc",
         recorded_eyes=",".join(e.lower() for e in eyes),
     )
     return common.annotate_clocks(ds, {"eye": info})

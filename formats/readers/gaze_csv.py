@@ -133,7 +133,7 @@ def read_gaze_table(
         trial=trial or common.trial_name(path),
         source_file=str(path),
         device=device,
-        reader="formats.readers.gaze_csv",
+        reader="cgstore.formats.readers.gaze_csv",
         column_map=mapping,
     )
     return common.annotate_clocks(ds, {stream: info})

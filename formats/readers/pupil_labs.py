@@ -201,7 +201,7 @@ def read_neon(
         trial=trial or common.trial_name(path, strip=("gaze", "imu")),
         source_file="; ".join(sources),
         device="Pupil Labs Invisible/Neon",
-        reader="formats.readers.pupil_labs",
+        reader="cgstore.formats.readers.pupil_labs",
     )
     return common.annotate_clocks(ds, clocks)
 
@@ -253,7 +253,7 @@ def read_core(path: Path, *, min_confidence: float = 0.6, trial: str | None = No
         trial=trial or common.trial_name(path, strip=("gaze_positions",)),
         source_file=str(path),
         device="Pupil Labs Core",
-        reader="formats.readers.pupil_labs",
+        reader="cgstore.formats.readers.pupil_labs",
         min_confidence=float(min_confidence),
     )
     return common.annotate_clocks(ds, {"eye": info})

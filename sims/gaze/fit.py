@@ -34,9 +34,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from cgstore.formats.errors import NumericalError
 from scipy.optimize import least_squares
-
-from formats.errors import NumericalError
 
 from .model import Cycles
 
@@ -419,8 +418,8 @@ def to_dataset(
     (``head_pitch`` on ``time_mocap``, else ``head_pitch_<stream>`` on
     ``head_dim``, e.g. ``head_pitch_imu``). Earlier fit variables are replaced.
     """
-    from formats.readers._gaze_common import annotate_clocks, funnel_variables
-    from formats.schemas import gaze
+    from cgstore.formats.readers._gaze_common import annotate_clocks, funnel_variables
+    from cgstore.formats.schemas import gaze
 
     drop = [
         v

@@ -19,9 +19,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from cgstore.formats.errors import NumericalError
 from scipy.optimize import least_squares
-
-from formats.errors import NumericalError
 
 from .model import Character, Cycles, cycle_curves, peak_amplitudes
 

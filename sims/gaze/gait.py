@@ -18,9 +18,8 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+from cgstore.formats.errors import NumericalError, SchemaError
 from scipy.signal import find_peaks
-
-from formats.errors import NumericalError, SchemaError
 
 from .model import Cycles
 from .signals import marker_track, vertical_axis

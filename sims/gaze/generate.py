@@ -72,7 +72,7 @@ def to_dataset(gen: Generated, *, trial: str = "generated") -> Any:
     Streams ``mocap`` (``head_pitch``), ``eye`` (``eye_pitch``) and ``bvh``
     (skeleton) share the generated clock; all parameters are attributes.
     """
-    from formats.schemas import gaze
+    from cgstore.formats.schemas import gaze
 
     t = gen.time_s
     obstacles = np.array([o.position for o in gen.obstacles], float).reshape(-1, 3)
@@ -108,7 +108,7 @@ def to_dataset(gen: Generated, *, trial: str = "generated") -> Any:
         trial=trial,
         source_file="",
         device="generated (sims.gaze.model)",
-        reader="sims.gaze.generate",
+        reader="cgstore.sims.gaze.generate",
         scene=gen.scene.name,
         theta_vmax_rad=gen.scene.theta_vmax_rad,
         step_time_s=gen.scene.step_time_s,

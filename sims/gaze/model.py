@@ -50,8 +50,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-
-from formats.errors import NumericalError
+from cgstore.formats.errors import NumericalError
 
 DEG = math.pi / 180.0
 

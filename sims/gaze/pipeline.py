@@ -6,8 +6,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-
-from formats.errors import SchemaError
+from cgstore.formats.errors import SchemaError
 
 from . import fit, gait, signals
 from .model import DEG

@@ -7,8 +7,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from formats.errors import SchemaError
+from cgstore.formats.errors import SchemaError
 
 
 def plot_fit(ds: Any, path: str | Path, *, max_cycles: int = 12, title: str | None = None) -> Path:
@@ -31,8 +30,7 @@ def plot_fit(ds: Any, path: str | Path, *, max_cycles: int = 12, title: str | No
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
-
-    from formats.store import atomic_file
+    from cgstore.formats.store import atomic_file
 
     head_var = str(ds.attrs.get("fit_head_variable", "head_pitch"))
     head_clock = str(ds.attrs.get("fit_head_clock", "time_mocap"))

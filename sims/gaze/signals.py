@@ -10,8 +10,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-
-from formats.errors import NumericalError, SchemaError
+from cgstore.formats.errors import NumericalError, SchemaError
 
 HEAD_PAIRS = (("LFHD", "LBHD"), ("RFHD", "RBHD"))
 FOOT_MARKERS = ("LHEE", "RHEE", "LTOE", "RTOE")

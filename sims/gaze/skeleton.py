@@ -10,9 +10,8 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from cgstore.formats.errors import FormatError
 from scipy.spatial.transform import Rotation
-
-from formats.errors import FormatError
 
 
 def local_rotations(ds: Any) -> list[Rotation]:

@@ -17,10 +17,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from formats import blocks, store
-from formats.errors import StoreError, where
-from formats.schemas.particles import PHASES
+from cgstore.formats import blocks, store
+from cgstore.formats.errors import StoreError, where
+from cgstore.formats.schemas.particles import PHASES
 
 _VARS = ("phase", "temperature", "velocity", "position")
 
@@ -121,8 +120,7 @@ def plot_stats(stats: Any, out: str | os.PathLike) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from formats.store import atomic_file
+    from cgstore.formats.store import atomic_file
 
     t = stats["time"].values
     fig, ax = plt.subplots(2, 2, figsize=(9, 6), constrained_layout=True)

@@ -16,9 +16,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from cgstore.formats.errors import NumericalError
 from numba import njit, prange
-
-from formats.errors import NumericalError
 
 #: Refuse grids with more cells than this (a particle has flown far away).
 MAX_CELLS = 1 << 27

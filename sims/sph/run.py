@@ -40,10 +40,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from formats import store
-from formats.errors import StoreError, where
-from formats.schemas import particles as particles_schema
+from cgstore.formats import store
+from cgstore.formats.errors import StoreError, where
+from cgstore.formats.schemas import particles as particles_schema
 
 from . import swmr as _swmr
 from .phase import melt_fraction
@@ -206,7 +205,7 @@ def _advance(
     on_frame: Callable[[int, Solver], None] | None,
     swmr: bool = False,
 ) -> RunResult:
-    from formats.progress import progress_bar
+    from cgstore.formats.progress import progress_bar
 
     out = scene["output"]
     every = max(1, int(out["frame_every"]))

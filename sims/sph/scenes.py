@@ -37,9 +37,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from formats.errors import FormatError, NumericalError
-from formats.schemas.particles import PHASES
+from cgstore.formats.errors import FormatError, NumericalError
+from cgstore.formats.schemas.particles import PHASES
 
 from .boundary import box_walls
 from .phase import enthalpy_from_temperature

@@ -22,8 +22,7 @@ from dataclasses import dataclass, field
 
 import numba
 import numpy as np
-
-from formats.errors import NumericalError
+from cgstore.formats.errors import NumericalError
 
 from .boundary import boundary_volumes
 from .forces import CLAMPS, accelerations, density_pressure

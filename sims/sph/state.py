@@ -11,8 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields
 
 import numpy as np
-
-from formats.schemas.particles import PHASES
+from cgstore.formats.schemas.particles import PHASES
 
 ICE = PHASES["ice"]
 WATER = PHASES["water"]

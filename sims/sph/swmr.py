@@ -36,9 +36,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from formats import store
-from formats.errors import StoreError, where
+from cgstore.formats import store
+from cgstore.formats.errors import StoreError, where
 
 SIGNATURE = b"\x89HDF\r\n\x1a\n"
 

@@ -11,9 +11,8 @@ from __future__ import annotations
 import os
 
 import numpy as np
+from cgstore.formats.errors import FormatError
 from numba import njit, prange
-
-from formats.errors import FormatError
 
 
 @njit(cache=True, parallel=True)

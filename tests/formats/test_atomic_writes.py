@@ -11,8 +11,7 @@ import time
 import dask.array as da
 import numpy as np
 import pytest
-
-from formats import store
+from cgstore.formats import store
 
 
 def _failing_copy(ds, after_blocks: int = 3):
@@ -82,8 +81,8 @@ def test_update_adds_and_replaces_groups(sample_store, sample_datasets):
 SLOW_WRITER = r"""
 import sys, time
 import dask.array as da
-from formats import store
-from formats.samples import sample_btf
+from cgstore.formats import store
+from cgstore.formats.samples import sample_btf
 ds = sample_btf()
 def slow(x):
     time.sleep(0.2)
@@ -142,7 +141,7 @@ def test_append_frames_in_place(sample_store, sample_datasets):
     ],
 )
 def test_append_rejects_inconsistent_blocks(sample_store, sample_datasets, change, message):
-    from formats.errors import SchemaError
+    from cgstore.formats.errors import SchemaError
 
     ds = sample_datasets["particles/falling_cube"]
     frame = {
@@ -156,7 +155,7 @@ def test_append_rejects_inconsistent_blocks(sample_store, sample_datasets, chang
 
 
 def test_truncate_drops_trailing_frames_of_every_frame_variable(sample_store, sample_datasets):
-    from formats.errors import SchemaError
+    from cgstore.formats.errors import SchemaError
 
     ds = sample_datasets["particles/falling_cube"]
     n = ds.sizes["frame"]

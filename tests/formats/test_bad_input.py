@@ -9,10 +9,9 @@ import h5py
 import numpy as np
 import pytest
 import xarray as xr
-
-from formats import store
-from formats.errors import SchemaError, StoreError
-from tools.cli import main
+from cgstore.formats import store
+from cgstore.formats.errors import SchemaError, StoreError
+from cgstore.tools.cli import main
 
 
 def _not_hdf5(tmp: Path, src: Path) -> Path:
@@ -204,7 +203,7 @@ def test_existing_output_without_force(tmp_path, btf_store, capsys):
 
 
 def test_schema_error_lists_every_problem(sample_datasets):
-    from formats.schemas import get_schema, validate
+    from cgstore.formats.schemas import get_schema, validate
 
     ds = sample_datasets["btf/sample"].drop_vars(["light_phi", "view_phi"])
     with pytest.raises(SchemaError, match=r"'light_phi'.*and 1 more problems.*'view_phi'"):
@@ -212,7 +211,7 @@ def test_schema_error_lists_every_problem(sample_datasets):
 
 
 def test_constructor_rejects_wrong_shapes():
-    from formats.schemas import btf
+    from cgstore.formats.schemas import btf
 
     with pytest.raises(
         SchemaError,
@@ -226,7 +225,7 @@ def test_locked_file_is_reported_as_locked(btf_store):
     import subprocess
     import sys
 
-    from formats.store import open_h5
+    from cgstore.formats.store import open_h5
 
     holder = subprocess.Popen(
         [

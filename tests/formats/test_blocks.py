@@ -5,11 +5,10 @@ from __future__ import annotations
 import h5netcdf
 import numpy as np
 import pytest
+from cgstore.formats.blocks import block_length, iter_blocks, variable_info
+from cgstore.formats.errors import SchemaError, StoreError
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
-from formats.blocks import block_length, iter_blocks, variable_info
-from formats.errors import SchemaError, StoreError
 
 
 @st.composite

@@ -5,10 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import xarray as xr
-
-from formats import registry, store
-from formats.convert import convert
-from formats.errors import FormatError, SchemaError
+from cgstore.formats import registry, store
+from cgstore.formats.convert import convert
+from cgstore.formats.errors import FormatError, SchemaError
 
 
 def test_builtin_formats_are_registered():

@@ -9,8 +9,7 @@ import subprocess
 import numpy as np
 import pytest
 import xarray as xr
-
-from formats import store
+from cgstore.formats import store
 
 GROUPS = [
     "btf/sample",
@@ -129,7 +128,7 @@ def test_chunks_align_with_storage(tmp_path, sample_datasets):
 
 
 def test_guess_can_open(sample_store, tmp_path):
-    from formats.backend import CgstoreBackendEntrypoint
+    from cgstore.formats.backend import CgstoreBackendEntrypoint
 
     other = tmp_path / "plain.nc"
     xr.Dataset({"a": ("x", [1, 2])}).to_netcdf(other, engine="h5netcdf")

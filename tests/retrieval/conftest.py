@@ -17,7 +17,7 @@ def pacs_dir() -> Path:
 
 @pytest.fixture(scope="session")
 def tiny_params():
-    from retrieval.describe import Parameters
+    from cgstore.retrieval.describe import Parameters
 
     return Parameters(
         descriptors=("spsift", "gist", "nhog", "fhog"),
@@ -32,7 +32,7 @@ def tiny_params():
 @pytest.fixture(scope="session")
 def tiny_index(tmp_path_factory, tiny_params) -> tuple[Path, Path]:
     """(tree, index) of 2 domains x 2 classes x 3 images, built in-process."""
-    from retrieval.index import build_index
+    from cgstore.retrieval.index import build_index
 
     root = tmp_path_factory.mktemp("pacs_tree")
     tree = make_tree(root / "tree", n=3)

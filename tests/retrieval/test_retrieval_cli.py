@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
+from cgstore.tools.cli import main
 from retrieval_trees import make_tree
-
-from tools.cli import main
 
 
 def test_build_query_evaluate(tmp_path, capsys):

@@ -5,11 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pyfhog
 import pytest
-
-from retrieval.fhog import fhog, hog_grid, hog_weight_region, nhog
-from retrieval.gist import gabor_bank, gist
-from retrieval.imageio import read_image, resize_square
-from retrieval.sift_pyramid import (
+from cgstore.retrieval.fhog import fhog, hog_grid, hog_weight_region, nhog
+from cgstore.retrieval.gist import gabor_bank, gist
+from cgstore.retrieval.imageio import read_image, resize_square
+from cgstore.retrieval.sift_pyramid import (
     dense_sift,
     grid_keypoints,
     keep_salient,

@@ -5,17 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import pytrec_eval
-
-from formats.errors import StoreError
-from retrieval.describe import query_weights
-from retrieval.evaluate import (
+from cgstore.formats.errors import StoreError
+from cgstore.retrieval.describe import query_weights
+from cgstore.retrieval.evaluate import (
     average_precision_at_k,
     evaluate_index,
     format_table,
     precision_at_k,
 )
-from retrieval.index import read_index
-from retrieval.similarity import weighted_canberra, weighted_sq_euclidean
+from cgstore.retrieval.index import read_index
+from cgstore.retrieval.similarity import weighted_canberra, weighted_sq_euclidean
 
 
 @pytest.mark.parametrize("seed", range(4))
@@ -104,9 +103,8 @@ def test_evaluate_errors(tiny_index):
 def test_distractors_are_never_relevant_nor_queries(tmp_path, tiny_params):
     from dataclasses import replace
 
+    from cgstore.retrieval.index import build_index
     from retrieval_trees import make_tree
-
-    from retrieval.index import build_index
 
     tree = make_tree(tmp_path / "tree", domains=("photo",), labels=("dog",), n=3)
     noise = make_tree(tmp_path / "noise", domains=("photo",), labels=("dog",), n=6)

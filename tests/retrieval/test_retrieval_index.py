@@ -9,11 +9,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import xarray as xr
+from cgstore.formats.errors import StoreError
+from cgstore.retrieval.describe import Parameters
+from cgstore.retrieval.index import build_index, find_images, read_index
 from retrieval_trees import make_tree, pacs_files
-
-from formats.errors import StoreError
-from retrieval.describe import Parameters
-from retrieval.index import build_index, find_images, read_index
 
 
 def test_index_contents(tiny_index, tiny_params):

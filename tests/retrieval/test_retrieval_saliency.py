@@ -4,16 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from retrieval.imageio import read_image, resize_square
-from retrieval.saliency_gbvs import (
+from cgstore.retrieval.imageio import read_image, resize_square
+from cgstore.retrieval.saliency_gbvs import (
     _column_normalise,
     activation,
     gbvs_saliency,
     normalisation,
     power_iteration,
 )
-from retrieval.saliency_spectral import spectral_residual_saliency
+from cgstore.retrieval.saliency_spectral import spectral_residual_saliency
 
 MODELS = [gbvs_saliency, spectral_residual_saliency]
 

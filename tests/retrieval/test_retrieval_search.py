@@ -4,10 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
-
-from retrieval.search import (
+from cgstore.retrieval.search import (
     PackedIndex,
     merge_topk,
     search,
@@ -15,6 +12,8 @@ from retrieval.search import (
     search_store,
     select_topk,
 )
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 
 def brute(q, db, w, metric):
@@ -82,7 +81,7 @@ def test_float16_database_and_exclusion(metric, method):
 
 
 def test_every_float16_decodes_exactly():
-    from retrieval.kernels import half_to_float32
+    from cgstore.retrieval.kernels import half_to_float32
 
     bits = np.arange(65536, dtype=np.uint16)  # zeros, subnormals, normals, inf, nan
     ref = bits.view(np.float16).astype(np.float32)
@@ -119,8 +118,8 @@ def test_ties_are_broken_by_index_and_merge_is_consistent():
 
 @pytest.fixture(scope="module")
 def store_with_nhog(tmp_path_factory):
-    from formats import store
-    from formats.schemas import descriptors
+    from cgstore.formats import store
+    from cgstore.formats.schemas import descriptors
 
     q, db, w = data(7, n=700, cells=9, nq=3)
     ds = descriptors.from_numpy(
@@ -277,7 +276,7 @@ def test_packed_index_intersection_exclusion_and_small_database():
 
 
 def test_packed_index_from_store_equals_from_array_and_respects_the_budget(store_with_nhog):
-    from formats.errors import StoreError
+    from cgstore.formats.errors import StoreError
 
     path, q, db, w = store_with_nhog
     # 64-image chunks in blocks of 256: blocks are filled from several chunks
@@ -293,7 +292,7 @@ def test_packed_index_from_store_equals_from_array_and_respects_the_budget(store
 
 
 def test_active_runs_split_at_zero_cells_and_at_the_cap():
-    from retrieval.kernels import active_runs
+    from cgstore.retrieval.kernels import active_runs
 
     w = np.array([[0, 1, 1, 1, 0, 2, 0, 0, 3, 3], [0] * 10])
     wf, starts, stops, n_runs = active_runs(w, 4, max_run=8)

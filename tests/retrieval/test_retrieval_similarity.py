@@ -4,15 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.spatial import distance
-
-from retrieval.similarity import (
+from cgstore.retrieval.similarity import (
     histogram_intersection,
     weighted_canberra,
     weighted_canberra_similarity,
     weighted_euclidean_similarity,
     weighted_sq_euclidean,
 )
+from scipy.spatial import distance
 
 rng = np.random.default_rng(0)
 

@@ -4,9 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from formats.errors import NumericalError
-from retrieval.weights import apply_threshold, matrix_of_weights, normalise_map, saliency_model
+from cgstore.formats.errors import NumericalError
+from cgstore.retrieval.weights import (
+    apply_threshold,
+    matrix_of_weights,
+    normalise_map,
+    saliency_model,
+)
 
 
 def test_medians_per_cell_and_threshold():

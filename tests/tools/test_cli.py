@@ -10,8 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from tools.cli import main
+from cgstore.tools.cli import main
 
 
 def test_help_lists_the_commands(capsys):
@@ -102,7 +101,7 @@ def test_bad_option_values_exit_1(sample_store, tmp_path, capsys):
 
 
 def test_debug_shows_the_traceback(tmp_path):
-    from formats.errors import StoreError
+    from cgstore.formats.errors import StoreError
 
     with pytest.raises(StoreError):
         main(["--debug", "inspect", str(tmp_path / "missing.h5")])
@@ -111,7 +110,7 @@ def test_debug_shows_the_traceback(tmp_path):
 def test_demo_subprocess(tmp_path):
     env = dict(os.environ)
     exe = Path(sys.executable).with_name("cgstore")
-    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "tools.cli"]
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "cgstore.tools.cli"]
     out = subprocess.run(
         cmd + ["demo"], cwd=tmp_path, capture_output=True, text=True, timeout=300, env=env
     )
@@ -140,7 +139,7 @@ def test_import_and_help_stay_light():
 
 
 def test_schemas_docs_come_from_the_declarations(capsys):
-    from formats.schemas import SCHEMAS
+    from cgstore.formats.schemas import SCHEMAS
 
     assert main(["schemas"]) == 0
     out = capsys.readouterr().out

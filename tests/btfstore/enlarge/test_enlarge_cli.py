@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
+from cgstore.formats.errors import SchemaError
+from cgstore.tools.btf_enlarge import commands, enlarge
 from click.testing import CliRunner
-
-from formats.errors import SchemaError
-from tools.btf_enlarge import commands, enlarge
 
 
 def test_enlarge_command_writes_factors_and_reports_progress(wood_store, tmp_path):
-    from formats.btf_decode import decode_factors
+    from cgstore.formats.btf_decode import decode_factors
 
     out = tmp_path / "out.h5"
     runner = CliRunner()

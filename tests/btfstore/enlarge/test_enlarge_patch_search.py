@@ -4,15 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from btfstore.patch_search import (
+from cgstore.btfstore.patch_search import (
     PatchIndex,
     PatchProjection,
     brute_force_nearest,
     patch_corners,
     patch_vectors,
 )
-from formats.errors import SchemaError
+from cgstore.formats.errors import SchemaError
 
 
 def _images(seed=0):

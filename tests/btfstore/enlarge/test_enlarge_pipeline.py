@@ -7,12 +7,11 @@ import json
 import h5py
 import numpy as np
 import pytest
-
-from btfstore.enlarge import enlarge_btf, paper_lambda
-from btfstore.enlarge_error import abrdf_rmse_columns, region_rmse
-from btfstore.enlarge_inputs import constraint_pairs, parse_region, prepare_inputs
-from formats.color_models import get_color_model
-from formats.errors import SchemaError
+from cgstore.btfstore.enlarge import enlarge_btf, paper_lambda
+from cgstore.btfstore.enlarge_error import abrdf_rmse_columns, region_rmse
+from cgstore.btfstore.enlarge_inputs import constraint_pairs, parse_region, prepare_inputs
+from cgstore.formats.color_models import get_color_model
+from cgstore.formats.errors import SchemaError
 
 
 def _stored(path):
@@ -89,10 +88,10 @@ def test_regions_outside_the_target_are_rejected(wood_store, tmp_path):
 
 
 def test_eq11_matches_btfstore_errors_for_one_channel(tmp_path):
-    from btfstore.errors import abrdf_rmse
-    from btfstore.matrix import BTFMatrix
-    from formats import store
-    from formats.schemas import btf
+    from cgstore.btfstore.errors import abrdf_rmse
+    from cgstore.btfstore.matrix import BTFMatrix
+    from cgstore.formats import store
+    from cgstore.formats.schemas import btf
 
     rng = np.random.default_rng(0)
     refl = rng.random((3, 2, 1, 4, 5)).astype(np.float32)
@@ -109,8 +108,8 @@ def test_eq11_matches_btfstore_errors_for_one_channel(tmp_path):
 
 
 def test_pipeline_writes_decodable_factors_that_meet_the_constraints(wood_store, tmp_path):
-    from formats.btf_decode import decode_factors
-    from formats.store import open_dataset
+    from cgstore.formats.btf_decode import decode_factors
+    from cgstore.formats.store import open_dataset
 
     out = tmp_path / "enlarged.h5"
     messages: list[str] = []
@@ -199,7 +198,7 @@ def test_bias_is_the_mean_signed_error_per_channel(wood_store, inputs):
 def test_out_of_core_sample_svd_matches_numpy_and_leaves_the_crop_alone(
     wood_store, tmp_path, method
 ):
-    from btfstore.enlarge_inputs import crop_btf, sample_svd
+    from cgstore.btfstore.enlarge_inputs import crop_btf, sample_svd
 
     crop = tmp_path / "crop.h5"
     group = crop_btf(wood_store, "btf/wood", "4,0,16,16", crop, compression="none")

@@ -4,17 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
-from scipy.linalg import null_space
-
-from btfstore.constrained_qp import (
+from cgstore.btfstore.constrained_qp import (
     alternate_synthesis_and_qp,
     constraint_residual,
     kkt_matrix,
     solve_equality_qp,
 )
-from formats.errors import NumericalError, SchemaError
+from cgstore.formats.errors import NumericalError, SchemaError
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.linalg import null_space
 
 
 def _problem(m=6, k=16, P=50, seed=0):

@@ -5,9 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pyrtools as pt
 import pytest
-
-from btfstore.statistical_synthesis import match_histogram, statistical_synthesis
-from formats.errors import SchemaError
+from cgstore.btfstore.statistical_synthesis import match_histogram, statistical_synthesis
+from cgstore.formats.errors import SchemaError
 
 
 def test_histogram_matching_gives_the_reference_distribution():

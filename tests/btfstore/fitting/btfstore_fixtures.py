@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
-
-from btfstore.matrix import BTFMatrix
-from formats import store
-from formats.schemas import btf
+from cgstore.btfstore.matrix import BTFMatrix
+from cgstore.formats import store
+from cgstore.formats.schemas import btf
 
 
 def store_matrix(path, B, shape, *, group="btf/m", dtype=np.float32, rows_per_block=1):

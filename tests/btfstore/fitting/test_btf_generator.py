@@ -2,10 +2,9 @@
 
 import numpy as np
 import pytest
-
-from btfstore import generator, materials, sampling
-from formats import store
-from formats.blocks import iter_blocks
+from cgstore.btfstore import generator, materials, sampling
+from cgstore.formats import store
+from cgstore.formats.blocks import iter_blocks
 
 
 def flat_material(albedo=0.5, roughness=0.4, f0=0.04, size=2):

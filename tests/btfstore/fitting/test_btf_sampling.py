@@ -4,9 +4,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from btfstore import sampling
-from formats.errors import FormatError
+from cgstore.btfstore import sampling
+from cgstore.formats.errors import FormatError
 
 DATA = Path(__file__).resolve().parents[3] / ".." / "shared" / "data" / "btf"
 TABLE = DATA / "bonn_dome1_angles.bin"

@@ -2,10 +2,9 @@
 
 import numpy as np
 import pytest
-
-from btfstore import basis, generator, sampling
-from formats import store
-from formats.color_models import get_color_model
+from cgstore.btfstore import basis, generator, sampling
+from cgstore.formats import store
+from cgstore.formats.color_models import get_color_model
 
 DIRS = sampling.ubo2003().subset(range(0, 81, 4))
 

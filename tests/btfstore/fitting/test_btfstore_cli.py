@@ -4,9 +4,8 @@ import json
 
 import numpy as np
 import pytest
-
-from formats import store
-from tools.cli import main
+from cgstore.formats import store
+from cgstore.tools.cli import main
 
 
 @pytest.fixture(scope="module")

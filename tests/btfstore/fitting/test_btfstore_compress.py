@@ -4,14 +4,13 @@ import json
 
 import numpy as np
 import pytest
-
-from btfstore import generator, sampling
-from btfstore.compress import compress_btf, parse_ranks
-from btfstore.errors import abrdf_rmse, projection_error
-from btfstore.matrix import BTFMatrix
-from formats import store
-from formats.color_models import color_model_from_config, get_color_model
-from formats.errors import SchemaError
+from cgstore.btfstore import generator, sampling
+from cgstore.btfstore.compress import compress_btf, parse_ranks
+from cgstore.btfstore.errors import abrdf_rmse, projection_error
+from cgstore.btfstore.matrix import BTFMatrix
+from cgstore.formats import store
+from cgstore.formats.color_models import color_model_from_config, get_color_model
+from cgstore.formats.errors import SchemaError
 
 LIGHTS = sampling.ubo2003().subset(range(0, 81, 4))  # 21 directions
 

@@ -3,14 +3,13 @@
 import numpy as np
 import pytest
 from btfstore_fixtures import decaying_matrix, store_matrix
-
-from btfstore import distributed
-from btfstore.compress import compress_btf
-from btfstore.empca import empca
-from btfstore.errors import abrdf_rmse, projection_error
-from btfstore.merge import merged_svd
-from formats import store
-from formats.errors import NumericalError, StoreError
+from cgstore.btfstore import distributed
+from cgstore.btfstore.compress import compress_btf
+from cgstore.btfstore.empca import empca
+from cgstore.btfstore.errors import abrdf_rmse, projection_error
+from cgstore.btfstore.merge import merged_svd
+from cgstore.formats import store
+from cgstore.formats.errors import NumericalError, StoreError
 
 
 @pytest.fixture(scope="module")
@@ -68,7 +67,7 @@ def test_compress_on_cluster_and_errors_travel_back(tmp_path, client):
     B[3, 40] = np.nan
     store_matrix(tmp_path / "bad.h5", B, (4, 5, 3, 8, 6), rows_per_block=2)
     with pytest.raises(NumericalError, match=r"bad\.h5:/btf/m.*column block y 6:8"):
-        from btfstore.matrix import BTFMatrix
+        from cgstore.btfstore.matrix import BTFMatrix
 
         empca(BTFMatrix(tmp_path / "bad.h5", "btf/m", rows_per_block=2), 3, scheduler=client)
 
@@ -87,7 +86,7 @@ def _count_block(matrix, y0, y1):
 
 
 def test_cli_compress_with_scheduler_address(tmp_path, client):
-    from tools.cli import main
+    from cgstore.tools.cli import main
 
     B = np.abs(decaying_matrix(60, 48, seed=13)) + 0.01
     store_matrix(tmp_path / "s.h5", B, (4, 5, 3, 8, 6))

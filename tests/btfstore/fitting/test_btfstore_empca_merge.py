@@ -3,9 +3,8 @@
 import numpy as np
 import pytest
 from btfstore_fixtures import decaying_matrix, optimum, relative_error, store_matrix
-
-from btfstore.empca import empca
-from btfstore.merge import (
+from cgstore.btfstore.empca import empca
+from cgstore.btfstore.merge import (
     EigenModel,
     fit_model,
     merge,
@@ -92,8 +91,8 @@ def test_thousand_merges_stay_orthonormal():
 
 
 def test_grouped_fits_share_passes_and_equal_separate_fits(stored):
-    from btfstore.empca import empca_groups
-    from btfstore.merge import merged_svd_groups
+    from cgstore.btfstore.empca import empca_groups
+    from cgstore.btfstore.merge import merged_svd_groups
 
     matrix, _ = stored
     groups, ranks = ((0,), (1, 2)), [4, 7]
@@ -117,7 +116,7 @@ def test_grouped_fits_share_passes_and_equal_separate_fits(stored):
 
 
 def test_block_cache_reads_the_file_once_and_changes_nothing(stored, monkeypatch):
-    from btfstore import matrix as matrix_module
+    from cgstore.btfstore import matrix as matrix_module
 
     matrix, _ = stored
     reads = []

@@ -3,10 +3,9 @@
 import numpy as np
 import pytest
 from btfstore_fixtures import decaying_matrix, optimum, relative_error, store_matrix
-
-from btfstore.empca import empca
-from btfstore.merge import merged_svd, orthonormality_error
-from formats.errors import NumericalError
+from cgstore.btfstore.empca import empca
+from cgstore.btfstore.merge import merged_svd, orthonormality_error
+from cgstore.formats.errors import NumericalError
 
 SHAPE = (4, 5, 3, 8, 6)
 

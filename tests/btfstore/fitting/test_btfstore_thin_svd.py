@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from btfstore.merge import fit_model, thin_left_svd
+from cgstore.btfstore.merge import fit_model, thin_left_svd
 
 
 def _check_against_lapack(B: np.ndarray, k: int, rtol: float) -> None:
@@ -55,7 +54,7 @@ def test_fit_model_energy_and_centred_form_unchanged():
 
 @pytest.mark.parametrize("decades", [0, 4, 10, 20])
 def test_qr_tall_is_a_qr_at_any_conditioning(decades):
-    from btfstore.empca import qr_tall
+    from cgstore.btfstore.empca import qr_tall
 
     rng = np.random.default_rng(decades)
     A = rng.standard_normal((2000, 24)) * np.logspace(0, -decades, 24)

@@ -17,7 +17,7 @@ def _one_blas_thread():
 @pytest.fixture(scope="session")
 def tiny_sampling():
     """Ten Dome I directions (100 direction pairs)."""
-    from btfstore.sampling import dome1
+    from cgstore.btfstore.sampling import dome1
 
     return dome1().subset([0, 3, 9, 14, 25, 40, 57, 80, 101, 130])
 
@@ -25,7 +25,7 @@ def tiny_sampling():
 @pytest.fixture(scope="session")
 def tiny_db(tmp_path_factory, tiny_sampling):
     """Two classes x 3 generated 8x8 materials in one store."""
-    from btfstore.database import generate_database
+    from cgstore.btfstore.database import generate_database
 
     path = tmp_path_factory.mktemp("sparse") / "db.h5"
     return generate_database(path, ["leather", "wood"], 3, tiny_sampling, tiny_sampling, size=8)
@@ -34,7 +34,7 @@ def tiny_db(tmp_path_factory, tiny_sampling):
 @pytest.fixture(scope="session")
 def tiny_models(tiny_db):
     """ABRDF (p=1) and ABTF (p=3) models of the leather cluster (2 training materials)."""
-    from btfstore.linear_models import fit_cluster
+    from cgstore.btfstore.linear_models import fit_cluster
 
     train, _ = tiny_db.split(1)
     members = train.cluster("leather")

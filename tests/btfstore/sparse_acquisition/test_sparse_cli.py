@@ -7,11 +7,10 @@ import json
 import click
 import numpy as np
 import pytest
+from cgstore.formats import store
+from cgstore.formats.errors import NumericalError, SchemaError
+from cgstore.tools.btf_sparse import commands
 from click.testing import CliRunner
-
-from formats import store
-from formats.errors import NumericalError, SchemaError
-from tools.btf_sparse import commands
 
 
 @pytest.fixture()

@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from btfstore.eigen_counts import count_above, extreme_eigenvalues
+from cgstore.btfstore.eigen_counts import count_above, extreme_eigenvalues
 
 
 def _problem(k, m, seed, cluster=False):

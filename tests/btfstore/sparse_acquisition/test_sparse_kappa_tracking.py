@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from cgstore.btfstore.kappa_tracking import DenseKappa, InverseKappa, SpectralKappa, make_tracker
+from cgstore.btfstore.sampling_plans import kappa_exact, optimise_plan
 from sparse_helpers import orthonormal
-
-from btfstore.kappa_tracking import DenseKappa, InverseKappa, SpectralKappa, make_tracker
-from btfstore.sampling_plans import kappa_exact, optimise_plan
 
 
 @pytest.mark.parametrize(("n", "r", "k"), [(80, 1, 12), (80, 4, 12), (40, 1, 30), (300, 9, 60)])

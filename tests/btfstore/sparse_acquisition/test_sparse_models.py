@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from btfstore.database import Database, MaterialEntry, scan
-from btfstore.linear_models import fit_cluster, read_model, write_model
-from btfstore.matrix import BTFMatrix
-from btfstore.patches import PatchGrid, extract_patches
-from formats.errors import SchemaError
+from cgstore.btfstore.database import Database, MaterialEntry, scan
+from cgstore.btfstore.linear_models import fit_cluster, read_model, write_model
+from cgstore.btfstore.matrix import BTFMatrix
+from cgstore.btfstore.patches import PatchGrid, extract_patches
+from cgstore.formats.errors import SchemaError
 
 
 def _coded(entry, channel, model):
@@ -119,7 +118,7 @@ def test_database_scan_labels_and_split(tiny_db, tmp_path):
 
 
 def test_unlabelled_materials_need_a_cluster(tmp_path, tiny_sampling):
-    from btfstore.generator import write_generated
+    from cgstore.btfstore.generator import write_generated
 
     path = tmp_path / "u.h5"
     write_generated(path, "btf/x", "wood", tiny_sampling, tiny_sampling, size=4)
@@ -129,8 +128,8 @@ def test_unlabelled_materials_need_a_cluster(tmp_path, tiny_sampling):
 
 
 def test_mixed_samplings_are_refused(tmp_path, tiny_db):
-    from btfstore.generator import write_generated
-    from btfstore.sampling import dome1
+    from cgstore.btfstore.generator import write_generated
+    from cgstore.btfstore.sampling import dome1
 
     other = dome1().subset([0, 1, 2])
     path = tmp_path / "o.h5"

@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from btfstore.patches import PatchGrid, blend_patches, extract_patches, halo_rows
+from cgstore.btfstore.patches import PatchGrid, blend_patches, extract_patches, halo_rows
 
 
 def _loop_extract(images, p, stride):

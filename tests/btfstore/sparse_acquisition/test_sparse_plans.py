@@ -6,10 +6,8 @@ import csv
 
 import numpy as np
 import pytest
-from sparse_helpers import orthonormal
-
-from btfstore.sampling import dome1
-from btfstore.sampling_plans import (
+from cgstore.btfstore.sampling import dome1
+from cgstore.btfstore.sampling_plans import (
     Plan,
     kappa_exact,
     measured_rows,
@@ -21,7 +19,8 @@ from btfstore.sampling_plans import (
     plan_kappa,
     pmap_plan,
 )
-from formats.errors import SchemaError
+from cgstore.formats.errors import SchemaError
+from sparse_helpers import orthonormal
 
 
 def test_kronecker_kappa_equals_materialised():
@@ -99,7 +98,7 @@ def test_bad_device():
 
 
 def test_plan_on_model_storage_export_and_cross_cluster(tiny_db, tiny_models, tmp_path):
-    from btfstore.linear_models import fit_cluster, read_model, write_model
+    from cgstore.btfstore.linear_models import fit_cluster, read_model, write_model
 
     model = tiny_models[1]
     plan = plan_for_model(model, 45, device="free", steps=300, seed=3)
@@ -114,7 +113,7 @@ def test_plan_on_model_storage_export_and_cross_cluster(tiny_db, tiny_models, tm
     assert back.plan.report.steps == plan.report.steps
     model.plan = None
     # the basis group itself records the condition number (schema attribute)
-    from formats import store
+    from cgstore.formats import store
 
     ds = store.open_dataset(path, "btf_basis/leather/logY")
     assert float(ds.attrs["condition_number"]) == pytest.approx(plan.kappa[0])

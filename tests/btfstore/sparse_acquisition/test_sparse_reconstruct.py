@@ -4,21 +4,20 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from sparse_helpers import orthonormal
-
-from btfstore.linear_models import LinearModel
-from btfstore.merge import EigenModel
-from btfstore.reconstruct import (
+from cgstore.btfstore.linear_models import LinearModel
+from cgstore.btfstore.merge import EigenModel
+from cgstore.btfstore.reconstruct import (
     ArrayMeasurement,
     make_reconstructor,
     reconstruct,
     reconstruct_rows,
     stored_measurement,
 )
-from btfstore.sampling_plans import plan_for_model, pmap_plan
-from formats import store
-from formats.color_models import get_color_model
-from formats.schemas import btf
+from cgstore.btfstore.sampling_plans import plan_for_model, pmap_plan
+from cgstore.formats import store
+from cgstore.formats.color_models import get_color_model
+from cgstore.formats.schemas import btf
+from sparse_helpers import orthonormal
 
 
 def _synthetic(tmp_path, sampling, p, ny=7, nx=6, k=5, seed=0):
@@ -121,9 +120,9 @@ def test_block_size_does_not_change_the_result(tiny_db, tiny_models):
 
 
 def test_measurement_must_hold_the_planned_directions(tmp_path, tiny_db, tiny_models):
-    from btfstore.database import generate_database
-    from btfstore.sampling import dome1
-    from formats.errors import SchemaError
+    from cgstore.btfstore.database import generate_database
+    from cgstore.btfstore.sampling import dome1
+    from cgstore.formats.errors import SchemaError
 
     model = tiny_models[1]
     plan = pmap_plan(model.light_theta, model.light_phi, model.view_theta, model.view_phi)
@@ -154,9 +153,9 @@ def test_dask_local_cluster_matches_in_process(tmp_path, tiny_db, tiny_models):
 
 
 def test_error_functions_against_in_memory_references(tiny_db, tiny_models):
-    from btfstore.matrix import BTFMatrix
-    from btfstore.patches import PatchGrid, blend_patches, extract_patches
-    from btfstore.sparse_errors import model_projection_error, reconstruction_error
+    from cgstore.btfstore.matrix import BTFMatrix
+    from cgstore.btfstore.patches import PatchGrid, blend_patches, extract_patches
+    from cgstore.btfstore.sparse_errors import model_projection_error, reconstruction_error
 
     _, test = tiny_db.split(1)
     entry = test.cluster("leather")[0]

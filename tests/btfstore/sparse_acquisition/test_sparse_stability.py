@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from sparse_helpers import orthonormal
-
-from btfstore.reconstruct import (
+from cgstore.btfstore.reconstruct import (
     ArrayMeasurement,
     lstsq,
     make_reconstructor,
@@ -14,8 +12,9 @@ from btfstore.reconstruct import (
     reconstruct_rows,
     stored_measurement,
 )
-from btfstore.sampling_plans import Plan, optimise_plan, plan_for_model
-from formats.errors import NumericalError, SchemaError
+from cgstore.btfstore.sampling_plans import Plan, optimise_plan, plan_for_model
+from cgstore.formats.errors import NumericalError, SchemaError
+from sparse_helpers import orthonormal
 
 
 def test_duplicated_plan_rows_are_reported(tiny_models):
@@ -68,7 +67,7 @@ def test_float32_and_float64_agree(tiny_db, tiny_models):
 
 def test_shot_noise_degrades_smoothly_within_the_bound(tiny_db, tiny_models):
     """||recon(noisy) - recon(clean)||_F <= p ||coded noise||_F / s_min(M U), per channel."""
-    from formats.color_models import color_model_from_config
+    from cgstore.formats.color_models import color_model_from_config
 
     _, test = tiny_db.split(1)
     entry = test.cluster("leather")[0]
@@ -99,7 +98,7 @@ def test_shot_noise_degrades_smoothly_within_the_bound(tiny_db, tiny_models):
 
 
 def _mu(model, plan, c):
-    from btfstore.sampling_plans import measured_rows
+    from cgstore.btfstore.sampling_plans import measured_rows
 
     return measured_rows(model.basis(c), plan.direction_index(model.n_view), model.patch_size)
 
@@ -131,9 +130,9 @@ def test_explicit_rcond_drops_small_singular_values_like_numpy():
 
 def test_a_reconstruction_that_overflows_float32_is_refused_with_its_location():
     """A log-Y reconstruction far outside the data decodes to > float32 max: a clear error."""
-    from btfstore.reconstruct import ArrayMeasurement, Reconstructor, reconstruct_rows
-    from formats.color_models import get_color_model
-    from formats.errors import NumericalError
+    from cgstore.btfstore.reconstruct import ArrayMeasurement, Reconstructor, reconstruct_rows
+    from cgstore.formats.color_models import get_color_model
+    from cgstore.formats.errors import NumericalError
 
     config = get_color_model("yuv_log").config()
     n_dir, ns, k = 4, 3, 2

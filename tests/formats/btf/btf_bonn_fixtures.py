@@ -6,9 +6,8 @@ import struct
 from pathlib import Path
 
 import numpy as np
-
-from formats.color_models import get_color_model
-from formats.schemas import btf, btf_factors
+from cgstore.formats.color_models import get_color_model
+from cgstore.formats.schemas import btf, btf_factors
 
 SHARED = Path(__file__).resolve().parents[3] / ".." / "shared" / "data"
 

@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from formats.color_models import get_color_model
+from cgstore.formats.color_models import get_color_model
 
 
 def _reference(model, x: np.ndarray, axis: int, func: str) -> np.ndarray:

@@ -7,11 +7,7 @@ import json
 import dask.array as da
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
-from hypothesis.extra import numpy as hnp
-
-from formats.color_models import (
+from cgstore.formats.color_models import (
     BONN_EPS,
     COLOR_MODELS,
     ColorModel,
@@ -19,7 +15,10 @@ from formats.color_models import (
     color_model_from_config,
     get_color_model,
 )
-from formats.errors import FormatError, SchemaError
+from cgstore.formats.errors import FormatError, SchemaError
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
 
 ROTATION = np.array(
     [[0.58, 0.58, 0.57], [0.71, 0.0, -0.70], [-0.41, 0.82, -0.40]], dtype=np.float64

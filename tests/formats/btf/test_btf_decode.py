@@ -8,13 +8,12 @@ import dask.array as da
 import numpy as np
 import pytest
 from btf_bonn_fixtures import factors_dataset
-
-from formats.btf_decode import decode_dataset, decode_factors
-from formats.color_models import get_color_model
-from formats.errors import FormatError, SchemaError
-from formats.readers.ubo2014 import read_ubo2014, write_ubo2014
-from formats.schemas import btf_factors
-from formats.store import open_dataset, write_datasets
+from cgstore.formats.btf_decode import decode_dataset, decode_factors
+from cgstore.formats.color_models import get_color_model
+from cgstore.formats.errors import FormatError, SchemaError
+from cgstore.formats.readers.ubo2014 import read_ubo2014, write_ubo2014
+from cgstore.formats.schemas import btf_factors
+from cgstore.formats.store import open_dataset, write_datasets
 
 N_L, N_V, H, W = 4, 3, 12, 10
 
@@ -149,8 +148,8 @@ def test_decode_errors(tmp_path):
 
 def test_generated_material_through_dfmf_matches_the_generator_to_half_precision(tmp_path):
     """Generator ground truth -> paper's colour model -> full-rank SVD -> DFMF -> decode."""
-    from btfstore.generator import generated_btf
-    from btfstore.sampling import ubo2003
+    from cgstore.btfstore.generator import generated_btf
+    from cgstore.btfstore.sampling import ubo2003
 
     lights, views = ubo2003().subset(list(range(0, 81, 8))), ubo2003().subset([0, 7, 30, 60])
     truth_ds = generated_btf("wood", lights, views, size=8, seed=1)

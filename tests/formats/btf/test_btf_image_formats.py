@@ -8,13 +8,12 @@ import cv2
 import numpy as np
 import pytest
 from btf_bonn_fixtures import btf_dataset
-
-from formats import registry
-from formats.errors import FormatError
-from formats.readers.atrium import read_atrium, write_atrium
-from formats.readers.btf_image_folder import read_image_folder, write_image_folder
-from formats.readers.ubo2003 import read_ubo2003, write_ubo2003
-from formats.store import open_dataset, write_datasets
+from cgstore.formats import registry
+from cgstore.formats.errors import FormatError
+from cgstore.formats.readers.atrium import read_atrium, write_atrium
+from cgstore.formats.readers.btf_image_folder import read_image_folder, write_image_folder
+from cgstore.formats.readers.ubo2003 import read_ubo2003, write_ubo2003
+from cgstore.formats.store import open_dataset, write_datasets
 
 # (tl, pl, tv, pv) in degrees -> constant BGR colour of the 8 x 6 JPEG
 ANGLES = [(0, 0, 30, 30), (15, 90, 30, 30), (0, 0, 0, 0), (15, 90, 0, 0)]

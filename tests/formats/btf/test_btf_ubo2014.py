@@ -18,13 +18,12 @@ from btf_bonn_fixtures import (
     svd_record,
     write,
 )
+from cgstore.formats import registry
+from cgstore.formats.errors import CgstoreError, FormatError
+from cgstore.formats.readers.ubo2014 import read_ubo2014, write_ubo2014
+from cgstore.formats.store import open_dataset, write_datasets
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
-from formats import registry
-from formats.errors import CgstoreError, FormatError
-from formats.readers.ubo2014 import read_ubo2014, write_ubo2014
-from formats.store import open_dataset, write_datasets
 
 VIEWS = [(0.0, 0.0), (0.5, 1.0)]  # 2 views
 LIGHTS = [(0.25, -1.0), (0.75, 2.0), (1.0, 3.0)]  # 3 lights: nLights != nViews
@@ -141,7 +140,7 @@ def test_dfmf_with_the_real_dome1_sampling_through_a_store(tmp_path):
 
 
 def test_pca_colour_model_is_written_with_its_mean_and_matrix(tmp_path):
-    from formats.color_models import color_model_from_config, get_color_model
+    from cgstore.formats.color_models import color_model_from_config, get_color_model
 
     q = np.linalg.qr(np.random.default_rng(3).normal(size=(3, 3)))[0].astype(np.float32)
     model = get_color_model("pca", mean=[0.1, 0.2, 0.3], matrix=q.astype(np.float64).tolist())
@@ -393,7 +392,7 @@ def test_writer_errors(tmp_path):
 
 
 def test_cli_convert_dfmf_to_a_store_and_back(tmp_path, capsys):
-    from tools.cli import main
+    from cgstore.tools.cli import main
 
     src = tmp_path / "mat.btf"
     write_ubo2014(src, {"x": factors_dataset()})
@@ -461,7 +460,7 @@ def test_multispectral_dfmf_keeps_its_channel_names(tmp_path):
     np.testing.assert_array_equal(back.U.values, ds.U.values)
     with pytest.raises(FormatError, match=r"model 11 \(yuv_log\) needs 3 channels, the file has 5"):
         raw = bytearray((tmp_path / "ms.btf").read_bytes())
-        from formats.readers._bonn_io import common_header_bytes, header_from_dataset
+        from cgstore.formats.readers._bonn_io import common_header_bytes, header_from_dataset
 
         at = len(common_header_bytes(header_from_dataset(ds, "!DFMF08FCR")))
         assert raw[at : at + 8] == struct.pack("<Ii", 2, 0)  # max components, colour model 0

@@ -3,24 +3,12 @@
 from __future__ import annotations
 
 import struct
-import sys
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[3]
 DATA = ROOT / ".." / "shared" / "data"
-
-# pytest (prepend import mode) puts tests/ on sys.path, where the folders
-# tests/sims, tests/formats ... shadow the real packages as namespace packages;
-# make the repository win (see the report: pytest `pythonpath = ["."]` fixes it).
-if str(ROOT) not in sys.path[:1]:
-    sys.path.insert(0, str(ROOT))
-for _name in ("sims", "formats", "tools"):
-    _mod = sys.modules.get(_name)
-    if _mod is not None and getattr(_mod, "__file__", None) is None:
-        for _key in [k for k in sys.modules if k == _name or k.startswith(_name + ".")]:
-            del sys.modules[_key]
 
 
 def _group(name: str, gid: int) -> bytes:

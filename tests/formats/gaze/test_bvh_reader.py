@@ -6,14 +6,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cgstore.formats import registry
+from cgstore.formats.errors import FormatError
+from cgstore.formats.readers import bvh
+from cgstore.sims.gaze.skeleton import forward_kinematics
 from gaze_format_helpers import DATA
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from formats import registry
-from formats.errors import FormatError
-from formats.readers import bvh
-from sims.gaze.skeleton import forward_kinematics
 
 WALK = DATA / "bvh" / "walk01.bvh"
 
@@ -180,7 +179,7 @@ def test_frame_with_wrong_value_count(tmp_path):
 
 
 def test_writer_needs_a_skeleton(tmp_path):
-    from formats.readers.gaze_csv import read_gaze_table
+    from cgstore.formats.readers.gaze_csv import read_gaze_table
 
     p = tmp_path / "e.csv"
     p.write_text("time,eye_pitch\n0,1\n0.1,2\n")

@@ -9,13 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import xarray as xr
+from cgstore.formats import registry, store
+from cgstore.formats.errors import FormatError
+from cgstore.formats.readers import c3d as c3d_reader
 from gaze_format_helpers import DATA, write_mips_c3d
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from formats import registry, store
-from formats.errors import FormatError
-from formats.readers import c3d as c3d_reader
 
 MOCAP = DATA / "mocap"
 PIG = MOCAP / "PiG_Motion-FlatFoot-Full.c3d"
@@ -228,7 +227,7 @@ def test_c3d_writer_round_trip_read_by_both_libraries(tmp_path, path):
 
 
 def test_c3d_writer_needs_markers(tmp_path):
-    from formats.readers.gaze_csv import read_gaze_table
+    from cgstore.formats.readers.gaze_csv import read_gaze_table
 
     p = tmp_path / "e.csv"
     p.write_text("time,eye_pitch\n0,1\n0.1,2\n")

@@ -7,13 +7,12 @@ import json
 
 import numpy as np
 import pytest
+from cgstore.formats import registry
+from cgstore.formats.errors import FormatError
+from cgstore.formats.readers import bids_eyetrack, eyelink_asc, gaze_csv, pupil_labs
 from gaze_format_helpers import DATA
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from formats import registry
-from formats.errors import FormatError
-from formats.readers import bids_eyetrack, eyelink_asc, gaze_csv, pupil_labs
 
 EYE = DATA / "eye"
 GAZE = EYE / "pupil_invisible_gaze.csv"

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from formats import store
-from formats.errors import FormatError, StoreError
-from formats.paraview import export_paraview, parse_frames, register_exporter
-from sims.sph.run import run_scene
+from cgstore.formats import store
+from cgstore.formats.errors import FormatError, StoreError
+from cgstore.formats.paraview import export_paraview, parse_frames, register_exporter
+from cgstore.sims.sph.run import run_scene
 
 ARRAYS = ("velocity", "temperature", "density", "phase", "melt_fraction", "mass", "body_id")
 
@@ -182,7 +181,7 @@ def test_export_errors(run2d, tmp_path):
     with pytest.raises(StoreError, match="already exists"):
         export_paraview(path, tmp_path / "x.vtkhdf", fmt="vtkhdf")
     export_paraview(path, tmp_path / "x.vtkhdf", fmt="vtkhdf", overwrite=True)
-    from formats.schemas import btf
+    from cgstore.formats.schemas import btf
 
     other = tmp_path / "btf.h5"
     ds = btf.from_numpy(np.ones((2, 2, 3, 4, 4), np.float32), [0, 1], [0, 0], [0, 1], [0, 0])

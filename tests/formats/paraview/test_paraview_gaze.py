@@ -6,9 +6,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from formats import registry, store
-from formats.schemas import gaze, validate
+from cgstore.formats import registry, store
+from cgstore.formats.schemas import gaze, validate
 
 PIG = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "mocap"
 PIG = PIG / "PiG_Motion-FlatFoot-Full.c3d"
@@ -32,8 +31,7 @@ def trial_store(tmp_path_factory) -> tuple[Path, str, object]:
 
 def test_pvd_series_read_back_by_vtk(trial_store, tmp_path):
     import pyvista as pv
-
-    from formats.paraview import export_paraview
+    from cgstore.formats.paraview import export_paraview
 
     path, group, ds = trial_store
     frames = [0, 100, 200]  # LFHD is missing in frame 0 (and the first 30): no head point there
@@ -66,8 +64,7 @@ def test_pvd_series_read_back_by_vtk(trial_store, tmp_path):
 
 def test_gaze_vector_is_head_axis_turned_by_eye_pitch(trial_store, tmp_path):
     import pyvista as pv
-
-    from formats.paraview_gaze import gaze_to_pvd
+    from cgstore.formats.paraview_gaze import gaze_to_pvd
 
     path, group, ds = trial_store
     frames = list(range(0, 120, 4))
@@ -96,9 +93,9 @@ def test_gaze_vector_is_head_axis_turned_by_eye_pitch(trial_store, tmp_path):
 
 
 def test_trial_without_markers_is_refused(tmp_path):
-    from formats.errors import StoreError
-    from formats.paraview import export_paraview
-    from formats.samples import sample_gaze
+    from cgstore.formats.errors import StoreError
+    from cgstore.formats.paraview import export_paraview
+    from cgstore.formats.samples import sample_gaze
 
     path = tmp_path / "s.h5"
     store.write_datasets(path, {"gaze/synthetic": sample_gaze()})

@@ -6,11 +6,9 @@ import math
 
 import numpy as np
 import pytest
-from gaze_sim_helpers import ROOT  # noqa: F401  (puts the repository first on sys.path)
-
-from sims.gaze import model
-from sims.gaze.fit_character import fit_character
-from sims.gaze.model import Character, Obstacle
+from cgstore.sims.gaze import model
+from cgstore.sims.gaze.fit_character import fit_character
+from cgstore.sims.gaze.model import Character, Obstacle
 
 
 @pytest.mark.parametrize("scene", ["walking", "running"])

@@ -7,12 +7,11 @@ import math
 
 import numpy as np
 import xarray as xr
+from cgstore.formats.readers.bvh import read_bvh_trial
+from cgstore.sims.gaze import model
+from cgstore.sims.gaze.model import Character, Obstacle
+from cgstore.tools.cli import main
 from gaze_sim_helpers import PIG, PUPIL_GAZE
-
-from formats.readers.bvh import read_bvh_trial
-from sims.gaze import model
-from sims.gaze.model import Character, Obstacle
-from tools.cli import main
 
 GROUP = "/gaze/PiG_Motion-FlatFoot-Full"
 

@@ -6,11 +6,10 @@ import math
 
 import numpy as np
 import pytest
+from cgstore.formats.readers.c3d import read_c3d_trial
+from cgstore.sims.gaze import fit, model, pipeline
+from cgstore.sims.gaze.model import Character, Cycles, Obstacle
 from gaze_sim_helpers import PIG
-
-from formats.readers.c3d import read_c3d_trial
-from sims.gaze import fit, model, pipeline
-from sims.gaze.model import Character, Cycles, Obstacle
 
 
 def _noisy(gen: model.Generated, sigma_deg: float, seed: int) -> tuple[np.ndarray, np.ndarray]:

@@ -6,13 +6,11 @@ import math
 
 import numpy as np
 import pytest
-from gaze_sim_helpers import ROOT  # noqa: F401  (puts the repository first on sys.path)
+from cgstore.formats.errors import NumericalError
+from cgstore.sims.gaze import model
+from cgstore.sims.gaze.model import Attention, Character, Obstacle
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from formats.errors import NumericalError
-from sims.gaze import model
-from sims.gaze.model import Attention, Character, Obstacle
 
 
 @settings(max_examples=60, deadline=None)

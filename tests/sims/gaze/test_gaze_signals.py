@@ -6,14 +6,13 @@ import math
 
 import numpy as np
 import pytest
+from cgstore.formats.errors import NumericalError, SchemaError
+from cgstore.formats.readers.c3d import read_c3d_trial
+from cgstore.formats.readers.pupil_labs import read_neon
+from cgstore.formats.schemas import gaze
+from cgstore.sims.gaze import gait, generate, model, signals
+from cgstore.sims.gaze.model import Character, Obstacle
 from gaze_sim_helpers import PIG, PUPIL_GAZE
-
-from formats.errors import NumericalError, SchemaError
-from formats.readers.c3d import read_c3d_trial
-from formats.readers.pupil_labs import read_neon
-from formats.schemas import gaze
-from sims.gaze import gait, generate, model, signals
-from sims.gaze.model import Character, Obstacle
 
 
 @pytest.fixture(scope="module")
@@ -129,7 +128,7 @@ def test_resample_only_when_asked_with_method():
 
 
 def test_fit_stores_foot_heights(pig):
-    from sims.gaze.pipeline import fit_dataset
+    from cgstore.sims.gaze.pipeline import fit_dataset
 
     fitted, _ = fit_dataset(pig)
     for side in ("left", "right"):
@@ -139,7 +138,7 @@ def test_fit_stores_foot_heights(pig):
 
 
 def test_resample_onto_stores_the_method_and_keeps_the_original():
-    from sims.gaze.pipeline import resample_onto
+    from cgstore.sims.gaze.pipeline import resample_onto
 
     ds = read_neon(PUPIL_GAZE)
     out = resample_onto(ds, "eye_pitch", "time_imu", method="nearest")
@@ -164,7 +163,7 @@ def test_head_pitch_from_bvh_on_a_turning_path():
     np.testing.assert_allclose(
         signals.head_pitch_from_bvh(ds), gen.head_pitch + math.radians(6), atol=1e-9
     )
-    from sims.gaze.skeleton import forward_kinematics
+    from cgstore.sims.gaze.skeleton import forward_kinematics
 
     pos, _ = forward_kinematics(ds)
     hips = pos[:, list(ds.joint.values).index("Hips")]

@@ -7,11 +7,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from formats.errors import FormatError, NumericalError
-from sims.sph.scenes import build_scene, dam_break, load_scene, validate_scene
-from sims.sph.solver import Solver
-from sims.sph.state import WATER
+from cgstore.formats.errors import FormatError, NumericalError
+from cgstore.sims.sph.scenes import build_scene, dam_break, load_scene, validate_scene
+from cgstore.sims.sph.solver import Solver
+from cgstore.sims.sph.state import WATER
 
 DATA = Path(__file__).resolve().parents[3] / ".." / "shared" / "data" / "sph"
 
@@ -202,7 +201,7 @@ def test_scene_files_json_and_toml_load_with_defaults(tmp_path):
 
 
 def test_time_step_takes_the_tightest_of_its_limits():
-    from sims.sph.timestep import TimeStepLimits, time_step
+    from cgstore.sims.sph.timestep import TimeStepLimits, time_step
 
     lim = TimeStepLimits()
     base = dict(

@@ -4,14 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from cgstore.sims.sph.phase import enthalpy_from_temperature, temperature_from_enthalpy
+from cgstore.sims.sph.scenes import build_scene
+from cgstore.sims.sph.solver import Solver, SolverSettings
+from cgstore.sims.sph.state import AIR, ICE, WATER, Materials, ParticleState
+from cgstore.sims.sph.timestep import TimeStepLimits
 from scipy.optimize import brentq
 from scipy.special import erf, erfc
-
-from sims.sph.phase import enthalpy_from_temperature, temperature_from_enthalpy
-from sims.sph.scenes import build_scene
-from sims.sph.solver import Solver, SolverSettings
-from sims.sph.state import AIR, ICE, WATER, Materials, ParticleState
-from sims.sph.timestep import TimeStepLimits
 
 
 def _state(x, phase, temperature, mat, dx, dim, fixed=None):
@@ -205,7 +204,7 @@ def test_stefan_problem_matches_neumann_solution():
 
 
 def test_phase_changes_through_the_latent_band_with_hysteresis():
-    from sims.sph.phase import melt_fraction, update_phases
+    from cgstore.sims.sph.phase import melt_fraction, update_phases
 
     mat = Materials.default()
     lat = mat.latent_heat

@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from sims.sph.scenes import build_scene
-from sims.sph.solver import Solver
-from sims.sph.state import AIR, ICE
+from cgstore.sims.sph.scenes import build_scene
+from cgstore.sims.sph.solver import Solver
+from cgstore.sims.sph.state import AIR, ICE
 
 FAST = 1e5  # conductivities x 1e5: seconds of melting in a few hundred steps
 
@@ -227,7 +226,7 @@ def test_closed_mesh_is_voxelised_like_the_analytic_shape(tmp_path):
 
 @pytest.mark.parametrize("bad", ["nothing.stl"])
 def test_unreadable_mesh_is_a_format_error(tmp_path, bad):
-    from formats.errors import FormatError
+    from cgstore.formats.errors import FormatError
 
     (tmp_path / bad).write_text("solid nothing\nendsolid\n")
     sc = {
@@ -283,7 +282,7 @@ def test_with_convection_the_lower_part_of_the_ice_keeps_more_volume():
 
 
 def test_parallel_step_equals_the_serial_one_bit_for_bit():
-    from sims.sph.scenes import dam_break
+    from cgstore.sims.sph.scenes import dam_break
 
     def run(threads, parallel_min):
         b = build_scene(dam_break(resolution=8))

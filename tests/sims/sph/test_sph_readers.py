@@ -14,11 +14,10 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-
-from formats import store
-from sims.sph import swmr
-from sims.sph.run import resume_run, run_scene
-from sims.sph.scenes import dam_break
+from cgstore.formats import store
+from cgstore.sims.sph import swmr
+from cgstore.sims.sph.run import resume_run, run_scene
+from cgstore.sims.sph.scenes import dam_break
 
 REPO = Path(__file__).resolve().parents[3]
 STEPS, EVERY = 300, 10
@@ -39,7 +38,7 @@ def _digest(time_s, position) -> str:
 _WRITER = """
 import json, sys, time
 from pathlib import Path
-from sims.sph.run import run_scene
+from cgstore.sims.sph.run import run_scene
 ready = Path(sys.argv[2] + ".reader-ready")
 deadline = time.monotonic() + 60
 while len(sys.argv) > 4 and not ready.exists() and time.monotonic() < deadline:
@@ -52,8 +51,8 @@ _READER = """
 import hashlib, json, sys, time
 from pathlib import Path
 import numpy as np
-from sims.sph.run import open_when_free
-from sims.sph.swmr import open_swmr
+from cgstore.sims.sph.run import open_when_free
+from cgstore.sims.sph.swmr import open_swmr
 import h5netcdf, xarray  # imported before the run starts, so the first read is quick
 out, log, use_swmr = Path(sys.argv[1]), open(sys.argv[2], "w"), sys.argv[3] == "1"
 Path(str(out) + ".reader-ready").touch()
@@ -171,7 +170,7 @@ def test_lookup3_reproduces_hdf5_superblock_checksums(tmp_path):
 
 
 def test_cli_swmr_run_and_resume(tmp_path, capsys):
-    from tools.cli import main
+    from cgstore.tools.cli import main
 
     scene = tmp_path / "s.json"
     scene.write_text(json.dumps(_scene()))

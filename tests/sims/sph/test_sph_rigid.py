@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
-
-from sims.sph.scenes import build_scene
-from sims.sph.solver import Solver
-from sims.sph.state import WATER
+from cgstore.sims.sph.scenes import build_scene
+from cgstore.sims.sph.solver import Solver
+from cgstore.sims.sph.state import WATER
 
 DX = 0.01
 

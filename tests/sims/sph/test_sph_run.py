@@ -13,13 +13,12 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-
-from formats import store
-from formats.schemas.particles import PHASES
-from sims.sph.analytics import plot_stats, run_stats, stats_many
-from sims.sph.run import load_checkpoint, open_when_free, resume_run, run_scene
-from sims.sph.scenes import dam_break
-from tools.cli import main
+from cgstore.formats import store
+from cgstore.formats.schemas.particles import PHASES
+from cgstore.sims.sph.analytics import plot_stats, run_stats, stats_many
+from cgstore.sims.sph.run import load_checkpoint, open_when_free, resume_run, run_scene
+from cgstore.sims.sph.scenes import dam_break
+from cgstore.tools.cli import main
 
 REPO = Path(__file__).resolve().parents[3]
 FRAME_VARS = ("time", "position", "velocity", "temperature", "density", "phase", "melt_fraction")
@@ -250,7 +249,7 @@ def test_cli_runs_resumes_summarises_and_exports(tmp_path, capsys):
     "name", ["ice_cube_warm_air", "ice_partially_submerged", "hair_dryer_icicles", "dam_break"]
 )
 def test_every_builtin_scene_runs_a_few_steps(tmp_path, name):
-    from sims.sph.scenes import BUILTIN, validate_scene
+    from cgstore.sims.sph.scenes import BUILTIN, validate_scene
 
     sc = validate_scene(BUILTIN[name]())
     sc["spacing"] = sc["spacing"] * (3.0 if sc["dim"] == 3 else 1.0)

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
-
-from sims.sph.scenes import build_scene, ice_cube_warm_air
-from sims.sph.solver import Solver
-from sims.sph.state import AIR, ICE
+from cgstore.sims.sph.scenes import build_scene, ice_cube_warm_air
+from cgstore.sims.sph.solver import Solver
+from cgstore.sims.sph.state import AIR, ICE
 
 STEPS = 800
 
@@ -84,8 +83,8 @@ def test_a_sleeping_particle_wakes_when_a_disturbance_reaches_it():
 
 
 def test_resumed_sleeping_run_equals_the_uninterrupted_one(tmp_path):
-    from formats import store
-    from sims.sph.run import resume_run, run_scene
+    from cgstore.formats import store
+    from cgstore.sims.sph.run import resume_run, run_scene
 
     sc = _scene(True)
     sc["solver"]["settle_steps"] = 200
