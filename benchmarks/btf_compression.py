@@ -118,8 +118,9 @@ def make_data(path: Path, *, quick: bool, size: int | None, seed: int = 0) -> No
         lum, dirs.theta, dirs.phi, dirs.theta, dirs.phi, channel=["Y"], sampling=dirs.name
     )
     chunks = generator.column_chunks(len(dirs), len(dirs), texels=min(16, side))
-    with store.create(path, overwrite=True) as st:
-        st.write_dataset(GROUP, one, chunks=chunks, compression="none")
+    store.write_dataset(
+        path, GROUP, one, if_exists="replace_file", chunks=chunks, compression="none"
+    )
 
 
 # ----------------------------------------------------------------------------- child side

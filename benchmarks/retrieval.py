@@ -189,8 +189,14 @@ def synthetic_store(path: Path, base: dict, n: int, seed: int, chunk: int = 2048
         spsift=lazy("spsift"),
     )
     t0 = time.perf_counter()
-    with store.create(path, overwrite=True) as st:
-        st.write_dataset("descriptors", ds, compression="none", chunks={"image": 1024})
+    store.write_dataset(
+        path,
+        "descriptors",
+        ds,
+        if_exists="replace_file",
+        compression="none",
+        chunks={"image": 1024},
+    )
     return time.perf_counter() - t0
 
 

@@ -195,7 +195,7 @@ def compress_btf(
     rows_per_block
         Texel rows per column block (default: about 64 MiB per block).
     overwrite
-        Replace ``out_group`` if ``out_path`` already holds it.
+        Replace ``out_group`` if ``out_path`` already holds it (other groups are kept).
     factor_dtype
         dtype of the stored U and V.
     progress
@@ -322,11 +322,7 @@ def compress_btf(
     src.close()
     out_group = out_group or "btf_factors/" + group.rsplit("/", 1)[-1]
     out = os.fspath(out_path)
-    if os.path.exists(out):
-        with store.update(out) as st:
-            st.write_dataset(out_group, ds, replace=overwrite)
-    else:
-        with store.create(out) as st:
-            st.write_dataset(out_group, ds)
-    report.output, report.group = out, "/" + out_group.strip("/")
+    if_exists = "replace_group" if overwrite else "fail"
+    report.group = store.write_dataset(out, out_group, ds, if_exists=if_exists)
+    report.output = out
     return report

@@ -224,23 +224,29 @@ def generate_database(
     from .generator import column_chunks, generated_btf
     from .materials import make_material
 
+    for cls in classes:
+        if cls not in GENERATOR_RECIPES:
+            raise SchemaError(
+                f"no generator recipe for class {cls!r}; choose from {', '.join(GENERATOR_RECIPES)}"
+            )
     rng = np.random.default_rng(seed)
-    entries = []
     path = os.fspath(path)
-    with store.create(path, overwrite=overwrite) as st:
-        for cls in classes:
-            if cls not in GENERATOR_RECIPES:
-                raise SchemaError(
-                    f"no generator recipe for class {cls!r}; choose from "
-                    f"{', '.join(GENERATOR_RECIPES)}"
-                )
-            family, params = GENERATOR_RECIPES[cls]
-            for i in range(per_class):
-                material = make_material(family, size, seed=int(rng.integers(2**31)), **params)
-                ds = generated_btf(material, lights, views)
-                ds.attrs["material_class"] = cls
-                group = f"btf/{cls.replace(' ', '_')}_{i}"
-                chunks = column_chunks(ds.sizes["light"], ds.sizes["view"], texels=size)
-                st.write_dataset(group, ds, chunks=chunks, compression=compression)
-                entries.append(MaterialEntry(path, "/" + group, cls))
+    datasets, entries = {}, []
+    for cls in classes:
+        family, params = GENERATOR_RECIPES[cls]
+        for i in range(per_class):
+            material = make_material(family, size, seed=int(rng.integers(2**31)), **params)
+            ds = generated_btf(material, lights, views)  # lazy: rendered block by block on write
+            ds.attrs["material_class"] = cls
+            group = f"btf/{cls.replace(' ', '_')}_{i}"
+            datasets[group] = ds
+            entries.append(MaterialEntry(path, "/" + group, cls))
+    chunks = None
+    if datasets:
+        first = next(iter(datasets.values()))
+        chunks = column_chunks(first.sizes["light"], first.sizes["view"], texels=size)
+    if_exists = "replace_group" if overwrite else "fail"
+    store.write_datasets(
+        path, datasets, if_exists=if_exists, chunks=chunks, compression=compression
+    )
     return Database(entries)

@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from cgstore.formats import store
 from cgstore.formats.errors import SchemaError
 
 from .constrained_qp import AlternationResult, alternate_synthesis_and_qp
@@ -160,22 +161,6 @@ def factors_dataset(result: EnlargementResult, Z: np.ndarray | None = None) -> A
         reader="cgstore.btfstore.enlarge (Steinhausen et al. Algorithm 1)",
         enlargement=json.dumps(params),
     )
-
-
-def write_factors(
-    ds: Any, out_path: str | os.PathLike, out_group: str, *, overwrite: bool = False
-) -> str:
-    """Write a dataset into a new store or (atomically) into an existing one."""
-    from cgstore.formats import store
-
-    out = os.fspath(out_path)
-    if os.path.exists(out):
-        with store.update(out) as st:
-            st.write_dataset(out_group, ds, replace=overwrite)
-    else:
-        with store.create(out) as st:
-            st.write_dataset(out_group, ds)
-    return "/" + out_group.strip("/")
 
 
 def enlarge_btf(
@@ -328,8 +313,9 @@ def enlarge_btf(
         name = inputs.source["group"].rsplit("/", 1)[-1]
         out_group = out_group or f"btf_factors/{name}_enlarged_{constraints}"
         t3 = time.perf_counter()
-        result.group = write_factors(
-            factors_dataset(result), out_path, out_group, overwrite=overwrite
+        if_exists = "replace_group" if overwrite else "fail"
+        result.group = store.write_dataset(
+            out_path, out_group, factors_dataset(result), if_exists=if_exists
         )
         result.output = os.fspath(out_path)
         seconds["write"] = time.perf_counter() - t3

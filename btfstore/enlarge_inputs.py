@@ -235,13 +235,14 @@ def crop_btf(
             reader="cgstore.btfstore.enlarge_inputs.crop_btf",
             **attrs,
         )
-        with store.create(out_path, overwrite=overwrite) as st:
-            st.write_dataset(
-                out_group,
-                crop,
-                chunks={"light": nl, "view": nv, "y": 1, "x": min(16, region.w)},
-                compression=compression,
-            )
+        store.write_dataset(
+            out_path,
+            out_group,
+            crop,
+            if_exists="replace_group" if overwrite else "fail",
+            chunks={"light": nl, "view": nv, "y": 1, "x": min(16, region.w)},
+            compression=compression,
+        )
     finally:
         ds.close()
     return "/" + out_group.strip("/")

@@ -437,5 +437,13 @@ def write_generated(
     ds = generated_btf(material, lights, views, size=size, seed=seed, **params)
     nl, nv = ds.sizes["light"], ds.sizes["view"]
     chunks = column_chunks(nl, nv, texels=min(chunk_texels, ds.sizes["x"]))
-    with store.create(path, overwrite=overwrite) as st:
-        st.write_dataset(group, ds, chunks=chunks, compression=compression, progress=progress)
+    if_exists = "replace_group" if overwrite else "fail"
+    store.write_dataset(
+        path,
+        group,
+        ds,
+        if_exists=if_exists,
+        chunks=chunks,
+        compression=compression,
+        progress=progress,
+    )

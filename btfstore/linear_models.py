@@ -438,16 +438,15 @@ def write_model(
     prefix: str | None = None,
     overwrite: bool = False,
 ) -> list[str]:
-    """Write a model's ``btf_basis`` groups (new store, or replacing groups of an existing one)."""
+    """Write a model's ``btf_basis`` groups into a new or existing store.
+
+    ``overwrite`` replaces those groups where the store holds them (other
+    groups are kept); without it an existing group is an error.
+    """
     from cgstore.formats import store
 
-    datasets = basis_datasets(model, prefix)
-    path = os.fspath(path)
-    ctx = store.update(path) if os.path.exists(path) and not overwrite else None
-    with ctx if ctx is not None else store.create(path, overwrite=overwrite) as st:
-        for g, ds in datasets.items():
-            st.write_dataset(g, ds, replace=True)
-    return ["/" + g for g in datasets]
+    if_exists = "replace_group" if overwrite else "fail"
+    return store.write_datasets(path, basis_datasets(model, prefix), if_exists=if_exists)
 
 
 def model_groups(path: str | os.PathLike) -> dict[str, list[str]]:

@@ -508,12 +508,8 @@ def reconstruct(
         chunks = {"component": 16, "y": 1, "x": min(nx, 16)}
         out_group = out_group or "btf_factors/reconstructed"
     out = os.fspath(out_path)
-    if os.path.exists(out) and not overwrite:
-        with store.update(out) as st:
-            st.write_dataset(out_group, ds, chunks=chunks, replace=True)
-    else:
-        with store.create(out, overwrite=overwrite) as st:
-            st.write_dataset(out_group, ds, chunks=chunks)
+    if_exists = "replace_group" if overwrite else "fail"
+    store.write_dataset(out, out_group, ds, chunks=chunks, if_exists=if_exists)
     return ReconstructionReport(
         channels=coded_names,
         kappa=recon.kappa,

@@ -18,7 +18,7 @@ import contextlib
 import os
 import shutil
 import uuid
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -284,8 +284,8 @@ class StoreWriter:
         else:
             if not replace:
                 raise StoreError(
-                    f"{where(self.path, group)}: group already exists; "
-                    "pass replace=True (--force) to replace it"
+                    f"{where(self.path, group)}: group already exists; pass --force "
+                    "(if_exists='replace_group') to replace it, other groups are kept"
                 )
             self._delete_group(group)
         node = self._file
@@ -531,16 +531,113 @@ def append(path: str | os.PathLike) -> Iterator[StoreWriter]:
         yield st
 
 
+#: What :func:`write_dataset` does when the target already exists.
+IF_EXISTS = ("fail", "replace_group", "replace_file")
+
+
 def write_datasets(
     path: str | os.PathLike,
-    datasets: Mapping[str, Any],
+    datasets: Mapping[str, Any] | Iterable[tuple[str, Any]],
     *,
-    overwrite: bool = False,
+    if_exists: str = "fail",
     chunks: Mapping[str, int] | None = None,
     compression: Compression | str | None = None,
     progress: bool = False,
-) -> None:
-    """Write ``{group: dataset}`` into a new store atomically (the cgstore writer)."""
-    with create(path, overwrite=overwrite) as st:
-        for group, ds in datasets.items():
-            st.write_dataset(group, ds, chunks=chunks, compression=compression, progress=progress)
+) -> list[str]:
+    """Write ``{group: dataset}`` into a new or existing store, atomically.
+
+    The one way cgstore writes datasets: the file is written beside the
+    target and renamed into place when every group is written, so a failure
+    (or a kill) leaves the previous file byte-identical.
+
+    Parameters
+    ----------
+    path
+        Store file.
+    datasets
+        ``{group path: dataset}``, each validated against its kind's schema;
+        or an iterable of ``(group, dataset)`` pairs, consumed one at a time
+        (a generator keeps one dataset in memory).
+    if_exists
+        ``"fail"`` (default): create the file, or add the groups to an
+        existing store; a group that already exists is an error naming
+        ``--force``. ``"replace_group"``: replace those groups, keep every
+        other group of the store. ``"replace_file"``: recreate the file (every
+        other group is dropped).
+    chunks
+        Chunk length per dimension (every group), overriding the schema defaults.
+    compression
+        A :class:`Compression` or its text form; default gzip:4 + shuffle.
+    progress
+        Progress bars (stderr, terminals only).
+
+    Returns
+    -------
+    list of str
+        The groups written (``"/btf/x"`` form).
+
+    Examples
+    --------
+    >>> import numpy as np, tempfile, os
+    >>> from cgstore.formats.schemas import btf
+    >>> ds = btf.from_numpy(np.ones((2, 2, 3, 4, 4), np.float32), [0, 1], [0, 0], [0, 1], [0, 0])
+    >>> path = os.path.join(tempfile.mkdtemp(), "s.h5")
+    >>> write_datasets(path, {"btf/a": ds, "btf/b": ds})
+    ['/btf/a', '/btf/b']
+    >>> write_dataset(path, "btf/a", ds, if_exists="replace_group")
+    '/btf/a'
+    >>> [d.group for d in list_datasets(path)]
+    ['/btf/a', '/btf/b']
+    """
+    from .errors import ParameterError
+
+    if if_exists not in IF_EXISTS:
+        raise ParameterError(
+            f"{path}: if_exists={if_exists!r}; expected one of {', '.join(IF_EXISTS)}"
+        )
+    path = Path(path)
+    if if_exists == "replace_file" or not path.exists():
+        ctx = create(path, overwrite=if_exists == "replace_file")
+    else:
+        ctx = update(path)
+    items = datasets.items() if isinstance(datasets, Mapping) else datasets
+    written = []
+    with ctx as st:
+        for group, ds in items:
+            st.write_dataset(
+                group,
+                ds,
+                chunks=chunks,
+                compression=compression,
+                replace=if_exists == "replace_group",
+                progress=progress,
+            )
+            written.append("/" + group.strip("/"))
+    return written
+
+
+def write_dataset(
+    path: str | os.PathLike,
+    group: str,
+    ds: Any,
+    *,
+    if_exists: str = "fail",
+    chunks: Mapping[str, int] | None = None,
+    compression: Compression | str | None = None,
+    progress: bool = False,
+) -> str:
+    """Write one dataset as ``group`` of a new or existing store (see :func:`write_datasets`).
+
+    Returns
+    -------
+    str
+        The group written (``"/btf/x"`` form).
+    """
+    return write_datasets(
+        path,
+        {group: ds},
+        if_exists=if_exists,
+        chunks=chunks,
+        compression=compression,
+        progress=progress,
+    )[0]

@@ -8,8 +8,8 @@ and skipped, never fatal.
 
 Resuming: when ``out`` already holds an index built with the same parameters,
 images whose path and SHA-256 are already there are skipped, changed ones are
-re-described, and the index is rewritten atomically (``store.create`` with
-``overwrite=True``) from the existing plus the new rows. The build also
+re-described, and the index group is rewritten atomically (``store.write_dataset``
+with ``if_exists="replace_group"``) from the existing plus the new rows. The build also
 checkpoints this way every ``checkpoint_every`` images, so a killed build
 resumes where its last checkpoint left it. (``image`` is not an unlimited
 dimension in the schema, hence rewrite rather than append.)
@@ -277,8 +277,9 @@ def write_index(
         image_size=params.image_size,
         **desc,
     )
-    with store.create(path, overwrite=overwrite) as st:
-        st.write_dataset(group, ds, compression=compression)
+    store.write_dataset(
+        path, group, ds, if_exists="replace_group" if overwrite else "fail", compression=compression
+    )
 
 
 # --------------------------------------------------------------------------- build

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import click
+from cgstore.tools.options import force_option
 
 command = click.Group(
     "btf",
@@ -54,7 +55,7 @@ def _region(text: str | None) -> tuple[int, int, int, int] | None:
     help="Direction sampling (lights and views).",
 )
 @click.option("--group", default=None, help="Group name (default btf/<CLASS><SEED>).")
-@click.option("--force", is_flag=True, help="Overwrite OUT.")
+@force_option
 def generate(
     material_class: str,
     out: str,
@@ -131,7 +132,7 @@ def generate(
     help="float32 block products (about 2x faster; sums stay float64).",
 )
 @click.option("--rows-per-block", default=None, type=int, help="Texel rows per column block.")
-@click.option("--force", is_flag=True, help="Replace OUT-GROUP if it exists.")
+@force_option
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 def compress(
     inp: str,
@@ -206,7 +207,7 @@ def compress(
 @click.option("--views", default=None, help="View indices (default all).")
 @click.option("--region", default=None, help="Texels Y0:Y1,X0:X1 (default all).")
 @click.option("--components", default=None, type=int, help="Use the first K components.")
-@click.option("--force", is_flag=True, help="Overwrite OUT.")
+@force_option
 def decode(
     inp: str,
     out: str,
@@ -249,8 +250,7 @@ def decode(
     )
     src.close()
     out_group = out_group or "btf/" + group.rsplit("/", 1)[-1]
-    with store.create(out, overwrite=force) as st:
-        st.write_dataset(out_group, ds)
+    store.write_dataset(out, out_group, ds, if_exists="replace_group" if force else "fail")
     click.echo(f"wrote {out}:{out_group} {tuple(values.shape)}")
 
 
@@ -261,7 +261,7 @@ def decode(
 @click.option("--pairs", default=None, help="(light,view) pairs: 0-0,0-50,10-75.")
 @click.option("--texel", default="0,0", show_default=True, help="Texel Y,X of the ABRDF image.")
 @click.option("--exposure", default=1.0, show_default=True)
-@click.option("--force", is_flag=True, help="Overwrite PNG.")
+@force_option
 def preview(
     inp: str,
     png: str,

@@ -6,6 +6,7 @@ Attached to the ``btf`` group by ``tools/btf_cmd.py`` (``commands = [enlarge]``)
 from __future__ import annotations
 
 import click
+from cgstore.tools.options import force_option
 
 
 @click.command("enlarge")
@@ -44,7 +45,7 @@ import click
 @click.option("--qp-iter", default=5, show_default=True, help="Most synthesis + QP iterations.")
 @click.option("--seed", default=0, show_default=True, help="Seed of every random choice.")
 @click.option("--out-group", default=None, help="btf_factors group in OUT.")
-@click.option("--force", is_flag=True, help="Replace OUT-GROUP if OUT holds it.")
+@force_option
 @click.option(
     "--progress/--no-progress",
     default=None,

@@ -6,6 +6,7 @@ The commands are attached to the ``btf`` group from ``commands``.
 from __future__ import annotations
 
 import click
+from cgstore.tools.options import force_option
 
 
 def _echo_json(data: object) -> None:
@@ -44,7 +45,7 @@ def _echo_json(data: object) -> None:
 @click.option("-o", "--out", default=None, help="Basis store (default <cluster>_p<P>_basis.h5).")
 @click.option("--scheduler", default=None, help="Dask scheduler address (default in-process).")
 @click.option("--rows-per-block", default=None, type=int, help="Texel rows per block.")
-@click.option("--force", is_flag=True, help="Overwrite OUT.")
+@force_option
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
 def fit_basis(
     db: tuple[str, ...],
@@ -124,7 +125,7 @@ def fit_basis(
 @click.option("--seed", default=0, show_default=True, help="Random seed.")
 @click.option("-o", "--out", default=None, help="Store for the planned basis (default: BASIS).")
 @click.option("--export-angles", default=None, help="Also write the plan as CSV of angles [deg].")
-@click.option("--force", is_flag=True, help="Overwrite OUT / the CSV.")
+@force_option
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
 def plan(
     basis: str,
@@ -165,7 +166,7 @@ def plan(
         from cgstore.btfstore.linear_models import model_groups
 
         prefix = next(iter(model_groups(basis)))
-    write_model(target, model, prefix=prefix, overwrite=force and target != basis)
+    write_model(target, model, prefix=prefix, overwrite=force or target == basis)
     if export_angles:
         made.export_angles(export_angles, model, overwrite=force)
     info = {
@@ -214,7 +215,7 @@ def plan(
 @click.option("--float32", "use_float32", is_flag=True, help="float32 block products.")
 @click.option("--rows-per-block", default=None, type=int, help="Texel rows per block.")
 @click.option("--scheduler", default=None, help="Dask scheduler address (default in-process).")
-@click.option("--force", is_flag=True, help="Overwrite OUT.")
+@force_option
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 def reconstruct(
     basis: str,

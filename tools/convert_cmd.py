@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import click
+from cgstore.tools.options import force_option
 
 
 def _parse_options(items: tuple[str, ...]) -> dict[str, object]:
@@ -64,7 +65,7 @@ class _FormatHelp(click.Command):
     type=click.Path(exists=True, dir_okay=False),
     help="Eye-tracker recording to merge into a motion-capture trial.",
 )
-@click.option("--force", is_flag=True, help="Replace TARGET if it exists.")
+@force_option
 def command(
     source: str,
     target: str,

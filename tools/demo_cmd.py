@@ -28,7 +28,7 @@ def command(out_dir: str, seed: int) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / "demo.h5"
     click.echo(f"building {path} ...", err=True)
-    store.write_datasets(path, sample_store_datasets(seed), overwrite=True, progress=True)
+    store.write_datasets(path, sample_store_datasets(seed), if_exists="replace_file", progress=True)
     click.echo(format_report(describe_store(path)))
     click.echo(
         "\nnext:\n"

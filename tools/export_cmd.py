@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import click
+from cgstore.tools.options import force_option
 
 command = click.Group("export", help="Export stored datasets (ParaView).")
 
@@ -21,7 +22,7 @@ command = click.Group("export", help="Export stored datasets (ParaView).")
 @click.option("--frames", help="Frames to export, e.g. '0:100:10' or '0,5,-1' (default all).")
 @click.option("--group", help="Dataset group (default: the store's only one).")
 @click.option("--surfaces", is_flag=True, help="Also build metaball surfaces (marching cubes).")
-@click.option("--force", is_flag=True, help="Overwrite existing output files.")
+@force_option
 def paraview_cmd(store, out, fmt, frames, group, surfaces, force) -> None:
     """Export the particle run or gaze trial in STORE to OUT for ParaView.
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import click
+from cgstore.tools.options import force_option
 
 command = click.Group(
     "gaze",
@@ -104,8 +105,7 @@ def fit_command(
         fix_mu=fix_mu,
     )
     ds.close()
-    with st.update(store) as writer:
-        writer.write_dataset(group, fitted, replace=True)
+    st.write_dataset(store, group, fitted, if_exists="replace_group")
     rows = []
     for k, f in enumerate(result.fits):
         p = f.params
@@ -181,7 +181,7 @@ def fit_command(
 @click.option("--theta-vmax", default=None, type=float, help="View angle (deg; scene default).")
 @click.option("--beta", default=20.0, show_default=True, help="View-angle distance scale (m/rad).")
 @click.option("--group", default="gaze/generated", show_default=True, help="Group (store output).")
-@click.option("--force", is_flag=True, help="Overwrite OUT.")
+@force_option
 def generate_command(
     out: str,
     scene: str,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import click
+from cgstore.tools.options import force_option
 
 command = click.Group(
     "index", help="Image-retrieval indexes with visual attention (de Melo et al.)."
@@ -28,7 +29,7 @@ command = click.Group(
 @click.option("--float16", is_flag=True, help="Store descriptors as float16.")
 @click.option("--compression", default="gzip:4", show_default=True, help="gzip[:N], lzf, none.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Vocabulary seed.")
-@click.option("--force", is_flag=True, help="Rebuild instead of resuming an existing index.")
+@force_option
 def build_cmd(
     paths,
     descriptors,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import click
+from cgstore.tools.options import force_option
 
 command = click.Group("sim", help="SPH ice melting with a particle air model.")
 
@@ -23,7 +24,7 @@ def scenes_cmd() -> None:
 @click.option("--frame-every", type=int, help="Store a frame every N steps.")
 @click.option("--spacing", type=float, help="Particle spacing in m (overrides the scene).")
 @click.option("--group", help="Dataset group (default particles/<scene name>).")
-@click.option("--force", is_flag=True, help="Overwrite OUT.")
+@force_option
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
 @click.option(
     "--swmr",

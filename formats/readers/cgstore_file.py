@@ -34,8 +34,11 @@ def read_store(path: Path, *, groups: list[str] | None = None, **_: Any) -> dict
 def write_store(
     path: Path, datasets: Mapping[str, Any], *, overwrite: bool = False, **options: Any
 ) -> None:
-    """Write datasets into a new store atomically (chunks/compression options accepted)."""
-    write_datasets(path, datasets, overwrite=overwrite, **options)
+    """Write datasets into a store atomically (chunks/compression options accepted).
+
+    ``overwrite`` (``--force``) replaces the groups written and keeps the others.
+    """
+    write_datasets(path, datasets, if_exists="replace_group" if overwrite else "fail", **options)
 
 
 FORMAT = register(

@@ -253,7 +253,8 @@ def run_scene(
     group
         Dataset group; default ``particles/<scene name>``.
     overwrite
-        Replace an existing file.
+        Replace ``group`` if the store holds it (other groups are kept; with
+        ``swmr`` the file is recreated).
     progress
         Progress bar on stderr (terminals only).
     max_frames
@@ -282,8 +283,7 @@ def run_scene(
     if swmr:
         _swmr.create_store(path, group, ds, overwrite=overwrite)
     else:
-        with store.create(path, overwrite=overwrite) as st:
-            st.write_dataset(group, ds)
+        store.write_dataset(path, group, ds, if_exists="replace_group" if overwrite else "fail")
     return _advance(
         path,
         group,

@@ -47,7 +47,9 @@ def test_failed_overwrite_leaves_old_file_identical(sample_store, sample_dataset
     before = sample_store.read_bytes()
     with pytest.raises(RuntimeError, match="disk on fire"):
         store.write_datasets(
-            sample_store, {"btf/x": _failing_copy(sample_datasets["btf/sample"])}, overwrite=True
+            sample_store,
+            {"btf/x": _failing_copy(sample_datasets["btf/sample"])},
+            if_exists="replace_file",
         )
     assert sample_store.read_bytes() == before
     assert _leftovers(sample_store.parent) == []
@@ -73,7 +75,7 @@ def test_update_adds_and_replaces_groups(sample_store, sample_datasets):
     assert {"/btf/copy", "/btf/sample", "/gaze/synthetic_walk"} <= groups
     with store.open_dataset(sample_store, "btf/sample") as ds:
         assert ds.sizes["y"] == 4
-    with pytest.raises(Exception, match="group already exists; pass replace=True"):
+    with pytest.raises(Exception, match="group already exists; pass --force"):
         with store.update(sample_store) as st:
             st.write_dataset("btf/copy", sample_datasets["btf/sample"])
 
@@ -90,7 +92,7 @@ def slow(x):
 arr = da.from_array(ds.reflectance.values, chunks=(1, 1, 3, 32, 32)).map_blocks(slow)
 ds["reflectance"] = ds.reflectance.copy(data=arr)
 print("start", flush=True)
-store.write_datasets(sys.argv[1], {"btf/slow": ds}, overwrite=True)
+store.write_datasets(sys.argv[1], {"btf/slow": ds}, if_exists="replace_file")
 """
 
 
