@@ -104,7 +104,8 @@ class _PeakRSS:
 
 def make_data(path: Path, *, quick: bool, size: int | None, seed: int = 0) -> None:
     """Generate the stored benchmark BTF (luminance of a procedural stone) if missing."""
-    from cgstore.btfstore import generator, sampling
+    from cgstore.btfstore import sampling
+    from cgstore.btfstore.synthesis import generator
     from cgstore.formats import store
     from cgstore.formats.schemas import btf
 
@@ -136,7 +137,7 @@ def _load(matrix: Any) -> np.ndarray:
 
 def _energies(matrix: Any, Q: np.ndarray) -> tuple[np.ndarray, float]:
     """Captured energy ``||q_j^T B||^2`` per column of an orthonormal Q, and ``||B||_F^2``."""
-    from cgstore.btfstore.empca import t_matmul
+    from cgstore.btfstore.factorize.empca import t_matmul
 
     e = np.zeros(Q.shape[1])
     total = 0.0
@@ -174,9 +175,9 @@ def run_method(
 
 def _run_once(path: str, method: str, k: int, params: dict[str, Any]) -> dict[str, Any]:
     """One timed run of a method."""
-    from cgstore.btfstore.empca import em_step, empca
-    from cgstore.btfstore.matrix import BTFMatrix
-    from cgstore.btfstore.merge import merged_svd
+    from cgstore.btfstore.factorize.empca import em_step, empca
+    from cgstore.btfstore.factorize.matrix import BTFMatrix
+    from cgstore.btfstore.factorize.merge import merged_svd
 
     rows = params.get("rows_per_block")
     matrix = BTFMatrix(path, GROUP, rows_per_block=rows)
@@ -431,7 +432,7 @@ def main(argv: list[str] | None = None) -> int:
         have_sklearn = True
     except ImportError:
         have_sklearn = False
-    from cgstore.btfstore.matrix import BTFMatrix
+    from cgstore.btfstore.factorize.matrix import BTFMatrix
 
     n, m = BTFMatrix(str(path), GROUP).shape
     print(f"matrix {n} x {m} float32, {n * m * 4 / 1e6:.0f} MB on disk", file=sys.stderr)

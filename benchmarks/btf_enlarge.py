@@ -204,11 +204,12 @@ def run(
     store_dir: Path | None = None,
     directions_step: int = 1,
 ) -> dict[str, Any]:
-    from cgstore.btfstore import generator, sampling
-    from cgstore.btfstore.enlarge import enlarge_btf
-    from cgstore.btfstore.enlarge_error import region_rmse
-    from cgstore.btfstore.enlarge_inputs import crop_btf, parse_region, sample_svd
-    from cgstore.btfstore.materials import make_material
+    from cgstore.btfstore import sampling
+    from cgstore.btfstore.enlarge.error import region_rmse
+    from cgstore.btfstore.enlarge.inputs import crop_btf, parse_region, sample_svd
+    from cgstore.btfstore.enlarge.pipeline import enlarge_btf
+    from cgstore.btfstore.synthesis import generator
+    from cgstore.btfstore.synthesis.materials import make_material
     from cgstore.formats.color_models import color_model_from_config
 
     cfg = SETTINGS[setting]

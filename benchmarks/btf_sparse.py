@@ -102,7 +102,7 @@ def projection_error(model, entry, rank: int | None = None) -> float:
     Table 1 asks for 1024 and 2048 ABTFs and Table 2 for 1.5 n_s; when the
     data caps all of them at one rank, the error pass runs once.
     """
-    from cgstore.btfstore.sparse_errors import model_projection_error
+    from cgstore.btfstore.sparse.accuracy import model_projection_error
 
     k = min(int(rank or model.ranks[0]), model.ranks[0])
     key = (model.cluster, model.patch_size, model.fit_stride, entry.path, entry.group, k)
@@ -112,8 +112,8 @@ def projection_error(model, entry, rank: int | None = None) -> float:
 
 
 def table1_row(cls, entry, abrdf, abtf, ranks, abtf_ranks, fmf_rank) -> dict[str, Any]:
-    from cgstore.btfstore.matrix import BTFMatrix
-    from cgstore.btfstore.merge import fit_model
+    from cgstore.btfstore.factorize.matrix import BTFMatrix
+    from cgstore.btfstore.factorize.merge import fit_model
 
     row: dict[str, Any] = {"class": cls}
     B = BTFMatrix(entry.path, entry.group, channels=(0,), color_model=abrdf.color_model)
@@ -133,8 +133,8 @@ def table1_row(cls, entry, abrdf, abtf, ranks, abtf_ranks, fmf_rank) -> dict[str
 
 
 def table2_row(cls, entry, models, ns, steps, seed, timings) -> tuple[dict[str, Any], dict]:
-    from cgstore.btfstore.sampling_plans import plan_for_model, random_plan
-    from cgstore.btfstore.sparse_errors import reconstruction_error
+    from cgstore.btfstore.sparse.accuracy import reconstruction_error
+    from cgstore.btfstore.sparse.sampling_plans import plan_for_model, random_plan
 
     row: dict[str, Any] = {"class": cls, "samples": ns}
     plans: dict[str, Any] = {}
@@ -164,7 +164,7 @@ def table2_row(cls, entry, models, ns, steps, seed, timings) -> tuple[dict[str, 
             ("optimised", opt),
             ("optimised from pmap7", opt_pm),
         ):
-            from cgstore.btfstore.sampling_plans import model_kappa
+            from cgstore.btfstore.sparse.sampling_plans import model_kappa
 
             plan.kappa = model_kappa(m, plan)
             try:
@@ -191,9 +191,9 @@ def table2_row(cls, entry, models, ns, steps, seed, timings) -> tuple[dict[str, 
 
 def gemm_comparison(n_dir, k, ns, ny, nx, p, block_rows, seed) -> dict[str, Any]:
     """Reconstruction time vs one GEMM ``U @ C`` of the same shapes (float32, one channel)."""
-    from cgstore.btfstore.patches import PatchGrid, halo_rows
-    from cgstore.btfstore.reconstruct import Reconstructor
-    from cgstore.btfstore.sampling_plans import measured_rows
+    from cgstore.btfstore.sparse.patches import PatchGrid, halo_rows
+    from cgstore.btfstore.sparse.reconstruct import Reconstructor
+    from cgstore.btfstore.sparse.sampling_plans import measured_rows
 
     rng = np.random.default_rng(seed)
     rows = n_dir * p * p
@@ -241,7 +241,7 @@ def gemm_comparison(n_dir, k, ns, ny, nx, p, block_rows, seed) -> dict[str, Any]
 
 def kappa_methods(label, model, ns, steps, seed) -> list[dict[str, Any]]:
     """Algorithm 1 with each kappa tracker on the same basis and seed: time, swaps kept, kappa."""
-    from cgstore.btfstore.sampling_plans import plan_for_model
+    from cgstore.btfstore.sparse.sampling_plans import plan_for_model
 
     rows = []
     for method in ("dense", "woodbury", "spectral"):
@@ -270,8 +270,8 @@ def kappa_methods(label, model, ns, steps, seed) -> list[dict[str, Any]]:
 
 def figure_samples(entry, models, counts, steps, seed) -> dict[str, Any]:
     """Reconstruction error against sample count (optimised and random, ABRDF and ABTF)."""
-    from cgstore.btfstore.sampling_plans import minimum_samples, plan_for_model, random_plan
-    from cgstore.btfstore.sparse_errors import reconstruction_error
+    from cgstore.btfstore.sparse.accuracy import reconstruction_error
+    from cgstore.btfstore.sparse.sampling_plans import minimum_samples, plan_for_model, random_plan
 
     out: dict[str, Any] = {}
     for label, model, frac in (("ABRDF", models[0], 0.75), ("ABTF", models[1], 1.5)):
@@ -296,8 +296,8 @@ def figure_samples(entry, models, counts, steps, seed) -> dict[str, Any]:
 
 def figure_budget(entry, model, ns, budgets, seed) -> list[dict[str, Any]]:
     """Planning time against reconstruction error over the step budget of Algorithm 1."""
-    from cgstore.btfstore.sampling_plans import plan_for_model, random_plan
-    from cgstore.btfstore.sparse_errors import reconstruction_error
+    from cgstore.btfstore.sparse.accuracy import reconstruction_error
+    from cgstore.btfstore.sparse.sampling_plans import plan_for_model, random_plan
 
     rows = []
     for b in budgets:
@@ -328,7 +328,7 @@ FIG4_COLUMNS = [
 
 def figure4_images(entry, plans) -> list[np.ndarray]:
     """One class's row of Figure 4: (3, y, x) linear RGB images at light 45 deg, view 20 deg."""
-    from cgstore.btfstore.reconstruct import (
+    from cgstore.btfstore.sparse.reconstruct import (
         make_reconstructor,
         reconstruct_rows,
         stored_measurement,
@@ -460,9 +460,9 @@ def main(argv: list[str] | None = None) -> int:
     classes = [c.strip() for c in args.classes.split(",") if c.strip()]
     name = NAME + ("_quick" if q else "") + (f"_{args.tag}" if args.tag else "")
 
-    from cgstore.btfstore.database import generate_database
-    from cgstore.btfstore.linear_models import fit_cluster
     from cgstore.btfstore.sampling import dome1
+    from cgstore.btfstore.sparse.linear_models import fit_cluster
+    from cgstore.btfstore.synthesis.database import generate_database
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(args.blas_threads)
@@ -541,7 +541,7 @@ def main(argv: list[str] | None = None) -> int:
             )
         )
         pm_count = None
-        from cgstore.btfstore.sampling_plans import pmap_plan
+        from cgstore.btfstore.sparse.sampling_plans import pmap_plan
 
         pm = pmap_plan(sampling.theta, sampling.phi, sampling.theta, sampling.phi)
         pm_count = pm.n_samples
@@ -551,7 +551,7 @@ def main(argv: list[str] | None = None) -> int:
         if cls == cls0:
             # the kappa trackers of Algorithm 1 side by side, and a timed end-to-end
             # reconstruction into a btf store (first class, both models)
-            from cgstore.btfstore.reconstruct import reconstruct, stored_measurement
+            from cgstore.btfstore.sparse.reconstruct import reconstruct, stored_measurement
 
             for label in ("ABRDF", "ABTF"):
                 m, _, opt, _ = plans[label]

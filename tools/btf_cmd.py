@@ -67,7 +67,8 @@ def generate(
 ) -> None:
     """Render a procedural material CLASS (wood, fabric/carpet, stone, leather, metal) as a
     BTF into the new store OUT, block by block."""
-    from cgstore.btfstore import generator, sampling
+    from cgstore.btfstore import sampling
+    from cgstore.btfstore.synthesis import generator
     from cgstore.formats.errors import CgstoreError
 
     dirs = sampling.dome1() if sampling_name == "dome1" else sampling.ubo2003()
@@ -156,8 +157,8 @@ def compress(
     import json
     import sys
 
-    from cgstore.btfstore.compress import compress_btf
-    from cgstore.btfstore.distributed import connect
+    from cgstore.btfstore.factorize.compress import compress_btf
+    from cgstore.btfstore.factorize.distributed import connect
 
     options: dict = {"tol": tol, "max_iter": max_iter} if method == "empca" else {}
     if use_float32 and method == "empca":

@@ -75,7 +75,7 @@ def enlarge(
     import json
     import sys
 
-    from cgstore.btfstore.enlarge import enlarge_btf
+    from cgstore.btfstore.enlarge.pipeline import enlarge_btf
 
     show = sys.stderr.isatty() if progress is None else progress
 

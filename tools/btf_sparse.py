@@ -64,10 +64,10 @@ def fit_basis(
     as_json: bool,
 ) -> None:
     """Fit a cluster's eigen-ABRDF (--patch 1) or eigen-ABTF basis from the stores DB..."""
-    from cgstore.btfstore.compress import parse_ranks
-    from cgstore.btfstore.database import Database, scan
-    from cgstore.btfstore.distributed import connect
-    from cgstore.btfstore.linear_models import fit_cluster, write_model
+    from cgstore.btfstore.factorize.compress import parse_ranks
+    from cgstore.btfstore.factorize.distributed import connect
+    from cgstore.btfstore.sparse.linear_models import fit_cluster, write_model
+    from cgstore.btfstore.synthesis.database import Database, scan
     from cgstore.formats.progress import progress_bar
 
     database = scan(db, default=cluster if unlabelled else None)
@@ -141,8 +141,8 @@ def plan(
     as_json: bool,
 ) -> None:
     """Choose the measured (light, view) pairs for BASIS (Algorithm 1 or the pmap7 baseline)."""
-    from cgstore.btfstore.linear_models import read_model, write_model
-    from cgstore.btfstore.sampling_plans import plan_for_model
+    from cgstore.btfstore.sparse.linear_models import read_model, write_model
+    from cgstore.btfstore.sparse.sampling_plans import plan_for_model
     from cgstore.formats.errors import CgstoreError
     from cgstore.formats.progress import progress_bar
 
@@ -163,7 +163,7 @@ def plan(
     target = out or basis
     prefix = group or None
     if prefix is None:
-        from cgstore.btfstore.linear_models import model_groups
+        from cgstore.btfstore.sparse.linear_models import model_groups
 
         prefix = next(iter(model_groups(basis)))
     write_model(target, model, prefix=prefix, overwrite=force or target == basis)
@@ -239,10 +239,10 @@ def reconstruct(
 ) -> None:
     """Reconstruct the full BTF from MEASUREMENT (images at PLAN's directions) into OUT."""
     import numpy as np
-    from cgstore.btfstore.distributed import connect
-    from cgstore.btfstore.linear_models import read_model
-    from cgstore.btfstore.reconstruct import reconstruct as run
-    from cgstore.btfstore.reconstruct import stored_measurement
+    from cgstore.btfstore.factorize.distributed import connect
+    from cgstore.btfstore.sparse.linear_models import read_model
+    from cgstore.btfstore.sparse.reconstruct import reconstruct as run
+    from cgstore.btfstore.sparse.reconstruct import stored_measurement
     from cgstore.formats.errors import SchemaError
     from cgstore.formats.progress import progress_bar
 

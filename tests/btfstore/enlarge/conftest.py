@@ -8,8 +8,9 @@ import pytest
 
 @pytest.fixture(scope="session")
 def wood_store(tmp_path_factory: pytest.TempPathFactory) -> str:
-    from cgstore.btfstore import generator, sampling
-    from cgstore.btfstore.materials import make_material
+    from cgstore.btfstore import sampling
+    from cgstore.btfstore.synthesis import generator
+    from cgstore.btfstore.synthesis.materials import make_material
 
     dirs = sampling.dome1().subset(np.arange(0, 151, 19))  # 8 directions incl. the top one
     path = tmp_path_factory.mktemp("enlarge") / "wood.h5"

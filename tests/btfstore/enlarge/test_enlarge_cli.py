@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from cgstore.formats.errors import SchemaError
+from cgstore.formats.errors import ParameterError
 from cgstore.tools.btf_enlarge import commands, enlarge
 from click.testing import CliRunner
 
@@ -45,6 +45,6 @@ def test_enlarge_command_rejects_a_region_outside_the_store(wood_store, tmp_path
         enlarge, [wood_store, str(tmp_path / "o.h5"), "--sample-region", "30,0,16,16"]
     )
     assert result.exit_code != 0
-    assert isinstance(result.exception, SchemaError)
-    assert "sample region x0,y0,w,h=30,0,16,16 lies outside the target" in str(result.exception)
+    assert isinstance(result.exception, ParameterError)
+    assert "sample region x0,y0,w,h=30,0,16,16 lies outside the texture" in str(result.exception)
     assert not (tmp_path / "o.h5").exists()

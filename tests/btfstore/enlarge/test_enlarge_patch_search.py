@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from cgstore.btfstore.patch_search import (
+from cgstore.btfstore.enlarge.patch_search import (
     PatchIndex,
     PatchProjection,
     brute_force_nearest,

@@ -7,11 +7,11 @@ import json
 import h5py
 import numpy as np
 import pytest
-from cgstore.btfstore.enlarge import enlarge_btf, paper_lambda
-from cgstore.btfstore.enlarge_error import abrdf_rmse_columns, region_rmse
-from cgstore.btfstore.enlarge_inputs import constraint_pairs, parse_region, prepare_inputs
+from cgstore.btfstore.enlarge.error import abrdf_rmse_columns, region_rmse
+from cgstore.btfstore.enlarge.inputs import constraint_pairs, parse_region, prepare_inputs
+from cgstore.btfstore.enlarge.pipeline import enlarge_btf, paper_lambda
 from cgstore.formats.color_models import get_color_model
-from cgstore.formats.errors import SchemaError
+from cgstore.formats.errors import ParameterError, SchemaError
 
 
 def _stored(path):
@@ -77,19 +77,19 @@ def test_regions_outside_the_target_are_rejected(wood_store, tmp_path):
         r"target of 32 x 16 texels",
     ):
         prepare_inputs(wood_store, None, "20,0,16,16", rank=4, work_dir=tmp_path)
-    with pytest.raises(SchemaError, match="target region x0,y0,w,h=0,8,16,16 lies outside"):
+    with pytest.raises(ParameterError, match="target region x0,y0,w,h=0,8,16,16 lies outside"):
         prepare_inputs(
             wood_store, None, "0,0,16,16", target_region="0,8,16,16", rank=4, work_dir=tmp_path
         )
-    with pytest.raises(SchemaError, match="region must have 4 values"):
+    with pytest.raises(ParameterError, match="region must have 4 values"):
         parse_region("1,2,3")
     with pytest.raises(SchemaError, match="unknown constraint set 'five'"):
         constraint_pairs("five", np.zeros(3), np.zeros(3))
 
 
 def test_eq11_matches_btfstore_errors_for_one_channel(tmp_path):
-    from cgstore.btfstore.errors import abrdf_rmse
-    from cgstore.btfstore.matrix import BTFMatrix
+    from cgstore.btfstore.factorize.accuracy import abrdf_rmse
+    from cgstore.btfstore.factorize.matrix import BTFMatrix
     from cgstore.formats import store
     from cgstore.formats.schemas import btf
 
@@ -198,7 +198,7 @@ def test_bias_is_the_mean_signed_error_per_channel(wood_store, inputs):
 def test_out_of_core_sample_svd_matches_numpy_and_leaves_the_crop_alone(
     wood_store, tmp_path, method
 ):
-    from cgstore.btfstore.enlarge_inputs import crop_btf, sample_svd
+    from cgstore.btfstore.enlarge.inputs import crop_btf, sample_svd
 
     crop = tmp_path / "crop.h5"
     group = crop_btf(wood_store, "btf/wood", "4,0,16,16", crop, compression="none")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from cgstore.btfstore.constrained_qp import (
+from cgstore.btfstore.enlarge.constrained_qp import (
     alternate_synthesis_and_qp,
     constraint_residual,
     kkt_matrix,

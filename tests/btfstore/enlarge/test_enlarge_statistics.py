@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pyrtools as pt
 import pytest
-from cgstore.btfstore.statistical_synthesis import match_histogram, statistical_synthesis
+from cgstore.btfstore.enlarge.statistical_synthesis import match_histogram, statistical_synthesis
 from cgstore.formats.errors import SchemaError
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from cgstore.btfstore.texture_optimisation import (
+from cgstore.btfstore.enlarge.texture_optimisation import (
     resize_channels,
     texture_optimisation,
 )
@@ -31,7 +31,7 @@ def test_target_equal_to_sample_reproduces_the_exemplar(size):
 
 
 def test_stored_sample_reproduced_through_the_pipeline_inputs(wood_store, tmp_path):
-    from cgstore.btfstore.enlarge_inputs import prepare_inputs
+    from cgstore.btfstore.enlarge.inputs import prepare_inputs
 
     inp = prepare_inputs(
         wood_store, None, "0,0,16,16", target_region="0,0,16,16", rank=12, work_dir=tmp_path

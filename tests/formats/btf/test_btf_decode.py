@@ -148,8 +148,8 @@ def test_decode_errors(tmp_path):
 
 def test_generated_material_through_dfmf_matches_the_generator_to_half_precision(tmp_path):
     """Generator ground truth -> paper's colour model -> full-rank SVD -> DFMF -> decode."""
-    from cgstore.btfstore.generator import generated_btf
     from cgstore.btfstore.sampling import ubo2003
+    from cgstore.btfstore.synthesis.generator import generated_btf
 
     lights, views = ubo2003().subset(list(range(0, 81, 8))), ubo2003().subset([0, 7, 30, 60])
     truth_ds = generated_btf("wood", lights, views, size=8, seed=1)

@@ -1,0 +1,154 @@
+"""Constraint sets of BTF enlargement (sec. 3.2): which images, their values, their rows in U_S.
+
+- ``"top"``: the top light, top view image;
+- ``"random10"``: top plus nine random (light, view) pairs;
+- ``"mean"``: the mean colour image of Eq. 10, the top view averaged over
+  every light in linear RGB (as a photograph under diffuse light), then coded.
+
+The images are read in one streaming pass over the stored BTF and coded with
+the sample's range reduction; :meth:`ConstraintSet.matrix` gives the rows
+``A`` of the sample basis with ``A z ~ c`` for a texel's component vector z
+(for the mean image the mean of the log-coded top-view rows, which differs
+from the log of the linear mean by Jensen's inequality).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from cgstore.formats.errors import SchemaError
+
+if TYPE_CHECKING:
+    from .regions import Region
+
+#: Constraint sets of the paper (Table 1 rows).
+CONSTRAINT_KINDS = ("top", "random10", "mean")
+
+
+@dataclass
+class ConstraintSet:
+    """Constraint images and their rows in the sample basis.
+
+    Attributes
+    ----------
+    kind
+        ``"top"``, ``"random10"`` or ``"mean"``.
+    pairs
+        (light, view) index pairs of the images; for ``"mean"`` the view and
+        ``light = -1`` (all lights).
+    weights
+        (images, light * view) weights of the (light, view) rows forming each
+        image (one-hot for a photograph, ``1 / lights`` on the top view for
+        the mean image).
+    images
+        (images * channel, H, W) coded constraint values over the target.
+    sample_images
+        (images * channel, h, w) the same over the sample region (``C_S``).
+    """
+
+    kind: str
+    pairs: list[tuple[int, int]]
+    weights: np.ndarray
+    images: np.ndarray
+    sample_images: np.ndarray
+
+    def matrix(self, U: np.ndarray, n_channels: int) -> np.ndarray:
+        """``A`` (images * channel, k): weighted rows of ``U`` per image and channel."""
+        n_lv = self.weights.shape[1]
+        k = U.shape[1]
+        Ulv = U.reshape(n_lv, n_channels, k)
+        A = np.einsum("il,lck->ick", self.weights, Ulv)
+        return A.reshape(-1, k)
+
+
+def top_index(theta: np.ndarray) -> int:
+    """Index of the direction closest to the normal (smallest polar angle)."""
+    return int(np.argmin(np.asarray(theta)))
+
+
+def constraint_pairs(
+    kind: str,
+    light_theta: np.ndarray,
+    view_theta: np.ndarray,
+    *,
+    n_random: int = 9,
+    seed: int = 0,
+) -> list[tuple[int, int]]:
+    """(light, view) pairs of a constraint set; ``"mean"`` gives ``[(-1, top_view)]``.
+
+    Examples
+    --------
+    >>> constraint_pairs("top", np.array([0.5, 0.0]), np.array([0.0, 0.3]))
+    [(1, 0)]
+    >>> len(constraint_pairs("random10", np.zeros(4), np.zeros(5), seed=1))
+    10
+    """
+    if kind not in CONSTRAINT_KINDS:
+        raise SchemaError(
+            f"unknown constraint set {kind!r}; choose from {', '.join(CONSTRAINT_KINDS)}"
+        )
+    lt, vt = top_index(light_theta), top_index(view_theta)
+    if kind == "top":
+        return [(lt, vt)]
+    if kind == "mean":
+        return [(-1, vt)]
+    nl, nv = len(light_theta), len(view_theta)
+    others = np.setdiff1d(np.arange(nl * nv), [lt * nv + vt])
+    if others.size < n_random:
+        raise SchemaError(
+            f"random constraints need {n_random} (light, view) pairs besides the top one, "
+            f"the sampling has only {others.size}"
+        )
+    rng = np.random.default_rng(seed)
+    pick = np.sort(rng.choice(others, size=n_random, replace=False))
+    return [(lt, vt)] + [(int(p // nv), int(p % nv)) for p in pick]
+
+
+def read_constraint_images(
+    path: str | os.PathLike,
+    group: str,
+    pairs: list[tuple[int, int]],
+    regions: list[Region],
+    color_model: dict[str, Any],
+) -> list[np.ndarray]:
+    """Coded constraint images over each region, in one streaming pass over the BTF.
+
+    Returns
+    -------
+    list of numpy.ndarray
+        Per region: (images * channel, h, w) float64. A pair with light -1
+        is the mean over every light of that view (Eq. 10, averaged in linear
+        RGB before coding).
+    """
+    from cgstore.formats.blocks import iter_blocks
+    from cgstore.formats.color_models import color_model_from_config
+
+    model = color_model_from_config(color_model)
+    from .regions import btf_extent
+
+    _, height, width = btf_extent(path, group)
+    y0 = min(r.y0 for r in regions)
+    y1 = max(r.y0 + r.h for r in regions)
+    linear: np.ndarray | None = None
+    for block in iter_blocks(path, group, "reflectance", "y", start=y0, stop=y1):
+        data = block.data
+        imgs = []
+        for li, vi in pairs:
+            if li < 0:
+                imgs.append(np.asarray(data[:, vi], np.float64).mean(axis=0))
+            else:
+                imgs.append(np.asarray(data[li, vi], np.float64))
+        part = np.stack(imgs)  # (images, channel, by, width)
+        if linear is None:
+            linear = np.empty(part.shape[:2] + (y1 - y0, width), np.float64)
+        linear[:, :, block.start - y0 : block.stop - y0] = part
+    assert linear is not None
+    coded = model.encode(linear, axis=1)
+    out = []
+    for r in regions:
+        img = coded[:, :, r.y0 - y0 : r.y0 - y0 + r.h, r.xs]
+        out.append(np.ascontiguousarray(img.reshape(-1, r.h, r.w)))
+    return out

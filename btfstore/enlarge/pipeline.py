@@ -1,0 +1,333 @@
+"""BTF enlargement (Steinhausen et al., Algorithm 1) on the store: from a sample region to a target.
+
+Pipeline, for a stored spatially complete ``btf`` M:
+
+1. inputs (sec. 3.2, :mod:`btfstore.enlarge.inputs`): crop the sample region
+   S, its rank-k SVD in log range reduction ``U_S Sigma_S V_S^T``, the
+   constraint images C of the target and C_S of the sample, the constraint
+   rows A of ``U_S``;
+2. texture optimisation of ``Sigma V^T`` controlled by C
+   (:mod:`btfstore.enlarge.texture_optimisation`, lambda, neighbourhood 8,
+   levels 1/4, 1/2, 1);
+3. alternation of statistical synthesis (:mod:`btfstore.enlarge.statistical_synthesis`)
+   and the constrained QP (:mod:`btfstore.enlarge.constrained_qp`) until the result
+   stops changing;
+4. the result ``M~ = U_S Sigma~ V~^T`` (Eq. 7) is written as a ``btf_factors``
+   dataset (one channel group, rows (light, view, channel), ``V`` the
+   synthesised Sigma V^T with unit rows and ``S`` the row norms), so it
+   decodes like any compressed BTF.
+
+Output of Algorithm 1: the paper returns ``R'`` with the constraint
+channels removed; here the constraint images are not channels of the
+synthesised texture but the QP's equality constraints, and the result is the
+last QP solution (which satisfies ``A z = b``; Table 1, column 3).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from cgstore.formats import store
+from cgstore.formats.errors import SchemaError
+
+from .constrained_qp import AlternationResult, alternate_synthesis_and_qp
+from .inputs import EnlargementInputs, Region, SampleSVD, prepare_inputs
+from .statistical_synthesis import statistical_synthesis
+from .texture_optimisation import (
+    PAPER_LAMBDA,
+    PAPER_LEVELS,
+    PAPER_NEIGHBOURHOOD,
+    TextureOptimisationResult,
+    texture_optimisation,
+)
+
+#: Views (light x view pairs) of Dome I, for which the paper chose lambda = 20 000.
+DOME1_VIEWS = 151 * 151
+
+
+def paper_lambda(n_light: int, n_view: int) -> float:
+    """Lambda with the paper's constraint/neighbourhood ratio for another sampling.
+
+    ``20000 * (lights * views) / 22801``: 20 000 for Dome I (151 x 151).
+
+    Examples
+    --------
+    >>> paper_lambda(151, 151)
+    20000.0
+    """
+    return PAPER_LAMBDA * (n_light * n_view) / DOME1_VIEWS
+
+
+@dataclass
+class EnlargementResult:
+    """Stages and timings of one enlargement."""
+
+    inputs: EnlargementInputs
+    texture: TextureOptimisationResult
+    alternation: AlternationResult
+    lam: float
+    seconds: dict[str, float] = field(default_factory=dict)
+    output: str = ""
+    group: str = ""
+
+    @property
+    def Z_texture(self) -> np.ndarray:
+        """(k, H, W) after texture optimisation only (Table 1, column 1)."""
+        return self.texture.Z
+
+    @property
+    def Z_synthesis(self) -> np.ndarray:
+        """(k, H, W) texture optimisation plus statistical synthesis (column 2)."""
+        return self.alternation.Z_first_synthesis
+
+    @property
+    def Z_final(self) -> np.ndarray:
+        """(k, H, W) after the alternation with the QP (column 3)."""
+        return self.alternation.Z
+
+    def summary(self) -> dict[str, Any]:
+        inp = self.inputs
+        return {
+            "sample_region": inp.sample_region.as_text(),
+            "target_region": inp.target_region.as_text(),
+            "constraints": inp.constraints.kind,
+            "pairs": inp.constraints.pairs,
+            "rank": int(inp.sample.S.size),
+            "lambda": self.lam,
+            "levels": [
+                {
+                    "factor": lv.factor,
+                    "target_shape": list(lv.target_shape),
+                    "neighbourhood": lv.neighbourhood,
+                    "iterations": lv.iterations,
+                    "converged": lv.converged,
+                }
+                for lv in self.texture.levels
+            ],
+            "qp_iterations": len(self.alternation.changes),
+            "qp_converged": self.alternation.converged,
+            "qp_changes": self.alternation.changes,
+            "constraint_residual": self.alternation.residuals[-1],
+            "synthesis_seconds": self.alternation.synthesis_seconds,
+            "qp_seconds": self.alternation.qp_seconds,
+            "seconds": self.seconds,
+            "output": self.output,
+            "group": self.group,
+        }
+
+
+def factors_dataset(result: EnlargementResult, Z: np.ndarray | None = None) -> Any:
+    """The ``btf_factors`` dataset of ``U_S`` and a synthesised Sigma V^T (default the final)."""
+    from cgstore.formats.schemas import btf_factors
+    from cgstore.formats.store import open_dataset
+
+    inp = result.inputs
+    Z = result.Z_final if Z is None else Z
+    k, H, W = Z.shape
+    norms = np.linalg.norm(Z.reshape(k, -1), axis=1)
+    safe = np.where(norms > 0, norms, 1.0)
+    V = (Z / safe[:, None, None]).astype(np.float32)
+    src = open_dataset(inp.source["file"], inp.source["group"])
+    try:
+        angles = [src[v].values for v in ("light_theta", "light_phi", "view_theta", "view_phi")]
+        sampling = str(src.attrs.get("sampling", "custom"))
+    finally:
+        src.close()
+    names = (
+        ["logY", "U/Y", "V/Y"]
+        if inp.sample.color_model.get("name") == "yuv_log" and inp.n_channel == 3
+        else [f"c{i}" for i in range(inp.n_channel)]
+    )
+    params = result.summary()
+    params.pop("output", None)
+    params.pop("group", None)
+    return btf_factors.from_numpy(
+        inp.sample.U[None].astype(np.float32),
+        norms[None],
+        V[None],
+        *angles,
+        channel=names,
+        color_space="yuv_log" if inp.sample.color_model.get("name") == "yuv_log" else "linear_rgb",
+        sampling=sampling,
+        color_model=json.dumps(inp.sample.color_model),
+        source_file=f"{inp.source['file']}:{inp.source['group']}",
+        reader="cgstore.btfstore.enlarge.pipeline (Steinhausen et al. Algorithm 1)",
+        enlargement=json.dumps(params),
+    )
+
+
+def enlarge_btf(
+    path: str | os.PathLike,
+    group: str | None,
+    sample_region: Region | str,
+    out_path: str | os.PathLike | None = None,
+    out_group: str | None = None,
+    *,
+    constraints: str = "top",
+    target_region: Region | str | None = None,
+    rank: int = 64,
+    lam: float | None = None,
+    neighbourhood: int = PAPER_NEIGHBOURHOOD,
+    levels: Sequence[float] = PAPER_LEVELS,
+    max_iter: int = 8,
+    n_components: int | None = 32,
+    alpha: float = 1.0,
+    beta: float = 1.0,
+    tol: float = 1e-2,
+    max_qp_iter: int = 5,
+    pyramid_height: int | None = None,
+    matched_scales: int | None = None,
+    n_random: int = 9,
+    seed: int = 0,
+    svd_method: str = "auto",
+    work_dir: str | os.PathLike | None = None,
+    overwrite: bool = False,
+    sample: SampleSVD | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> EnlargementResult:
+    """Enlarge the sample region of a stored BTF to the target region (Algorithm 1).
+
+    Parameters
+    ----------
+    path, group
+        Stored, spatially complete ``btf`` (linear RGB); the constraint
+        images are taken from it.
+    sample_region
+        ``x0,y0,w,h`` of the fully measured region S.
+    out_path, out_group
+        Where to write the ``btf_factors`` result (``None``: not written);
+        default group ``btf_factors/<name>_enlarged_<constraints>``.
+    constraints
+        ``"top"``, ``"random10"`` or ``"mean"``.
+    target_region
+        ``x0,y0,w,h`` to reconstruct (default the whole stored BTF).
+    rank
+        Components k of the sample SVD (the paper's references use 64).
+    lam
+        Constraint weight lambda; default :func:`paper_lambda` of the
+        sampling (20 000 for Dome I).
+    neighbourhood, levels, max_iter, n_components
+        Texture optimisation (see :func:`texture_optimisation`).
+    alpha, beta
+        QP weights of the values before / after statistical synthesis.
+    tol, max_qp_iter
+        Stopping test of the alternation (relative change) and its cap.
+    pyramid_height
+        Scales of the steerable pyramid (default as many as fit, <= 4).
+    matched_scales
+        Finest band-pass scales whose statistics are matched (default all).
+    n_random, seed
+        Random constraint pairs besides the top one (``random10``) and the
+        seed of every random choice.
+    svd_method
+        ``"auto"``, ``"numpy"``, ``"empca"`` or ``"merge"`` for the sample SVD.
+    work_dir
+        Folder for the cropped sample (default a temporary folder).
+    overwrite
+        Replace ``out_group`` if ``out_path`` holds it.
+    sample
+        Precomputed SVD of the sample region (see
+        :func:`btfstore.enlarge.inputs.prepare_inputs`), e.g. shared by the
+        three constraint sets of an experiment.
+    progress
+        Optional ``progress(message)`` per stage, level and iteration.
+
+    Returns
+    -------
+    EnlargementResult
+    """
+    say = progress or (lambda message: None)
+    seconds: dict[str, float] = {}
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(dir=work_dir) as tmp:
+        inputs = prepare_inputs(
+            path,
+            group,
+            sample_region,
+            constraints=constraints,
+            target_region=target_region,
+            rank=rank,
+            work_dir=tmp,
+            n_random=n_random,
+            seed=seed,
+            svd_method=svd_method,
+            sample=sample,
+            progress=progress,
+        )
+    seconds["inputs"] = time.perf_counter() - t0
+    k = inputs.sample.S.size
+    say(
+        f"inputs: sample {inputs.sample_region.as_text()} (rank {k}), target "
+        f"{inputs.target_region.as_text()}, {len(inputs.constraints.pairs)} constraint "
+        f"image(s) ({constraints})"
+    )
+    if inputs.A.shape[0] > k:
+        say(
+            f"warning: {inputs.A.shape[0]} constraint rows exceed rank {k}; the QP satisfies "
+            "them in the least-squares sense"
+        )
+    lam = paper_lambda(inputs.n_light, inputs.n_view) if lam is None else float(lam)
+    t1 = time.perf_counter()
+    texture = texture_optimisation(
+        inputs.Z,
+        inputs.constraints.sample_images,
+        inputs.constraints.images,
+        lam=lam,
+        neighbourhood=neighbourhood,
+        levels=levels,
+        max_iter=max_iter,
+        n_components=n_components,
+        seed=seed,
+        progress=progress,
+    )
+    seconds["texture_optimisation"] = time.perf_counter() - t1
+    t2 = time.perf_counter()
+    exemplar = inputs.Z
+
+    def synthesise(R: np.ndarray) -> np.ndarray:
+        return statistical_synthesis(
+            R, exemplar, height=pyramid_height, matched_scales=matched_scales
+        )
+
+    alternation = alternate_synthesis_and_qp(
+        texture.Z,
+        inputs.A,
+        inputs.constraints.images,
+        synthesise,
+        alpha=alpha,
+        beta=beta,
+        tol=tol,
+        max_iter=max_qp_iter,
+        progress=progress,
+    )
+    seconds["synthesis_and_qp"] = time.perf_counter() - t2
+    result = EnlargementResult(inputs, texture, alternation, lam, seconds)
+    if out_path is not None:
+        name = inputs.source["group"].rsplit("/", 1)[-1]
+        out_group = out_group or f"btf_factors/{name}_enlarged_{constraints}"
+        t3 = time.perf_counter()
+        if_exists = "replace_group" if overwrite else "fail"
+        result.group = store.write_dataset(
+            out_path, out_group, factors_dataset(result), if_exists=if_exists
+        )
+        result.output = os.fspath(out_path)
+        seconds["write"] = time.perf_counter() - t3
+        say(f"wrote {result.output}:{result.group}")
+    seconds["total"] = time.perf_counter() - t0
+    return result
+
+
+def check_constraint_choice(kind: str) -> str:
+    """Validate a constraint-set name (for the CLI)."""
+    from .inputs import CONSTRAINT_KINDS
+
+    if kind not in CONSTRAINT_KINDS:
+        raise SchemaError(f"unknown constraint set {kind!r}; choose {'|'.join(CONSTRAINT_KINDS)}")
+    return kind

@@ -1,0 +1,213 @@
+"""The BTF matrix view of a stored ``btf`` dataset, read in column blocks.
+
+``reflectance(light, view, channel, y, x)`` is the paper's matrix B: rows
+stack ``(light, view, channel)`` in C order, columns stack ``(y, x)`` (column
+``j`` is texel ``(j // nx, j % nx)``). A *column block* is all rows x a run of
+whole texel rows ``y0:y1``, read with :func:`formats.blocks.iter_blocks`.
+
+A :class:`BTFMatrix` is a small, picklable description (path, group,
+channels, colour model): every block function takes it and opens the file
+itself, so the same code runs in-process and on Dask workers.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from cgstore.formats.blocks import iter_blocks, variable_info
+from cgstore.formats.errors import NumericalError, SchemaError, where
+
+from .block_cache import _BLOCK_CACHE
+
+
+@dataclass(frozen=True)
+class BTFMatrix:
+    """A (possibly range-reduced, channel-selected) BTF matrix stored in a file.
+
+    Parameters
+    ----------
+    path
+        Store file.
+    group
+        Dataset group of kind ``btf``.
+    channels
+        Indices of the channels (after the colour model) that form the rows;
+        ``None`` for all. One channel is a DFMF channel matrix; all is FMF.
+    color_model
+        Configuration of a :mod:`formats.color_models` coder applied along the
+        channel axis before channels are selected (``None``: data as stored).
+    rows_per_block
+        Texel rows (``y``) per column block; ``None``: about ``max_bytes``.
+    max_bytes
+        Bound of one stored block when ``rows_per_block`` is ``None``.
+    center
+        Subtract ``row_mean`` from every column (centred models).
+    row_mean
+        (n,) float64 row means for ``center`` (see :func:`row_means`).
+    cache
+        Keep decoded blocks in this process between passes (see
+        :func:`.block_cache.cache_fits`); iterative fits turn it on when the whole
+        matrix fits their memory budget, so the data is read only once.
+    """
+
+    path: str
+    group: str
+    channels: tuple[int, ...] | None = None
+    color_model: dict[str, Any] | None = None
+    rows_per_block: int | None = None
+    max_bytes: int = 64 * 2**20
+    variable: str = "reflectance"
+    center: bool = False
+    row_mean: np.ndarray | None = field(default=None, compare=False, repr=False)
+    cache: bool = False
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "path", os.fspath(self.path))
+        object.__setattr__(self, "group", "/" + self.group.strip("/"))
+        info = variable_info(self.path, self.group, self.variable)
+        expected = ("light", "view", "channel", "y", "x")
+        if tuple(info["dims"]) != expected:
+            raise SchemaError(
+                f"{where(self.path, self.group, self.variable)}: expected dims "
+                f"{expected}, found {tuple(info['dims'])}"
+            )
+        object.__setattr__(self, "_shape5", tuple(int(s) for s in info["shape"]))
+        nc = self._shape5[2]
+        if self.channels is not None:
+            bad = [c for c in self.channels if not 0 <= c < nc]
+            if bad:
+                raise SchemaError(
+                    f"{where(self.path, self.group, self.variable)}: channel indices {bad} "
+                    f"out of range 0..{nc - 1}"
+                )
+        if self.rows_per_block is None:
+            per_row = 4 * int(np.prod(self._shape5)) // max(self._shape5[3], 1)
+            rows = max(1, self.max_bytes // max(per_row, 1))
+            object.__setattr__(self, "rows_per_block", int(min(rows, self._shape5[3])))
+
+    # ------------------------------------------------------------------ shape
+    @property
+    def shape5(self) -> tuple[int, int, int, int, int]:
+        """Stored (light, view, channel, y, x)."""
+        return self._shape5  # type: ignore[attr-defined]
+
+    @property
+    def n_channels(self) -> int:
+        """Channels in the rows."""
+        return len(self.channels) if self.channels is not None else self.shape5[2]
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(rows, columns) = (light * view * channels, y * x)."""
+        nl, nv, _, ny, nx = self.shape5
+        return (nl * nv * self.n_channels, ny * nx)
+
+    def with_(self, **changes: Any) -> BTFMatrix:
+        """A copy with some fields changed."""
+        from dataclasses import replace
+
+        return replace(self, **changes)
+
+    def block_ranges(self) -> list[tuple[int, int]]:
+        """Texel-row ranges ``(y0, y1)`` of the column blocks, in order."""
+        ny = self.shape5[3]
+        step = int(self.rows_per_block or ny)
+        return [(y0, min(ny, y0 + step)) for y0 in range(0, ny, step)]
+
+    def column_range(self, y0: int, y1: int) -> tuple[int, int]:
+        """Matrix columns of texel rows ``y0:y1``."""
+        nx = self.shape5[4]
+        return (y0 * nx, y1 * nx)
+
+    # ------------------------------------------------------------------ reading
+    def read(self, y0: int, y1: int, dtype: Any = np.float64) -> np.ndarray:
+        """Column block of texel rows ``y0:y1`` as an (n, (y1 - y0) * nx) array (see ``_read``)."""
+        if not self.cache:
+            return self._read(y0, y1, dtype)
+        key = (self._cache_key(), y0, y1, np.dtype(dtype).str)
+        block = _BLOCK_CACHE.get(key)
+        if block is None:
+            block = self._read(y0, y1, dtype)
+            block.setflags(write=False)
+            _BLOCK_CACHE[key] = block
+        return block
+
+    def _cache_key(self) -> tuple:
+        st = os.stat(self.path)
+        mean = None if self.row_mean is None else hash(self.row_mean.tobytes())
+        return (
+            self.path,
+            st.st_mtime_ns,
+            st.st_size,
+            self.group,
+            self.variable,
+            self.channels,
+            repr(self.color_model),
+            self.center,
+            mean,
+        )
+
+    def _read(self, y0: int, y1: int, dtype: Any = np.float64) -> np.ndarray:
+        """Column block of texel rows ``y0:y1`` as an (n, (y1 - y0) * nx) array.
+
+        Raises
+        ------
+        NumericalError
+            The block (after range reduction) holds NaN or Inf; the message
+            names the file, group, variable and the texel rows.
+        """
+        parts = [
+            b.data
+            for b in iter_blocks(
+                self.path,
+                self.group,
+                self.variable,
+                "y",
+                start=y0,
+                stop=y1,
+                length=max(1, y1 - y0),
+            )
+        ]
+        data = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=3)
+        if self.color_model is not None:
+            from cgstore.formats.color_models import color_model_from_config
+
+            data = color_model_from_config(self.color_model).encode(
+                data.astype(np.float64, copy=False), axis=2
+            )
+        if self.channels is not None:
+            data = data[:, :, list(self.channels)]
+        nl, nv, nc, by, nx = data.shape
+        block = np.asarray(data, dtype=dtype).reshape(nl * nv * nc, by * nx)
+        if not np.isfinite(block).all():
+            bad = np.argwhere(~np.isfinite(block))[0]
+            raise NumericalError(
+                f"{where(self.path, self.group, self.variable)}: column block y {y0}:{y1} "
+                f"(columns {y0 * nx}:{y1 * nx}) holds NaN or Inf, first at row {bad[0]}, "
+                f"texel (y={y0 + bad[1] // nx}, x={bad[1] % nx}); the fit needs finite data"
+            )
+        if self.center:
+            if self.row_mean is None:
+                raise ValueError(
+                    "center=True needs row_mean (see btfstore.factorize.matrix.row_means)"
+                )
+            block = block - self.row_mean[:, None]
+        return block
+
+
+def block_sums(matrix: BTFMatrix, y0: int, y1: int) -> tuple[np.ndarray, float, int]:
+    """Row sums (n,), squared Frobenius norm and column count of one block (float64)."""
+    b = matrix.with_(center=False).read(y0, y1)
+    return b.sum(axis=1), float(np.einsum("ij,ij->", b, b)), b.shape[1]
+
+
+def row_means(matrix: BTFMatrix, runner: Any = None) -> np.ndarray:
+    """(n,) float64 row means over every column, in one pass."""
+    from .distributed import get_runner
+
+    runner = runner or get_runner()
+    sums, _, count = runner.map_reduce(block_sums, matrix, matrix.block_ranges())
+    return sums / max(count, 1)

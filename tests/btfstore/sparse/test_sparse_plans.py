@@ -1,0 +1,152 @@
+"""Sampling plans: Kronecker kappa, Algorithm 1, devices, the pmap7 baseline, storage and export."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+from cgstore.btfstore.sampling import dome1
+from cgstore.btfstore.sparse.sampling_plans import (
+    Plan,
+    kappa_exact,
+    measured_rows,
+    minimum_samples,
+    model_kappa,
+    optimise_plan,
+    parabolic_map_directions,
+    plan_for_model,
+    plan_kappa,
+    pmap_plan,
+)
+from cgstore.formats.errors import SchemaError
+from sparse_helpers import orthonormal
+
+
+def test_kronecker_kappa_equals_materialised():
+    n_dir, p, k = 12, 2, 10
+    U = orthonormal(n_dir * p * p, k, seed=4)
+    dirs = np.array([0, 2, 3, 5, 7, 11])
+    M = np.zeros((dirs.size, n_dir))
+    M[np.arange(dirs.size), dirs] = 1.0
+    # rows stack (direction, patch texel): the measurement is M (x) I_{p^2}
+    explicit = np.kron(M, np.eye(p * p)) @ U
+    np.testing.assert_array_equal(measured_rows(U, dirs, p), explicit)
+    s = np.linalg.svd(explicit, compute_uv=False)
+    assert plan_kappa(U, dirs, p) == pytest.approx(s[0] / s[-1], rel=1e-12)
+    assert np.linalg.cond(explicit) == pytest.approx(plan_kappa(U, dirs, p), rel=1e-10)
+
+
+@pytest.mark.parametrize("p", [1, 2])
+def test_algorithm1_never_increases_kappa(p):
+    n_light = n_view = 6
+    U = orthonormal(n_light * n_view * p * p, 8, seed=5)
+    plan = optimise_plan(
+        U, 8 if p == 1 else 4, n_light=n_light, n_view=n_view, patch_size=p, steps=400, seed=2
+    )
+    r = plan.report
+    kappas = [k for _, k in r.history]
+    assert all(b <= a * (1 + 1e-9) for a, b in zip(kappas, kappas[1:], strict=False))
+    assert r.final_kappa <= r.initial_kappa
+    assert r.final_kappa < 0.7 * r.initial_kappa  # a real improvement on a random start
+    # the reported kappa is the exact one of the returned plan
+    d = plan.direction_index(n_view)
+    assert np.unique(d).size == d.size
+    assert plan.kappa[0] == pytest.approx(plan_kappa(U, d, p), rel=1e-9)
+    assert r.steps <= r.budget and r.accepted <= r.steps
+
+
+def test_convergence_report_stops_early():
+    U = orthonormal(25, 3, seed=6)
+    plan = optimise_plan(U, 24, n_light=5, n_view=5, steps=5000, patience=50, seed=0)
+    assert plan.report.converged and plan.report.steps < 5000
+
+
+def test_too_few_samples_names_the_minimum():
+    U = orthonormal(36 * 9, 20, seed=1)
+    assert minimum_samples(20, 3) == 3
+    with pytest.raises(SchemaError, match=r"minimum is ceil\(20 / 3\^2\) = 3 samples"):
+        optimise_plan(U, 2, n_light=6, n_view=6, patch_size=3)
+    with pytest.raises(SchemaError, match="minimum is ceil"):
+        optimise_plan(orthonormal(36, 20), 19, n_light=6, n_view=6)
+
+
+def test_dome_plan_chooses_whole_views():
+    U = orthonormal(36, 6, seed=7)
+    plan = optimise_plan(U, 10, n_light=6, n_view=6, device="dome", lights=[0, 2, 4], steps=200)
+    views = np.unique(plan.view)
+    assert views.size == 4 and plan.n_samples == 12 and plan.shots == 4
+    for v in views:
+        assert sorted(plan.light[plan.view == v].tolist()) == [0, 2, 4]
+
+
+def test_pmap7_has_37_directions_and_1369_samples_on_dome1():
+    theta, phi = parabolic_map_directions(7)
+    assert theta.size == 37
+    assert np.all(theta <= np.pi / 2 + 1e-12)
+    # the map's centre cell is the normal; the map is symmetric under phi -> phi + pi
+    assert np.isclose(theta.min(), 0.0)
+    s = dome1()
+    plan = pmap_plan(s.theta, s.phi, s.theta, s.phi)
+    assert plan.n_samples == 1369 and plan.device == "pmap7"
+    assert np.unique(plan.light).size == 37
+
+
+def test_bad_device():
+    with pytest.raises(SchemaError, match="unknown device 'kaleidoscope'"):
+        optimise_plan(orthonormal(36, 3), 4, n_light=6, n_view=6, device="kaleidoscope")
+
+
+def test_plan_on_model_storage_export_and_cross_cluster(tiny_db, tiny_models, tmp_path):
+    from cgstore.btfstore.sparse.linear_models import fit_cluster, read_model, write_model
+
+    model = tiny_models[1]
+    plan = plan_for_model(model, 45, device="free", steps=300, seed=3)
+    assert len(plan.kappa) == 3 and all(np.isfinite(plan.kappa))
+    model.plan = plan
+    path = tmp_path / "planned.h5"
+    write_model(path, model)
+    back = read_model(path)
+    np.testing.assert_array_equal(back.plan.light, plan.light)
+    np.testing.assert_array_equal(back.plan.view, plan.view)
+    assert back.plan.kappa == pytest.approx(plan.kappa)
+    assert back.plan.report.steps == plan.report.steps
+    model.plan = None
+    # the basis group itself records the condition number (schema attribute)
+    from cgstore.formats import store
+
+    ds = store.open_dataset(path, "btf_basis/leather/logY")
+    assert float(ds.attrs["condition_number"]) == pytest.approx(plan.kappa[0])
+    assert ds.sample_row.size == 45
+    ds.close()
+    csv_path = tmp_path / "plan.csv"
+    plan.export_angles(csv_path, model)
+    rows = list(csv.DictReader(open(csv_path)))
+    assert len(rows) == 45
+    li = int(rows[0]["light"])
+    assert float(rows[0]["theta_l_deg"]) == pytest.approx(
+        np.degrees(model.light_theta[li]), abs=1e-5
+    )
+    # cross-cluster: the leather plan evaluated on the wood cluster's basis
+    train, _ = tiny_db.split(1)
+    wood = fit_cluster(train.cluster("wood"), patch_size=1, rank=40, material_ranks=[30, 15, 15])
+    cross = model_kappa(wood, plan)
+    d = plan.direction_index(wood.n_view)
+    assert cross[0] == pytest.approx(kappa_exact(wood.basis(0)[d]), rel=1e-10)
+    assert cross[0] != pytest.approx(plan.kappa[0], rel=1e-3)
+
+
+def test_plan_indices_must_match():
+    with pytest.raises(SchemaError, match="light indices"):
+        Plan([0, 1], [0])
+
+
+def test_algorithm1_can_start_from_the_pmap7_baseline(tiny_models):
+    model = tiny_models[1]
+    pm = plan_for_model(model, device="pmap7")
+    opt = plan_for_model(model, pm.n_samples, steps=200, seed=0, init=pm)
+    assert opt.n_samples == pm.n_samples
+    assert opt.report.initial_kappa == pytest.approx(pm.kappa[0], rel=1e-9)
+    assert opt.kappa[0] <= pm.kappa[0]
+    with pytest.raises(SchemaError, match="only supported for the free device"):
+        plan_for_model(model, pm.n_samples, device="dome", init=pm)
