@@ -71,11 +71,11 @@ def open_datatree(path: str | os.PathLike, **kwargs: Any) -> Any:
     return xr.open_datatree(path, engine="cgstore", **kwargs)
 
 
-def write_dataset(path: str | os.PathLike, group: str, ds: Any, **kwargs: Any) -> None:
+def write_dataset(path: str | os.PathLike, group: str, ds: Any, **kwargs: Any) -> str:
     """Write one dataset into a new or existing store (:func:`.formats.store.write_dataset`)."""
     from .formats import store
 
-    store.write_dataset(path, group, ds, **kwargs)
+    return store.write_dataset(path, group, ds, **kwargs)
 
 
 def list_datasets(path: str | os.PathLike) -> list[Any]:
