@@ -73,6 +73,21 @@ def _obstacle(text: str) -> list[float]:
     "--obstacle", default=None, help="Obstacle X,Y,Z (m, mocap frame): adds theta_G, beta."
 )
 @click.option("--fix-mu", is_flag=True, help="Keep the peak at mid-cycle (the paper's mu = T_F/2).")
+@click.option(
+    "--head-markers",
+    default=None,
+    help="Head markers: FRONT/BACK pairs (LFHD/LBHD,RFHD/RBHD) or three or more names for a "
+    "rigid-body (Kabsch) fit. Default: a known set (Plug-in Gait, Qualisys), or the BVH Head.",
+)
+@click.option(
+    "--foot-markers",
+    default=None,
+    help="LEFT_HEEL,RIGHT_HEEL[,LEFT_TOE,RIGHT_TOE] for heel-strike detection "
+    "(default: found by name; BVH: LeftFoot/RightFoot).",
+)
+@click.option(
+    "--subject", default=None, help="Label prefix of the walker (Daphnee for Daphnee:LFHD)."
+)
 @click.option("--json", "as_json", is_flag=True, help="Print the per-cycle table as JSON.")
 def fit_command(
     store: str,
@@ -83,6 +98,9 @@ def fit_command(
     foot: str,
     obstacle: str | None,
     fix_mu: bool,
+    head_markers: str | None,
+    foot_markers: str | None,
+    subject: str | None,
     as_json: bool,
 ) -> None:
     """Fit the model to TRIAL of STORE per cycle and store the fit in the trial's group."""
@@ -103,6 +121,9 @@ def fit_command(
         foot=foot,
         obstacle=_obstacle(obstacle)[:3] if obstacle else None,
         fix_mu=fix_mu,
+        head_markers=head_markers,
+        foot_markers=[m.strip() for m in foot_markers.split(",")] if foot_markers else None,
+        subject=subject,
     )
     ds.close()
     st.write_dataset(store, group, fitted, if_exists="replace_group")
@@ -122,13 +143,44 @@ def fit_command(
                 "rmse_eye_deg": f.rmse_eye_deg,
             }
         )
+    how = json.loads(fitted.attrs.get("fit_head_method", "{}"))
+    strikes = json.loads(fitted.attrs.get("fit_strike_check", "{}"))
+    eye_note = str(fitted.attrs.get("fit_eye_note", ""))
     if as_json:
-        click.echo(json.dumps({"group": group, "cycles": rows}, indent=2))
+        click.echo(
+            json.dumps(
+                {
+                    "group": group,
+                    "cycle_source": fitted.attrs["fit_cycle_source"],
+                    "head_source": fitted.attrs["fit_head_source"],
+                    "head": how,
+                    "strike_check": strikes,
+                    "eye_note": eye_note,
+                    "cycles": rows,
+                },
+                indent=2,
+            )
+        )
         return
     click.echo(
         f"{group}: {len(rows)} {kind} cycles (heel strikes: {fitted.attrs['fit_cycle_source']}, "
         f"head pitch: {fitted.attrs['fit_head_source']})"
     )
+    if how:
+        who = f", subject {how['subject']!r}" if how.get("subject") else ""
+        click.echo(
+            f"head: {how.get('method')} ({how.get('markers', '')}{who}), "
+            f"up axis {how.get('up_axis', '?')}"
+        )
+    if "n_recorded" in strikes:
+        click.echo(
+            f"heel strikes: {strikes['n_recorded']} recorded, {strikes['n_detected']} detected, "
+            f"{strikes['n_matched']} matched (mean offset {1000 * strikes['mean_offset_s']:+.0f} "
+            f"ms, max {1000 * strikes['max_abs_offset_s']:.0f} ms), {strikes['missed']} missed, "
+            f"{strikes['extra']} extra"
+        )
+    elif strikes.get("detection"):
+        click.echo(f"heel strikes: detection {strikes['detection']}")
     click.echo(
         "cycle  start_s  end_s  theta_Hmax_deg  sigma_H_s  alpha  rmse_head_deg  rmse_eye_deg"
     )
@@ -139,6 +191,8 @@ def fit_command(
             f"{r['rmse_head_deg']:13.3f}  {r['rmse_eye_deg']:12.3f}"
         )
     click.echo(f"mean RMSE head: {np.nanmean(result.rmse_head_deg):.3f} deg")
+    if eye_note:
+        click.echo(f"rmse_eye_deg nan: {eye_note}")
 
 
 @command.command("generate")

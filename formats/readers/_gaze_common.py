@@ -12,9 +12,10 @@ Every stream keeps its own clock ``time_<stream>`` in seconds. Readers of
 eye trackers with absolute time stamps (Pupil Labs nanoseconds, EyeLink
 milliseconds) subtract one origin shared by all streams of the same
 recording, so that streams stay aligned; the origin is kept in the clock's
-``time_origin`` attribute (in the source unit, as text, to keep full
-precision). Each clock also carries ``rate_hz`` (nominal rate: declared by
-the file, or 1 / median interval), ``n_gaps`` and ``max_gap_s`` (intervals
+``time_origin`` attribute (a plain number in the source unit, exact: an
+integer where the file's stamps are integers) with ``time_origin_units``.
+Each clock also carries ``rate_hz`` (nominal rate: declared by the file, or
+1 / median interval), ``n_gaps`` and ``max_gap_s`` (intervals
 longer than 1.5 nominal periods), ``source_file`` and ``device``.
 """
 
@@ -43,6 +44,19 @@ GAP_FACTOR = 1.5
 # --------------------------------------------------------------------------- text tables
 
 
+def decode_text(raw: bytes) -> str:
+    """UTF-8 text (BOM removed); a file that is not valid UTF-8 is read as Latin-1.
+
+    Every byte sequence decodes (Latin-1 maps each byte to one character), so a
+    stray non-UTF-8 byte in an export (a degree sign written by a Windows tool)
+    never stops a reader; the numbers around it are unaffected.
+    """
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        return raw.decode("latin-1")
+
+
 def open_text(path: Path) -> str:
     """The whole text of ``path`` (gzip when it starts with the gzip magic), BOM removed."""
     try:
@@ -54,10 +68,25 @@ def open_text(path: Path) -> str:
             raw = gzip.decompress(raw)
         except (OSError, EOFError) as exc:
             raise FormatError(f"{path}: damaged gzip data ({exc})") from None
+    return decode_text(raw)
+
+
+def head_lines(path: Path, n: int = 2, *, max_bytes: int = 1 << 16) -> list[str]:
+    """The first ``n`` lines of a text file (any line ending, BOM removed), without reading it all.
+
+    Lines end at ``\\n``, ``\\r\\n`` or a lone ``\\r`` (universal newlines); fewer
+    than ``n`` are returned when the file is shorter.
+    """
     try:
-        return raw.decode("utf-8-sig")
-    except UnicodeDecodeError:
-        return raw.decode("latin-1")
+        with open(path, "rb") as fh:
+            raw = fh.read(max_bytes)
+    except OSError as exc:
+        raise FormatError(f"{path}: cannot be read ({exc.strerror})") from None
+    if raw[:2] == b"\x1f\x8b":
+        return open_text(path).splitlines()[:n]
+    if len(raw) == max_bytes and b"\n" in raw:  # do not cut a multi-byte character in two
+        raw = raw[: raw.rfind(b"\n") + 1]
+    return decode_text(raw).splitlines()[:n]
 
 
 def read_table(
@@ -95,7 +124,8 @@ def read_table(
         delimiter = max(("\t", ",", ";"), key=first.count)
         if first.count(delimiter) == 0:
             delimiter = "," if names is None or len(names) > 1 else "\t"
-    rows = list(csv.reader(io.StringIO(text), delimiter=delimiter))
+    # newline=None: a lone CR ends a line as CR-LF and LF do (csv refuses a bare CR in a field)
+    rows = list(csv.reader(io.StringIO(text, newline=None), delimiter=delimiter))
     rows = [r for r in rows if r and any(c.strip() for c in r)]
     if header:
         cols = [c.strip() for c in rows[0]]
@@ -237,6 +267,22 @@ def clock_info(t: np.ndarray, *, path: Path, stream: str, rate_hz: float | None 
         "max_gap_s": float(gaps.max()) if gaps.size else 0.0,
         "duration_s": float(t[-1] - t[0]),
     }
+
+
+def origin_attrs(value: Any, unit: str) -> dict[str, Any]:
+    """``time_origin`` as a plain number (int when integral, else float) and its unit.
+
+    Examples
+    --------
+    >>> origin_attrs(np.float64(1216.218711), "s")
+    {'time_origin': 1216.218711, 'time_origin_units': 's'}
+    >>> origin_attrs(np.int64(1650316509598345895), "ns")["time_origin"]
+    1650316509598345895
+    """
+    v = value.item() if hasattr(value, "item") else value
+    if isinstance(v, float) and v.is_integer() and abs(v) < 2**53:
+        v = int(v)
+    return {"time_origin": v if isinstance(v, int) else float(v), "time_origin_units": str(unit)}
 
 
 def trial_name(path: Path, strip: Sequence[str] = ()) -> str:

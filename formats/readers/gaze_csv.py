@@ -126,7 +126,7 @@ def read_gaze_table(
                 attrs,
             )
     info = common.clock_info(t, path=path, stream=stream, rate_hz=rate_hz)
-    info.update(source_file=str(path), device=device, time_origin=f"{origin!r} {time_unit}")
+    info.update(source_file=str(path), device=device, **common.origin_attrs(origin, time_unit))
     ds = gaze.from_numpy(
         {stream: t},
         variables,

@@ -18,9 +18,9 @@ Blinks from ``blinks.csv`` become ``event`` entries labelled ``blink``.
 
 Clock: Invisible/Neon time stamps are Unix nanoseconds; one origin, the
 earliest first time stamp of the files read together, is subtracted from all
-of them (kept as ``time_origin`` = ``"<int> ns"`` on each clock), so ``eye``
-and ``imu`` stay aligned. Core time stamps (Pupil time, seconds) start at 0
-at the first sample.
+of them (kept on each clock as ``time_origin``, the integer, with
+``time_origin_units`` ``"ns"``), so ``eye`` and ``imu`` stay aligned. Core
+time stamps (Pupil time, seconds) start at 0 at the first sample.
 """
 
 from __future__ import annotations
@@ -118,9 +118,8 @@ def _read_blinks(path: Path, origin: int) -> dict[str, Any]:
 
 
 def _first_ns(path: Path, column: str) -> int:
-    with open(path, encoding="utf-8-sig") as fh:
-        header = fh.readline().rstrip("\r\n").split(",")
-        first = fh.readline().rstrip("\r\n").split(",")
+    lines = common.head_lines(path, 2) + ["", ""]
+    header, first = lines[0].split(","), lines[1].split(",")
     if column not in header or len(first) != len(header):
         raise FormatError(f"{path}: missing required column {column!r} or no data rows")
     try:
@@ -158,8 +157,7 @@ def read_neon(
     from ..schemas import gaze
 
     path = Path(path)
-    with open(path, encoding="utf-8-sig") as fh:
-        header = fh.readline()
+    header = (common.head_lines(path, 1) or [""])[0]
     is_imu = "pitch [deg]" in header and "elevation [deg]" not in header
     gaze_path = None if is_imu else path
     imu_path = path if is_imu else None
@@ -188,9 +186,8 @@ def read_neon(
         streams[stream] = t
         variables.update(v)
         info = common.clock_info(t, path=p, stream=stream)
-        info.update(
-            source_file=str(p), device="Pupil Labs Invisible/Neon", time_origin=f"{origin} ns"
-        )
+        info.update(source_file=str(p), device="Pupil Labs Invisible/Neon")
+        info.update(common.origin_attrs(origin, "ns"))
         clocks[stream] = info
     if blinks_path is not None:
         variables.update(_read_blinks(blinks_path, origin))
@@ -246,7 +243,7 @@ def read_core(path: Path, *, min_confidence: float = 0.6, trial: str | None = No
         if col in cols:
             variables[name] = (("time_eye",), common.numeric(path, col, cols[col]), {"units": "1"})
     info = common.clock_info(t, path=path, stream="eye")
-    info.update(source_file=str(path), device="Pupil Labs Core", time_origin=f"{origin!r} s")
+    info.update(source_file=str(path), device="Pupil Labs Core", **common.origin_attrs(origin, "s"))
     ds = gaze.from_numpy(
         {"eye": t},
         variables,
@@ -261,8 +258,7 @@ def read_core(path: Path, *, min_confidence: float = 0.6, trial: str | None = No
 
 def read_pupil_labs(path: Path, **options: Any) -> dict[str, Any]:
     """Registry entry: ``{"/gaze/<trial>": dataset}`` for any Pupil Labs export."""
-    with open(path, encoding="utf-8-sig", errors="replace") as fh:
-        header = fh.readline()
+    header = (common.head_lines(path, 1) or [""])[0]
     if CORE_TIME in header:
         ds = read_core(
             path, **{k: v for k, v in options.items() if k in ("min_confidence", "trial")}

@@ -22,7 +22,6 @@ from cgstore.formats.errors import NumericalError, SchemaError
 from scipy.signal import find_peaks
 
 from .model import Cycles
-from .signals import marker_track, vertical_axis
 
 STRIKE_LABELS = ("foot strike", "heel strike", "rhs", "lhs", "ic", "initial contact")
 
@@ -51,27 +50,29 @@ def strikes_from_events(ds: Any) -> dict[str, np.ndarray]:
     return {k: np.sort(np.asarray(v, float)) for k, v in out.items()}
 
 
-def walking_direction(ds: Any, up: int, pelvis: Sequence[str], feet: Sequence[tuple[str, str]]):
-    """Unit horizontal walking direction (3-vector)."""
-    labels = {str(m) for m in ds["marker"].values}
-    t = np.asarray(ds["time_mocap"].values)
-    pel = [m for m in pelvis if m in labels]
+def walking_direction(pts: Any, up: int, pelvis: Sequence[str], feet: Sequence[tuple[str, str]]):
+    """Unit horizontal walking direction (3-vector) of a :class:`~.bodypoints.Points` subject.
+
+    The pelvis centre's net displacement when it moves more than 0.1 m/s on
+    average; else (treadmill) the mean heel-to-toe direction.
+    """
     d = np.zeros(3)
-    if pel:
-        centre = np.nanmean(np.stack([marker_track(ds, m) for m in pel]), axis=0)
-        ok = np.all(np.isfinite(centre), axis=1)
-        if ok.sum() > 2:
-            v = (centre[ok][-1] - centre[ok][0]) / max(t[ok][-1] - t[ok][0], 1e-9)
+    if pelvis:
+        centre = _centre(pts, pelvis)
+        idx = np.flatnonzero(np.all(np.isfinite(centre), axis=1))
+        if idx.size > 2:
+            v = centre[idx[-1]] - centre[idx[0]]
             v[up] = 0.0
-            if np.linalg.norm(v) > 0.1:
+            duration = (idx[-1] - idx[0]) / pts.rate_hz
+            if np.linalg.norm(v) / duration > 0.1:
                 d = v
     if not np.any(d):
-        pairs = [(h, to) for h, to in feet if h in labels and to in labels]
-        if not pairs:
-            raise SchemaError("cannot tell the walking direction: no pelvis or heel/toe markers")
-        d = np.nanmean(
-            np.concatenate([marker_track(ds, to) - marker_track(ds, h) for h, to in pairs]), axis=0
-        )
+        if not feet:
+            raise SchemaError(
+                "cannot tell the walking direction: the pelvis does not move and there are "
+                "no heel/toe points (name them with --foot-markers LHEEL,RHEEL,LTOE,RTOE)"
+            )
+        d = np.nanmean(np.concatenate([pts.track(to) - pts.track(h) for h, to in feet]), axis=0)
         d[up] = 0.0
     n = np.linalg.norm(d)
     if not n > 0:
@@ -79,37 +80,62 @@ def walking_direction(ds: Any, up: int, pelvis: Sequence[str], feet: Sequence[tu
     return d / n
 
 
+def _centre(pts: Any, names: Sequence[str]) -> np.ndarray:
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN frames stay NaN
+        return np.nanmean(np.stack([pts.track(m) for m in names]), axis=0)
+
+
 def detect_heel_strikes(
     ds: Any,
     *,
     heels: dict[str, str] | None = None,
     toes: dict[str, str] | None = None,
-    pelvis: Sequence[str] = ("LASI", "RASI", "LPSI", "RPSI", "SACR"),
+    pelvis: Sequence[str] | None = None,
+    foot_markers: Sequence[str] | None = None,
+    subject: str | None = None,
     min_interval_s: float = 0.35,
     up: int | None = None,
 ) -> dict[str, np.ndarray]:
-    """Heel-strike times per foot detected from the heel markers (Zeni et al. 2008).
+    """Heel-strike times per foot detected from heel markers or BVH foot joints (Zeni 2008).
+
+    Parameters
+    ----------
+    heels, toes
+        ``{"left": label, "right": label}``; default found by name for any
+        marker set (:func:`.bodypoints.foot_landmarks`), or from ``foot_markers``
+        (``LEFT_HEEL, RIGHT_HEEL[, LEFT_TOE, RIGHT_TOE]``).
+    pelvis
+        Pelvis labels (default: ASIS/PSIS/sacrum markers or the BVH hips);
+        without any, the midpoint of the two heels is the reference.
+    subject
+        Label prefix of the walker (default: the subject with most landmarks).
 
     Returns
     -------
     dict
-        ``{"left": times_s, "right": times_s}`` on the ``time_mocap`` clock.
+        ``{"left": times_s, "right": times_s}`` on the points' clock
+        (``time_mocap`` for markers, ``time_bvh`` for a skeleton).
     """
-    heels = heels or {"left": "LHEE", "right": "RHEE"}
-    toes = toes or {"left": "LTOE", "right": "RTOE"}
+    from .bodypoints import foot_landmarks, points
+    from .bodypoints import vertical_axis as points_up
+
+    pts = points(ds, subject)
+    found_h, found_t, found_p = foot_landmarks(pts, foot_markers)
+    heels = heels or found_h
+    toes = toes if toes is not None else found_t
+    pel = [p for p in (pelvis if pelvis is not None else found_p) if pts.find([p])]
     if up is None:
-        up = vertical_axis(ds)
-    t = np.asarray(ds["time_mocap"].values, dtype=np.float64)
-    rate = float(ds["time_mocap"].attrs.get("rate_hz", 1.0 / np.median(np.diff(t))))
-    forward = walking_direction(ds, up, pelvis, [(heels[f], toes[f]) for f in heels if f in toes])
-    labels = {str(m) for m in ds["marker"].values}
-    pel = [m for m in pelvis if m in labels]
-    if not pel:
-        raise SchemaError(f"heel-strike detection needs pelvis markers (one of {list(pelvis)})")
-    centre = np.nanmean(np.stack([marker_track(ds, m) for m in pel]), axis=0)
+        up = points_up(pts)
+    t = pts.times(ds)
+    rate = pts.rate_hz
+    forward = walking_direction(pts, up, pel, [(heels[f], toes[f]) for f in heels if f in toes])
+    centre = _centre(pts, pel or list(heels.values()))
     out = {}
     for foot, heel in heels.items():
-        rel = (marker_track(ds, heel) - centre) @ forward
+        rel = (pts.track(heel) - centre) @ forward
         ok = np.isfinite(rel)
         if ok.sum() < 3:
             out[foot] = np.zeros(0)
@@ -121,6 +147,50 @@ def detect_heel_strikes(
         )
         out[foot] = t[peaks]
     return out
+
+
+def compare_strikes(
+    recorded: dict[str, np.ndarray], detected: dict[str, np.ndarray], *, tolerance_s: float = 0.15
+) -> dict[str, Any]:
+    """Match detected heel strikes to recorded ones (nearest, same foot, within ``tolerance_s``).
+
+    Returns
+    -------
+    dict
+        ``n_recorded``, ``n_detected``, ``n_matched``, ``missed`` (recorded
+        strikes with no detection), ``extra`` (detections matching nothing)
+        and ``mean_offset_s`` / ``max_abs_offset_s`` (detected minus recorded,
+        over the matches; NaN without any).
+    """
+    offsets: list[float] = []
+    missed = extra = n_rec = n_det = 0
+    for foot in ("left", "right"):
+        rec = np.sort(np.asarray(recorded.get(foot, []), float))
+        det = np.sort(np.asarray(detected.get(foot, []), float))
+        n_rec += rec.size
+        n_det += det.size
+        used = np.zeros(det.size, bool)
+        for r in rec:
+            if det.size == 0:
+                missed += 1
+                continue
+            k = int(np.argmin(np.abs(det - r) + used * 1e9))
+            if not used[k] and abs(det[k] - r) <= tolerance_s:
+                used[k] = True
+                offsets.append(float(det[k] - r))
+            else:
+                missed += 1
+        extra += int((~used).sum())
+    off = np.asarray(offsets)
+    return {
+        "n_recorded": n_rec,
+        "n_detected": n_det,
+        "n_matched": int(off.size),
+        "missed": missed,
+        "extra": extra,
+        "mean_offset_s": float(off.mean()) if off.size else float("nan"),
+        "max_abs_offset_s": float(np.abs(off).max()) if off.size else float("nan"),
+    }
 
 
 def step_cycles(strikes: dict[str, np.ndarray]) -> Cycles:
@@ -142,14 +212,21 @@ def stride_cycles(strikes: dict[str, np.ndarray], foot: str = "right") -> Cycles
 
 
 def trial_cycles(
-    ds: Any, *, kind: str = "step", source: str = "auto", foot: str = "right"
+    ds: Any,
+    *,
+    kind: str = "step",
+    source: str = "auto",
+    foot: str = "right",
+    foot_markers: Sequence[str] | None = None,
+    subject: str | None = None,
 ) -> tuple[Cycles, str]:
     """The trial's cycles and where the heel strikes came from (``events`` or ``detected``).
 
     ``source``: ``"events"`` (the file's events), ``"stored"`` (the trial's
     ``cycle_start``/``cycle_end``, e.g. of a generated trial), ``"detect"``
-    (foot markers), or ``"auto"``: events when there are at least two per
-    foot, else stored cycles, else detection.
+    (heel markers or BVH foot joints, any marker set; ``foot_markers`` names
+    them), or ``"auto"``: events when there are at least two per foot, else
+    stored cycles, else detection. ``subject``: label prefix of the walker.
     """
     if source not in ("auto", "events", "stored", "detect"):
         raise SchemaError(f"cycle source {source!r}: expected auto, events, stored or detect")
@@ -170,7 +247,7 @@ def trial_cycles(
     strikes = strikes_from_events(ds) if source in ("auto", "events") else None
     used = "events"
     if strikes is None or (source == "auto" and min(len(v) for v in strikes.values()) < 2):
-        strikes = detect_heel_strikes(ds)
+        strikes = detect_heel_strikes(ds, foot_markers=foot_markers, subject=subject)
         used = "detected"
     if kind == "step":
         cycles = step_cycles(strikes)

@@ -2,41 +2,57 @@
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from cgstore.formats.errors import SchemaError
+from cgstore.formats.errors import NumericalError, SchemaError
 
-from . import fit, gait, signals
+from . import fit, gait, headpose, signals
 from .model import DEG
 
 
-def head_pitch(ds: Any, source: str = "auto") -> tuple[str, np.ndarray, str]:
-    """Head pitch of a trial: ``(clock dim, values rad, source used)``.
+def head_pitch(
+    ds: Any,
+    source: str = "auto",
+    *,
+    head_markers: str | Sequence[str] | None = None,
+    subject: str | None = None,
+) -> tuple[str, np.ndarray, str, dict[str, Any]]:
+    """Head pitch of a trial: ``(clock dim, values rad, source used, description)``.
 
-    ``source``: ``"stored"`` (``head_pitch``), ``"markers"`` (front/back head
-    markers), ``"bvh"`` (``Head`` joint), ``"imu"`` (``imu_pitch``) or
-    ``"auto"`` (the first of these that the trial has).
+    ``source``: ``"stored"`` (``head_pitch``), ``"markers"`` (any head-marker
+    set: presets, ``head_markers`` pairs or a rigid-body fit, see
+    :mod:`.headpose`), ``"bvh"`` (``Head`` joint), ``"imu"`` (``imu_pitch``)
+    or ``"auto"`` (the first of these that the trial has; ``head_markers``
+    makes it ``markers``). The description says how (method, markers,
+    subject, up axis).
     """
-    order = ["stored", "markers", "bvh", "imu"] if source == "auto" else [source]
+    sources = ("stored", "markers", "bvh", "imu")
+    if source not in ("auto", *sources):
+        raise SchemaError(
+            f"head-pitch source {source!r}: expected auto, stored, markers, bvh or imu"
+        )
+    if source == "auto":
+        order = ["markers"] if head_markers else list(sources)
+    else:
+        order = [source]
     reasons = []
     for s in order:
         if s == "stored" and "head_pitch" in ds:
-            return "time_mocap", np.asarray(ds["head_pitch"].values, float), s
-        if s == "markers" and "marker_position" in ds:
+            return "time_mocap", np.asarray(ds["head_pitch"].values, float), s, {}
+        has = {"markers": "marker_position", "bvh": "joint_rotation"}.get(s)
+        if has and has in ds:
             try:
-                return "time_mocap", signals.head_pitch_from_markers(ds), s
+                clock, pitch, desc = headpose.head_pitch(
+                    ds, head_markers=head_markers, subject=subject
+                )
+                return clock, pitch, s, desc
             except SchemaError as exc:
                 reasons.append(str(exc))
-        if s == "bvh" and "joint_rotation" in ds:
-            return "time_bvh", signals.head_pitch_from_bvh(ds), s
         if s == "imu" and "imu_pitch" in ds:
-            return "time_imu", signals.head_pitch_from_imu(ds), s
-        if s not in ("stored", "markers", "bvh", "imu"):
-            raise SchemaError(
-                f"head-pitch source {s!r}: expected auto, stored, markers, bvh or imu"
-            )
+            return "time_imu", signals.head_pitch_from_imu(ds), s, {"method": "imu pitch"}
     raise SchemaError(
         f"trial {ds.attrs.get('trial', '?')!r}: no head pitch from {', '.join(order)}"
         + (f" ({'; '.join(reasons)})" if reasons else "")
@@ -76,6 +92,9 @@ def fit_dataset(
     obstacle: Sequence[float] | None = None,
     theta_vmax_deg: float = 20.0,
     fix_mu: bool = False,
+    head_markers: str | Sequence[str] | None = None,
+    foot_markers: Sequence[str] | None = None,
+    subject: str | None = None,
 ) -> tuple[Any, fit.FitResult]:
     """Fit a trial; returns the trial with the fit stored beside its streams, and the fit.
 
@@ -88,8 +107,13 @@ def fit_dataset(
     >>> bool(result.rmse_head_deg.max() < 1.0)
     True
     """
-    dim, head, used_head = head_pitch(ds, head_source)
-    cycles, used_cycles = gait.trial_cycles(ds, kind=kind, source=cycle_source, foot=foot)
+    dim, head, used_head, how = head_pitch(
+        ds, head_source, head_markers=head_markers, subject=subject
+    )
+    cycles, used_cycles = gait.trial_cycles(
+        ds, kind=kind, source=cycle_source, foot=foot, foot_markers=foot_markers, subject=subject
+    )
+    strikes = strike_check(ds, used_cycles, foot_markers=foot_markers, subject=subject)
     t_eye = ds["time_eye"].values if "eye_pitch" in ds else None
     eye = ds["eye_pitch"].values.astype(float) if "eye_pitch" in ds else None
     geometry = obstacle_geometry(ds, cycles, obstacle) if obstacle is not None else None
@@ -111,10 +135,43 @@ def fit_dataset(
         fit_head_source=used_head,
         fit_cycle_source=used_cycles,
         fit_method="scipy.optimize.least_squares (trf, bounds), per cycle",
+        fit_head_method=json.dumps(how),
+        fit_eye_note=eye_note(ds, result),
+        fit_strike_check=json.dumps(strikes),
     )
     if "marker_position" in ds:
         out = add_foot_heights(out)
     return out, result
+
+
+def strike_check(
+    ds: Any, used: str, *, foot_markers: Sequence[str] | None, subject: str | None
+) -> dict[str, Any]:
+    """On a trial whose cycles come from its events: detected vs recorded heel strikes.
+
+    Empty when the cycles were not from events or detection is impossible
+    (the reason is then under ``"detection"``).
+    """
+    if used != "events":
+        return {}
+    try:
+        detected = gait.detect_heel_strikes(ds, foot_markers=foot_markers, subject=subject)
+    except (SchemaError, NumericalError) as exc:
+        return {"detection": f"not possible: {exc}"}
+    return gait.compare_strikes(gait.strikes_from_events(ds), detected)
+
+
+def eye_note(ds: Any, result: fit.FitResult) -> str:
+    """Why the eye part of the fit is missing (``""`` when every cycle fitted the eye)."""
+    if "eye_pitch" not in ds:
+        return "no eye stream in the trial (eye_pitch); only the head was fitted"
+    left_out = sorted({f.message for f in result.fits if f.message.startswith("eye left out")})
+    n = sum(1 for f in result.fits if not np.isfinite(f.rmse_eye_deg))
+    if not n:
+        return ""
+    return f"{n} of {len(result.fits)} cycles without eye fit: " + (
+        "; ".join(left_out) or "eye fit failed"
+    )
 
 
 def add_foot_heights(ds: Any) -> Any:

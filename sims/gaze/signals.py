@@ -80,16 +80,18 @@ def head_pitch_from_markers(
     if not usable:
         raise SchemaError(
             f"trial {ds.attrs.get('trial', '?')!r}: no complete head-marker pair among "
-            f"{list(pairs)}; pass pairs=[(front, back), ...]"
+            f"{list(pairs)}; pass pairs=[(front, back), ...] (CLI: --head-markers F/B,F/B)"
         )
-    pitches = np.stack(
-        [pitch_of_vectors(marker_track(ds, f) - marker_track(ds, b), up) for f, b in usable]
-    )
+    return mean_pair_pitch([marker_track(ds, f) - marker_track(ds, b) for f, b in usable], up)
+
+
+def mean_pair_pitch(vectors: Sequence[np.ndarray], up: int) -> np.ndarray:
+    """Mean pitch of back-to-front vectors ``[(time, 3), ...]``: over those seen, NaN if none."""
+    pitches = np.stack([pitch_of_vectors(v, up) for v in vectors])
     with np.errstate(all="ignore"):
         count = np.sum(np.isfinite(pitches), axis=0)
         total = np.nansum(pitches, axis=0)
-    out = np.where(count > 0, total / np.maximum(count, 1), np.nan)
-    return out
+    return np.where(count > 0, total / np.maximum(count, 1), np.nan)
 
 
 def head_pitch_from_imu(ds: Any, *, sign: float = -1.0, variable: str = "imu_pitch") -> np.ndarray:
@@ -100,12 +102,27 @@ def head_pitch_from_imu(ds: Any, *, sign: float = -1.0, variable: str = "imu_pit
 
 
 def head_pitch_from_bvh(
-    ds: Any, joint: str = "Head", *, forward: tuple[float, float, float] = (0, 0, 1)
+    ds: Any,
+    joint: str = "Head",
+    *,
+    forward: Sequence[float] | None = None,
+    up: int | None = None,
 ) -> np.ndarray:
-    """Head pitch from a BVH head joint's world orientation (``time_bvh``), radians."""
-    from .skeleton import joint_pitch
+    """Head pitch from a BVH head joint's world orientation (``time_bvh``), radians.
 
-    return joint_pitch(ds, joint, forward=forward, up=1)
+    ``forward`` (the joint's forward axis in its own frame) and ``up`` default
+    to the skeleton's rest pose (:func:`.skeleton.rest_frame`: facing away
+    from its right-left axis; +Z, Y up for the usual BVH character).
+    """
+    from .skeleton import joint_pitch, rest_frame
+
+    rest_up, rest_forward = rest_frame(ds)
+    return joint_pitch(
+        ds,
+        joint,
+        forward=tuple(rest_forward if forward is None else forward),
+        up=rest_up if up is None else up,
+    )
 
 
 def foot_height(

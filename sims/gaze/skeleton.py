@@ -85,3 +85,51 @@ def joint_pitch(
     f = rots[names.index(joint)].apply(np.asarray(forward, dtype=np.float64))
     horiz = np.delete(f, up, axis=1)
     return np.arctan2(-f[:, up], np.hypot(horiz[:, 0], horiz[:, 1]))
+
+
+_LATERAL = ("upleg", "hipjoint", "hip", "thigh", "shoulder", "arm", "eye", "collar")
+
+
+def rest_frame(ds: Any) -> tuple[int, np.ndarray]:
+    """Vertical axis and forward direction of a skeleton's rest pose (all rotations zero).
+
+    Up is the axis along which the ``Head`` joint sits farthest from the
+    root, pointing to the head (without a head joint: +Y); forward is
+    ``up x right``, *right* pointing from a left joint to its right twin
+    (``LeftUpLeg``/``RightUpLeg``, hips, shoulders, eyes). In the rest pose
+    every world rotation is the identity, so this is also a joint's forward
+    axis in its own frame. Without left/right twins
+    the BVH convention (+Z forward) is assumed.
+
+    Returns
+    -------
+    up, forward
+        Axis index (0, 1, 2) and a unit 3-vector.
+    """
+    from .bodypoints import normalise, sided
+
+    names = [str(n) for n in ds["joint"].values]
+    parents = [str(p) for p in ds["joint_parent"].values]
+    offsets = np.asarray(ds["joint_offset"].values, dtype=np.float64)
+    rest = np.zeros_like(offsets)
+    for k, parent in enumerate(parents):
+        rest[k] = offsets[k] + (rest[names.index(parent)] if parent in names else 0.0)
+    norm = {normalise(n): i for i, n in enumerate(names)}
+    up, sign = 1, 1.0  # BVH convention: Y up
+    if "head" in norm:
+        v = rest[norm["head"]] - rest[0]
+        if np.linalg.norm(v) > 0:
+            up = int(np.argmax(np.abs(v)))
+            sign = float(np.sign(v[up]))
+    up_vec = np.zeros(3)
+    up_vec[up] = sign
+    for left, right in zip(sided("left", _LATERAL), sided("right", _LATERAL), strict=True):
+        if left in norm and right in norm:
+            lateral = rest[norm[right]] - rest[norm[left]]
+            lateral[up] = 0.0
+            if np.linalg.norm(lateral) > 0:
+                fwd = np.cross(up_vec, lateral)
+                return up, fwd / np.linalg.norm(fwd)
+    fwd = np.zeros(3)
+    fwd[2 if up != 2 else 0] = 1.0
+    return up, fwd

@@ -163,13 +163,16 @@ def test_eyelink_asc(tmp_path):
     labels = list(ds.event_label.values)
     assert "blink" in labels and "fixation" in labels and "TRIALID 1" in labels
     blink = labels.index("blink")
-    np.testing.assert_allclose(ds.event_duration.values[blink], 0.002)
+    # inclusive, as the file says (EBLINK 100004 100006 4: three samples at 500 Hz, 4 ms)
+    np.testing.assert_allclose(ds.event_duration.values[blink], 0.004)
 
 
 def test_eyelink_bad_sample(tmp_path):
     p = tmp_path / "bad.asc"
     p.write_text(ASC.replace("100002\t  512.0\t  484.0", "100002\t  512.0\t  x84.0"))
-    with pytest.raises(FormatError, match="line 7: expected a number or '.', found 'x84.0'"):
+    with pytest.raises(
+        FormatError, match="line 7: column gaze_y: expected a number or '.', found 'x84.0'"
+    ):
         eyelink_asc.read_eyelink(p)
 
 
@@ -235,6 +238,7 @@ def test_eyelink_binocular(tmp_path):
     text = (
         "** CONVERTED FROM x.edf\n"
         "MSG\t5000 DISPLAY_COORDS 0 0 1919 1079\n"
+        "START\t5000 \tLEFT\tRIGHT\tSAMPLES\tEVENTS\n"
         "SAMPLES\tGAZE\tLEFT\tRIGHT\tRATE\t1000.00\tTRACKING\tCR\n"
         "5000\t 960.0\t 540.0\t 900.0\t 970.0\t 640.0\t 910.0\t.....\n"
         "5001\t 960.0\t 600.0\t 900.0\t   .\t   .\t   0.0\t.....\n"
