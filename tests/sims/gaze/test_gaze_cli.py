@@ -129,3 +129,53 @@ def test_cli_errors(tmp_path, capsys):
     assert "no dataset group" in capsys.readouterr().err
     assert main(["gaze", "plot", str(store), "generated", str(tmp_path / "p.png")]) == 1
     assert "run `cgstore gaze fit` first" in capsys.readouterr().err
+
+
+def test_fit_and_plot_a_bvh_trial_and_a_c3d_with_events(tmp_path, capsys):
+    from gaze_sim_helpers import DATA
+
+    store = tmp_path / "walk.h5"
+    assert main(["convert", str(DATA / "bvh" / "walk01.bvh"), str(store)]) == 0
+    capsys.readouterr()
+    assert main(["gaze", "fit", str(store), "walk01"]) == 0
+    out = capsys.readouterr().out
+    assert "heel strikes: detected, head pitch: bvh" in out
+    assert "head: bvh joint (Head), up axis Y" in out
+    assert "rmse_eye_deg nan: no eye stream in the trial" in out
+    png = tmp_path / "walk.png"
+    assert main(["gaze", "plot", str(store), "walk01", str(png)]) == 0
+    assert png.stat().st_size > 1000
+
+    pig = tmp_path / "pig.h5"
+    assert main(["convert", str(PIG), str(pig)]) == 0
+    capsys.readouterr()
+    assert main(["gaze", "fit", str(pig), "PiG_Motion-FlatFoot-Full", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["cycle_source"] == "events" and report["head"]["preset"] == "plug-in-gait"
+    assert report["strike_check"]["n_recorded"] == 7
+    assert report["eye_note"].startswith("no eye stream")
+    args = ["gaze", "fit", str(pig), "PiG_Motion-FlatFoot-Full", "--head-markers"]
+    assert main([*args, "RFHD/RBHD"]) == 0
+    assert "head: pairs (RFHD/RBHD), up axis Z" in capsys.readouterr().out
+    assert main([*args, "RFHD,LBHD,RBHD", "--events", "detect"]) == 0
+    out = capsys.readouterr().out
+    assert "head: rigid body (RFHD,LBHD,RBHD)" in out and "heel strikes: detected" in out
+    assert main([*args, "NOPE/RBHD"]) == 1
+    assert "no marker 'NOPE'" in capsys.readouterr().err
+
+
+def test_bvh_head_pitch_matches_the_store_of_the_same_generated_motion(tmp_path, capsys):
+    """One motion both ways: `gaze generate` as BVH (skeleton) and as a store (head_pitch)."""
+    from cgstore.sims.gaze.pipeline import head_pitch
+
+    common = ["--obstacle", "4", "--fps", "60", "--theta-b", "4"]
+    assert main(["gaze", "generate", str(tmp_path / "g.bvh"), *common]) == 0
+    assert main(["gaze", "generate", str(tmp_path / "g.h5"), *common]) == 0
+    capsys.readouterr()
+    bvh = read_bvh_trial(tmp_path / "g.bvh")
+    stored = xr.open_dataset(tmp_path / "g.h5", group="/gaze/generated", engine="cgstore")
+    clock, from_bvh, used, how = head_pitch(bvh, "bvh")
+    assert clock == "time_bvh" and used == "bvh" and how["forward"] == [0.0, 0.0, 1.0]
+    # world head pitch = body pitch theta_B + the stored head pitch (BVH text: 6 decimals)
+    np.testing.assert_allclose(from_bvh, stored.head_pitch.values + math.radians(4), atol=2e-5)
+    stored.close()
