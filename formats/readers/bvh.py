@@ -25,9 +25,12 @@ What lands in the ``gaze`` trial (stream ``bvh``, ``time_bvh = i * Frame Time``)
 ``joint_position`` ``(time_bvh, joint, space)``
     world positions from ``bvhio`` (m).
 
-Lengths: BVH has no unit; ``units`` (default ``cm``) says what the file uses
-and everything is stored in metres (``bvh_units`` attribute keeps it for the
-writer).
+Lengths: BVH has no unit; ``units`` (default ``cm``; also ``mm``, ``m``,
+``in``, ``dm`` and ``cmu``, the CMU database's 1/0.45 inch) says what the
+file uses and everything is stored in metres (``bvh_units`` attribute keeps
+it for the writer). The rest pose's height is kept as ``body_height_m`` with
+its ``up_axis``; a height outside 0.5-2.5 m gives a ``UserWarning`` (and the
+``units_check`` attribute) naming the ``units=`` that give a plausible one.
 """
 
 from __future__ import annotations
@@ -43,7 +46,11 @@ from ..errors import FormatError
 from ..registry import FileFormat, register
 from . import _gaze_common as common
 
-LENGTH_UNITS = {"mm": 1e-3, "cm": 1e-2, "m": 1.0, "in": 0.0254, "dm": 0.1}
+#: Metres per BVH length unit. ``cmu``: the CMU motion-capture database's BVH
+#: conversions, whose unit is the ASF "length 0.45" convention (1/0.45 inch).
+LENGTH_UNITS = {"mm": 1e-3, "cm": 1e-2, "m": 1.0, "in": 0.0254, "dm": 0.1, "cmu": 0.0254 / 0.45}
+#: Plausible standing height of a human skeleton (m); outside it the unit is suspect.
+PLAUSIBLE_HEIGHT_M = (0.5, 2.5)
 CHANNELS = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 
 
@@ -80,6 +87,45 @@ def _length_scale(units: str) -> float:
         raise FormatError(
             f"BVH length unit {units!r}: expected one of {', '.join(LENGTH_UNITS)}"
         ) from None
+
+
+def rest_height(joints: list[BvhJoint]) -> tuple[float, int]:
+    """Height of the rest pose (file units) and its vertical axis index.
+
+    Rest pose: every rotation zero, so world positions are sums of offsets
+    (end sites included). Up is the axis along which a ``Head`` joint sits
+    farthest from the root, else Y (the BVH convention); the height is the
+    extent of all points along it.
+    """
+    pos: list[np.ndarray] = []
+    ends: list[np.ndarray] = []
+    for j in joints:
+        p = np.asarray(j.offset, float) + (pos[j.parent] if j.parent >= 0 else 0.0)
+        pos.append(p)
+        if j.end_offset is not None:
+            ends.append(p + np.asarray(j.end_offset, float))
+    pts = np.asarray(pos + ends)
+    up = 1
+    for j, p in zip(joints, pos, strict=True):
+        if j.name.lower() == "head" and np.any(p - pos[0]):
+            up = int(np.argmax(np.abs(p - pos[0])))
+    return float(pts[:, up].max() - pts[:, up].min()), up
+
+
+def units_check(height_file: float, units: str) -> str:
+    """``""`` when the skeleton's height in ``units`` is plausible, else what to do about it."""
+    lo, hi = PLAUSIBLE_HEIGHT_M
+    height = height_file * LENGTH_UNITS[units]
+    if lo <= height <= hi or height_file <= 0:
+        return ""
+    fits = [
+        f"units={u} ({height_file * s:.2f} m)"
+        for u, s in LENGTH_UNITS.items()
+        if lo <= height_file * s <= hi
+    ]
+    return f"the skeleton is {height:.2f} m tall in units={units}, outside {lo}-{hi} m; " + (
+        f"--option {' or '.join(fits)} gives a plausible height" if fits else "check the file"
+    )
 
 
 def scan_bvh(path: Path) -> BvhScan:
@@ -273,6 +319,12 @@ def read_bvh_trial(path: Path, *, units: str = "cm", trial: str | None = None) -
                 rotation[:, k, r] = np.radians(values)
                 r += 1
     world = _world_positions_bvhio(path, [j.name for j in joints], nf) if nf else local * 0
+    height, up = rest_height(joints)
+    units_note = units_check(height, str(units).lower())
+    if units_note:
+        import warnings
+
+        warnings.warn(f"{path}: {units_note}", UserWarning, stacklevel=2)
     end = np.array([j.end_offset if j.end_offset else (np.nan,) * 3 for j in joints], float)
     t = np.arange(nf) * scan.frame_time
     variables = {
@@ -316,6 +368,9 @@ def read_bvh_trial(path: Path, *, units: str = "cm", trial: str | None = None) -
         device="skeleton animation (BVH)",
         reader=f"cgstore.formats.readers.bvh (bvhio {version('bvhio')})",
         bvh_units=str(units),
+        body_height_m=height * scale,
+        up_axis="XYZ"[up],
+        units_check=units_note or "plausible",
     )
     info = {
         "rate_hz": 1.0 / scan.frame_time,

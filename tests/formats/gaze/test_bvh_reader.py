@@ -203,3 +203,27 @@ def test_bom_crlf_and_gzip_files(tmp_path):
         ds = bvh.read_bvh_trial(p)
         np.testing.assert_allclose(ds.joint_position.values, ref.joint_position.values)
         np.testing.assert_allclose(ds.joint_rotation.values, ref.joint_rotation.values)
+
+
+def test_implausible_height_names_the_units_that_fit(tmp_path, walk):
+    """A CMU-style file (unit 1/0.45 inch) read as cm gives a 0.3 m subject: say units=cmu."""
+    from cgstore.formats.readers.bvh import LENGTH_UNITS, bvh_text
+
+    assert walk.attrs["up_axis"] == "Y" and walk.attrs["units_check"] == "plausible"
+    assert 1.5 < walk.attrs["body_height_m"] < 1.9
+    p = tmp_path / "cmu_walk.bvh"
+    p.write_text(bvh_text(walk, units="cmu"))
+    with pytest.warns(
+        UserWarning, match=r"tall in units=cm, outside 0.5-2.5 m; --option .*units=cmu"
+    ):
+        as_cm = bvh.read_bvh_trial(p)
+    assert as_cm.attrs["body_height_m"] == pytest.approx(
+        walk.attrs["body_height_m"] / (100 * LENGTH_UNITS["cmu"]), rel=1e-4
+    )
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        as_cmu = bvh.read_bvh_trial(p, units="cmu")
+    assert as_cmu.attrs["body_height_m"] == pytest.approx(walk.attrs["body_height_m"], rel=1e-4)
+    np.testing.assert_allclose(as_cmu.joint_position.values, walk.joint_position.values, atol=1e-5)
