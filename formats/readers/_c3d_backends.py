@@ -41,7 +41,7 @@ class C3DHeader:
 class C3DContent:
     """Library-independent content of a C3D file (positions in file units)."""
 
-    backend: str
+    backend: str  # "" units: the file has no POINT:UNITS
     rate: float
     first_frame: int  # 1-based
     labels: list[str]
@@ -56,6 +56,7 @@ class C3DContent:
     event_labels: list[str] = field(default_factory=list)
     event_contexts: list[str] = field(default_factory=list)
     model_outputs: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)  # header/parameter disagreements reconciled
 
 
 def _sign_negative(raw: bytes, processor: str) -> bool:
@@ -125,6 +126,12 @@ def read_header(path: Path) -> C3DHeader:
             f"{path}: truncated C3D file: the parameter section needs {param_end} bytes "
             f"({nblocks} blocks from block {pblock}), the file has {size}"
         )
+    check_data_fits(path, hdr, size)
+    return hdr
+
+
+def check_data_fits(path: Path, hdr: C3DHeader, size: int) -> None:
+    """Refuse a file whose data section is shorter than the frames its header announces."""
     frames = hdr.last_frame - hdr.first_frame + 1
     if hdr.data_block >= 2 and frames > 0:
         word = 4 if hdr.is_float else 2
@@ -138,7 +145,6 @@ def read_header(path: Path) -> C3DHeader:
                 f"{path}: truncated C3D file: the header announces {frames} frames "
                 f"({need} bytes), the file has {size} bytes ({have} complete frames)"
             )
-    return hdr
 
 
 # --------------------------------------------------------------------------- backends
@@ -232,7 +238,7 @@ def _load_ezc3d(path: Path) -> C3DContent:
         rate=rate,
         first_frame=int(header["points"]["first_frame"]) + 1,
         labels=_label_list(get, "POINT", "LABELS", used),
-        units=_clean_labels(units)[0] if units else "mm",
+        units=_clean_labels(units)[0] if units else "",
         points=points,
         residuals=residuals,
         analog_rate=float(header["analogs"]["frame_rate"]) if n_analog else 0.0,
@@ -246,12 +252,15 @@ def _load_ezc3d(path: Path) -> C3DContent:
     )
 
 
-def _load_c3d(path: Path) -> C3DContent:
+def _load_c3d(path: Path, raw: bytes | None = None) -> C3DContent:
+    import contextlib
+    import io
     import warnings
 
     import c3d
 
-    with open(path, "rb") as fh, warnings.catch_warnings():
+    source = contextlib.nullcontext(io.BytesIO(raw)) if raw is not None else open(path, "rb")
+    with source as fh, warnings.catch_warnings():
         warnings.simplefilter("ignore")
         reader = c3d.Reader(fh)
 
@@ -299,7 +308,7 @@ def _load_c3d(path: Path) -> C3DContent:
             rate=float(reader.point_rate),
             first_frame=int(reader.first_frame),
             labels=_label_list(get, "POINT", "LABELS", reader.point_used),
-            units=_clean_labels(units)[0] if units else "mm",
+            units=_clean_labels(units)[0] if units else "",
             points=points,
             residuals=residuals,
             analog_rate=float(reader.analog_rate) if n_analog else 0.0,
@@ -313,7 +322,9 @@ def _load_c3d(path: Path) -> C3DContent:
         )
 
 
-def check_parameters(path: Path, hdr: C3DHeader, *, max_records: int = 20000) -> list[str]:
+def check_parameters(
+    path: Path, hdr: C3DHeader, *, max_records: int = 20000, raw: bytes | None = None
+) -> list[str]:
     """Walk the parameter section's records and list what is malformed (empty: fine).
 
     ``ezc3d`` 1.7 crashes the interpreter (segmentation fault) or loops
@@ -326,14 +337,18 @@ def check_parameters(path: Path, hdr: C3DHeader, *, max_records: int = 20000) ->
     """
     start = (hdr.parameter_block - 1) * 512
     end = start + hdr.parameter_blocks * 512
-    with open(path, "rb") as fh:
-        fh.seek(start)
-        sec = fh.read(end - start)
+    if raw is not None:
+        sec = raw[start:end]
+    else:
+        with open(path, "rb") as fh:
+            fh.seek(start)
+            sec = fh.read(end - start)
     order = "<" if hdr.processor in ("intel", "dec") else ">"
     problems: list[str] = []
     groups: set[int] = set()
     group_names: dict[int, str] = {}
     params: list[tuple[str, int]] = []
+    sizes: dict[tuple[int, str], int] = {}
     pos = 4
     for _ in range(max_records):
         if pos + 2 > len(sec):
@@ -372,6 +387,7 @@ def check_parameters(path: Path, hdr: C3DHeader, *, max_records: int = 20000) ->
             else:
                 typ, ndim = struct.unpack_from("bB", body, 0)
                 dims = list(body[2 : 2 + ndim])
+                sizes[(gid, label)] = int(np.prod(dims)) if dims else 1
                 size = abs(typ) * int(np.prod(dims)) if dims else abs(typ)
                 if typ not in (-1, 1, 2, 4):
                     problems.append(f"parameter {label!r}: unknown data type {typ}")
@@ -395,6 +411,9 @@ def check_parameters(path: Path, hdr: C3DHeader, *, max_records: int = 20000) ->
         missing = [n for n in ("SCALE", "OFFSET") if n not in have]
         if missing:  # ezc3d 1.7 crashes (SIGSEGV) scaling analog data without them
             problems.append(f"ANALOG:{' and ANALOG:'.join(missing)} missing")
+        empty = [n for n in ("SCALE", "OFFSET") if sizes.get((analog[0], n)) == 0]
+        if empty:  # ... and with them present but empty (py-c3d writes analog-only files so)
+            problems.append(f"ANALOG:{' and ANALOG:'.join(empty)} empty")
     return problems
 
 
@@ -407,11 +426,26 @@ def load_c3d(path: Path, *, backend: str = "auto") -> C3DContent:
         ``"auto"`` (ezc3d, then c3d for what ezc3d refuses: MIPS files,
         malformed parameter sections, ezc3d errors), ``"ezc3d"`` or ``"c3d"``.
     """
+    from dataclasses import replace
+
+    from ._c3d_reconcile import reconcile
+
     hdr = read_header(path)
     if backend not in ("auto", "ezc3d", "c3d"):
         raise FormatError(f"C3D backend {backend!r}: expected auto, ezc3d or c3d")
+    rec = reconcile(path, hdr)
+    if rec.data is not None:
+        hdr = replace(hdr, data_block=rec.data_block, parameter_blocks=rec.parameter_blocks)
+        check_data_fits(path, hdr, len(rec.data))
+    content = _load_checked(path, hdr, backend, rec.data)
+    content.notes = rec.notes
+    return content
+
+
+def _load_checked(path: Path, hdr: C3DHeader, backend: str, raw: bytes | None) -> C3DContent:
+    """``load_c3d`` after the header checks: pick the library, fall back, name what failed."""
     errors = []
-    damaged = check_parameters(path, hdr)
+    damaged = check_parameters(path, hdr, raw=raw)
     if damaged and backend == "ezc3d":
         raise FormatError(
             f"{path}: malformed C3D parameter section ({'; '.join(damaged[:3])}); ezc3d would "
@@ -419,10 +453,20 @@ def load_c3d(path: Path, *, backend: str = "auto") -> C3DContent:
         )
     if damaged:
         errors.append(f"parameter section: {'; '.join(damaged[:3])}")
-    use_ezc3d = not damaged and not (backend == "auto" and hdr.processor == "mips")
+    # ezc3d refuses MIPS files and reports no rate for files without points (analog only)
+    use_ezc3d = not damaged and not (
+        backend == "auto" and (hdr.processor == "mips" or hdr.points == 0)
+    )
     if backend in ("auto", "ezc3d") and use_ezc3d:
         try:
-            return _load_ezc3d(path)
+            if raw is None:
+                return _load_ezc3d(path)
+            import tempfile
+
+            with tempfile.TemporaryDirectory(prefix="cgstore-c3d-") as tmp:
+                staged = Path(tmp) / "reconciled.c3d"  # ezc3d reads from a path only
+                staged.write_bytes(raw)
+                return _load_ezc3d(staged)
         except ImportError:
             if backend == "ezc3d":
                 raise FormatError(
@@ -433,7 +477,7 @@ def load_c3d(path: Path, *, backend: str = "auto") -> C3DContent:
                 raise FormatError(f"{path}: ezc3d cannot read it ({exc})") from None
             errors.append(f"ezc3d: {exc}")
     try:
-        return _load_c3d(path)
+        return _load_c3d(path, raw)
     except ImportError:
         raise FormatError(
             f"{path}: needs the c3d package for this file ({'; '.join(errors) or hdr.processor})"

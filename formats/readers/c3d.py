@@ -56,6 +56,7 @@ absolute time to align them by.
 from __future__ import annotations
 
 import math
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -116,6 +117,12 @@ def read_c3d_trial(
 
     path = Path(path)
     content = load_c3d(path, backend=backend)
+    notes = list(content.notes)
+    if not content.units and content.points.shape[1] > 0:
+        notes.append("the file has no POINT:UNITS parameter: positions are assumed in mm")
+    content.units = content.units or "mm"
+    for note in notes:
+        warnings.warn(f"{path}: {note}", UserWarning, stacklevel=2)
     unit = content.units.lower()
     if unit not in LENGTH_UNITS:
         raise FormatError(
@@ -188,6 +195,7 @@ def read_c3d_trial(
         reader=f"cgstore.formats.readers.c3d ({content.backend})",
         skipped_points=sorted(skip & set(content.labels)),
         point_units_in_file=content.units,
+        c3d_notes="; ".join(notes),
     )
     ds = common.annotate_clocks(ds, clocks)
     eye_paths = common.as_paths(eye)

@@ -92,3 +92,31 @@ def write_mips_c3d(
     data = bytes(frames_out)
     data = data.ljust(((len(data) + 511) // 512) * 512, b"\x00")
     path.write_bytes(header + params + data)
+
+
+def c3d_parameter_offset(raw: bytes, group: str, name: str) -> tuple[int, int, list[int]]:
+    """Byte offset, type and dimensions of a parameter's data in a little-endian C3D file.
+
+    Walks the parameter records as the C3D specification lays them out (name
+    length, group id, name, offset to the next record, type, dimensions, data).
+    """
+    start = (raw[0] - 1) * 512
+    pos = start + 4
+    groups: dict[int, str] = {}
+    while True:
+        nlen, gid = struct.unpack_from("bb", raw, pos)
+        if nlen == 0:
+            raise KeyError(f"{group}:{name}")
+        n = abs(nlen)
+        label = raw[pos + 2 : pos + 2 + n].decode()
+        (offset,) = struct.unpack_from("<h", raw, pos + 2 + n)
+        body = pos + 4 + n
+        if gid < 0:
+            groups[-gid] = label
+        elif groups.get(gid) == group and label == name:
+            typ, ndim = struct.unpack_from("bB", raw, body)
+            dims = list(raw[body + 2 : body + 2 + ndim])
+            return body + 2 + ndim, typ, dims
+        if offset == 0:
+            raise KeyError(f"{group}:{name}")
+        pos = pos + 2 + n + offset
