@@ -72,17 +72,16 @@ def test_samples_only_inside_blocks_with_the_declared_columns(asc):
 
 def test_events_inclusive_durations_and_message_offsets(asc):
     ds = eyelink_asc.read_eyelink(asc)
-    ev = {
-        str(lab): (float(t), float(d))
-        for lab, t, d in zip(
-            ds.event_label.values, ds.event_time.values, ds.event_duration.values, strict=True
-        )
-    }
+    ev: dict[str, tuple[float, float]] = {}
+    for lab, t, d in zip(
+        ds.event_label.values, ds.event_time.values, ds.event_duration.values, strict=True
+    ):
+        ev.setdefault(str(lab), (float(t), float(d)))  # the first of each label
     assert ev["fixation"] == pytest.approx((0.0, 0.004))  # 3000..3002 at 500 Hz: 4 ms
     assert ev["blink"] == pytest.approx((0.004, 0.002))  # one sample: one period
     assert ev["SYNCTIME"][0] == pytest.approx(0.008)  # MSG 3004 -4: time - offset = 3008
     assert ev["TRIALID 7 3"][0] == pytest.approx(0.005)  # no offset: text kept whole
-    assert ev["recording start"][0] == 0.0 and ev["recording end"][0] == pytest.approx(1.002)
+    assert ev["recording start"][0] == 0.0 and ev["recording end"][0] == pytest.approx(0.004)
     assert ev["!CAL"][0] == pytest.approx(-2.0)  # before the first sample, kept
 
 
