@@ -240,8 +240,9 @@ def clock_info(t: np.ndarray, *, path: Path, stream: str, rate_hz: float | None 
     """Check a stream clock and describe it.
 
     The clock must be finite and non-decreasing (an eye tracker may repeat a
-    time stamp, never go back). Returns the attributes every clock carries:
-    ``rate_hz``, ``n_gaps``, ``max_gap_s``, ``duration_s``.
+    time stamp, never go back; repeats are counted and warned about). Returns
+    the attributes every clock carries: ``rate_hz``, ``n_duplicate_times``,
+    ``n_gaps``, ``max_gap_s``, ``duration_s``.
     """
     t = np.asarray(t, dtype=np.float64)
     if t.size == 0:
@@ -256,6 +257,18 @@ def clock_info(t: np.ndarray, *, path: Path, stream: str, rate_hz: float | None 
             f"{path}: stream {stream!r}: time goes backwards at sample {bad + 1} "
             f"({t[bad]:.6f} s -> {t[bad + 1]:.6f} s); expected non-decreasing time stamps"
         )
+    repeated = int(np.sum(dt == 0))
+    if repeated:
+        import warnings
+
+        first = float(t[int(np.flatnonzero(dt == 0)[0])])
+        warnings.warn(
+            f"{path}: stream {stream!r}: {repeated} repeated time stamps (first at {first:.6f} s); "
+            "kept as recorded and counted in the clock's n_duplicate_times (a time index that "
+            "xarray can select or interpolate on needs them removed first)",
+            UserWarning,
+            stacklevel=3,
+        )
     positive = dt[dt > 0]
     if rate_hz is None:
         rate_hz = float(1.0 / np.median(positive)) if positive.size else float("nan")
@@ -263,6 +276,7 @@ def clock_info(t: np.ndarray, *, path: Path, stream: str, rate_hz: float | None 
     gaps = dt[dt > GAP_FACTOR * period] if np.isfinite(period) else dt[:0]
     return {
         "rate_hz": float(rate_hz),
+        "n_duplicate_times": repeated,
         "n_gaps": int(gaps.size),
         "max_gap_s": float(gaps.max()) if gaps.size else 0.0,
         "duration_s": float(t[-1] - t[0]),

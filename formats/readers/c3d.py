@@ -131,7 +131,13 @@ def read_c3d_trial(
     scale = LENGTH_UNITS[unit]
     skip = set(content.model_outputs)
     keep = [i for i, lab in enumerate(content.labels) if lab not in skip]
-    labels = [content.labels[i] for i in keep]
+    labels, renamed = unique_labels([content.labels[i] for i in keep])
+    if renamed:
+        note = "duplicate marker labels renamed: " + ", ".join(
+            f"{old} -> {new}" for old, new in renamed
+        )
+        notes.append(note)
+        warnings.warn(f"{path}: {note}", UserWarning, stacklevel=2)
     n = content.points.shape[0]
     if content.rate <= 0:
         raise FormatError(f"{path}: POINT:RATE is {content.rate}, expected a positive rate")
@@ -202,6 +208,36 @@ def read_c3d_trial(
     if not eye_paths:
         return ds
     return merge_eye(ds, eye_paths, eye_format=eye_format, eye_offset=float(eye_offset), path=path)
+
+
+def unique_labels(labels: list[str]) -> tuple[list[str], list[tuple[str, str]]]:
+    """Unique labels: a repeated ``RFOO`` becomes ``RFOO_2``, ``RFOO_3`` ...; empty: ``unlabelled``.
+
+    Returns the labels and the ``(old, new)`` renamings (empty when none).
+
+    Examples
+    --------
+    >>> unique_labels(["RFOO", "LFOO", "RFOO", ""])
+    (['RFOO', 'LFOO', 'RFOO_2', 'unlabelled'], [('RFOO', 'RFOO_2'), ('', 'unlabelled')])
+    """
+    seen = set(labels)
+    count: dict[str, int] = {}
+    out, renamed = [], []
+    for lab in labels:
+        base = lab or "unlabelled"
+        count[base] = count.get(base, 0) + 1
+        if count[base] == 1 and lab:
+            out.append(lab)
+            continue
+        k = count[base]
+        new = base if k == 1 else f"{base}_{k}"
+        while new in seen:
+            k += 1
+            new = f"{lab}_{k}"
+        seen.add(new)
+        out.append(new)
+        renamed.append((lab, new))
+    return out, renamed
 
 
 def merge_eye(

@@ -152,3 +152,19 @@ def test_kistler_analog_only_with_force_platforms_reads(tmp_path):
     )
     assert res.returncode == 0, res.stderr
     np.testing.assert_allclose(arrays["analog_value"], np.load(ref), rtol=1e-5, atol=1e-6)
+
+
+def test_duplicate_marker_labels_are_renamed_with_a_warning(tmp_path):
+    from cgstore.formats.readers import c3d as c3d_reader
+    from gaze_format_helpers import write_mips_c3d
+
+    rng = np.random.default_rng(5)
+    pts = rng.normal(0, 300, (8, 3, 3))
+    path = tmp_path / "dup.c3d"
+    write_mips_c3d(path, pts, ["RFOO", "LHEE", "RFOO"], 100.0)
+    with pytest.warns(UserWarning, match="duplicate marker labels renamed: RFOO -> RFOO_2"):
+        ds = c3d_reader.read_c3d_trial(path)
+    assert list(ds.marker.values) == ["RFOO", "LHEE", "RFOO_2"]
+    assert ds.indexes["marker"].is_unique
+    np.testing.assert_allclose(ds.marker_position.sel(marker="RFOO_2").values * 1000, pts[:, 2])
+    assert "RFOO -> RFOO_2" in ds.attrs["c3d_notes"]

@@ -71,3 +71,15 @@ def test_pupil_core_with_latin1_byte_and_cr(tmp_path):
     ds = next(iter(registry.read(p).values()))
     np.testing.assert_allclose(ds.eye_pitch.values, np.arctan2(10 * np.arange(5), 500))
     np.testing.assert_allclose(ds.time_eye.values, np.arange(5) / 200, atol=1e-9)
+
+
+def test_repeated_eye_time_stamps_are_counted_and_warned(tmp_path):
+    p = tmp_path / "e.csv"
+    p.write_text("time,eye_pitch\n0,1\n0.01,2\n0.01,3\n0.02,4\n0.03,5\n0.03,6\n")
+    with pytest.warns(UserWarning, match=r"2 repeated time stamps \(first at 0.010000 s\)"):
+        ds = gaze_csv.read_gaze_table(p)
+    assert ds.time_eye.attrs["n_duplicate_times"] == 2
+    assert ds.sizes["time_eye"] == 6  # kept as recorded
+    assert pupil_labs.read_neon(GAZE, imu=False, blinks=False).time_eye.attrs[
+        "n_duplicate_times"
+    ] == int((np.diff(pd.read_csv(GAZE)["timestamp [ns]"].to_numpy()) == 0).sum())
