@@ -19,10 +19,14 @@ Data: generated walking trials (an obstacle every 6 m, noise 0.3 deg,
 harder one with 1.5 deg eye noise and 30 % of the time lost to blinks
 (``*_err_vs_truth`` compares each fit with the noise-free curves, over the
 cycles where the method fitted the eye: ``eye_cycles``; cgstore leaves out
-the eye of a cycle whose peak falls in a blink); and the real Plug-in Gait
-trial's head pitch (no eye). The mean per-cycle error also counts cycles
+the eye of a cycle whose peak falls in a blink); and the head pitch of every
+real C3D and BVH trial in ``../shared/data`` that holds a head (markers of a
+known set or a BVH ``Head`` joint; cycles from the file's events, else
+detected heel strikes), per cycle (``rmse_head_per_cycle_deg`` in the JSON);
+trials without a head are listed with the reason. The mean per-cycle error also counts cycles
 whose fit failed, so a baseline that breaks down shows. Prints a markdown table, writes
-``results/gaze_fit.json`` and ``results/gaze_fit.png`` (time vs RMSE).
+``results/gaze_fit.json``, ``results/gaze_fit_<quick|full>.md`` and
+``results/gaze_fit.png`` (time vs RMSE).
 
     python benchmarks/gaze_fit.py            # 50, 200, 800 cycles
     python benchmarks/gaze_fit.py --quick    # 20 cycles
@@ -43,8 +47,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from _report import RESULTS, markdown_table, save  # noqa: E402
 
-PIG = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "mocap"
-PIG = PIG / "PiG_Motion-FlatFoot-Full.c3d"
+DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
 
 
 def _gauss(t, a, m, s, c):
@@ -87,13 +90,18 @@ def sinusoid_baseline(t, y, period):
     return f(t, *best[1])
 
 
-def cycle_rmse_deg(t, y, model, starts, ends):
+def cycle_rmse_list(t, y, model, starts, ends):
+    """Per-cycle RMSE (deg) of ``model`` against ``y`` (NaN for a cycle without samples)."""
     vals = []
     for t0, t1 in zip(starts, ends, strict=True):
         sel = (t >= t0) & (t <= t1) & np.isfinite(y) & np.isfinite(model)
-        if sel.sum():
-            vals.append(math.degrees(float(np.sqrt(np.mean((y[sel] - model[sel]) ** 2)))))
-    return float(np.mean(vals))
+        rmse = np.sqrt(np.mean((y[sel] - model[sel]) ** 2)) if sel.sum() else np.nan
+        vals.append(math.degrees(float(rmse)))
+    return vals
+
+
+def cycle_rmse_deg(t, y, model, starts, ends):
+    return float(np.nanmean(cycle_rmse_list(t, y, model, starts, ends)))
 
 
 def run_case(label, t, head, eye, cycles, truth_amp=None, truth=None):
@@ -111,6 +119,7 @@ def run_case(label, t, head, eye, cycles, truth_amp=None, truth=None):
         "cycles": int(starts.size),
         "time_s": dt,
         "rmse_head_deg": cycle_rmse_deg(t, head, mh, starts, ends),
+        "rmse_head_per_cycle_deg": cycle_rmse_list(t, head, mh, starts, ends),
     }
     if eye is not None:
         me = fit.model_curve(res, t, "eye")
@@ -135,6 +144,7 @@ def run_case(label, t, head, eye, cycles, truth_amp=None, truth=None):
         "cycles": int(starts.size),
         "time_s": dt,
         "rmse_head_deg": cycle_rmse_deg(t, head, gh, starts, ends),
+        "rmse_head_per_cycle_deg": cycle_rmse_list(t, head, gh, starts, ends),
     }
     if ge is not None:
         row["rmse_eye_deg"] = cycle_rmse_deg(t, eye, ge, starts, ends)
@@ -158,6 +168,7 @@ def run_case(label, t, head, eye, cycles, truth_amp=None, truth=None):
         "cycles": int(starts.size),
         "time_s": dt,
         "rmse_head_deg": cycle_rmse_deg(t, head, sh, starts, ends),
+        "rmse_head_per_cycle_deg": cycle_rmse_list(t, head, sh, starts, ends),
     }
     if se is not None:
         row["rmse_eye_deg"] = cycle_rmse_deg(t, eye, se, starts, ends)
@@ -195,6 +206,37 @@ def synthetic(
     return gen.time_s, head, eye, cyc, gen.head_peak[keep], (gen.head_pitch, gen.eye_pitch)
 
 
+def real_trials():
+    """Every C3D and BVH in ../shared/data with a head, fitted as ``cgstore gaze fit`` does.
+
+    Returns ``([(label, t, head pitch, cycles), ...], [(file, reason not fitted), ...])``:
+    head from the file's head markers or BVH Head joint (any known set), cycles from
+    the file's events where present, else detected heel strikes.
+    """
+    import warnings
+
+    from cgstore.formats import registry
+    from cgstore.formats.errors import CgstoreError
+    from cgstore.sims.gaze import gait
+    from cgstore.sims.gaze.pipeline import head_pitch
+
+    files = sorted((DATA / "mocap").glob("*.c3d")) + sorted((DATA / "bvh").glob("*.bvh"))
+    out, skipped = [], []
+    for path in files:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)
+                ds = next(iter(registry.read(path).values()))
+            clock, head, _, how = head_pitch(ds, "auto")
+            cyc, used = gait.trial_cycles(ds)
+        except CgstoreError as exc:
+            skipped.append((path.name, str(exc).split(";")[0][:160]))
+            continue
+        label = f"{path.name} ({how.get('method')}, {used})"
+        out.append((label, np.asarray(ds[clock].values, float), head, cyc))
+    return out, skipped
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="one small synthetic size")
@@ -208,13 +250,9 @@ def main() -> None:
     n = sizes[0]
     t, head, eye, cyc, amp, truth = synthetic(n, seed=1, eye_noise_deg=1.5, blink_fraction=0.3)
     rows += run_case(f"noisy eye + blinks {n}", t, head, eye, cyc, truth_amp=amp, truth=truth)
-    from cgstore.formats.readers.c3d import read_c3d_trial
-    from cgstore.sims.gaze import gait, signals
-
-    ds = read_c3d_trial(PIG)
-    head = signals.head_pitch_from_markers(ds)
-    cyc, _ = gait.trial_cycles(ds)
-    rows += run_case("PiG real (head)", ds.time_mocap.values, head, None, cyc)
+    real, skipped = real_trials()
+    for label, t, head, cyc in real:
+        rows += run_case(label, t, head, None, cyc)
     cols = [
         "case",
         "method",
@@ -227,9 +265,16 @@ def main() -> None:
         "eye_err_vs_truth_deg",
         "amp_err_deg",
     ]
-    print(markdown_table(rows, cols))
-    path = save("gaze_fit", {"rows": rows, "sizes": sizes})
-    print(f"\nwrote {path}")
+    table = markdown_table(rows, cols)
+    skipped_md = "\n".join(f"- {name}: {why}" for name, why in skipped)
+    print(table)
+    print("\nreal trials without a head (not fitted):\n" + skipped_md)
+    path = save("gaze_fit", {"rows": rows, "sizes": sizes, "skipped": skipped})
+    tag = "quick" if args.quick else "full"
+    (RESULTS / f"gaze_fit_{tag}.md").write_text(
+        table + "\n\nReal trials without a head (not fitted):\n\n" + skipped_md + "\n"
+    )
+    print(f"\nwrote {path} and {RESULTS / f'gaze_fit_{tag}.md'}")
     import matplotlib
 
     matplotlib.use("Agg")

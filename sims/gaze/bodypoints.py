@@ -121,7 +121,7 @@ def points(ds: Any, subject: str | None = None) -> Points:
         subject holding the most head/foot/pelvis landmarks (labels without
         prefix form the subject ``""``).
     """
-    if "marker_position" in ds and "marker" in ds:
+    if "marker_position" in ds and ds.sizes.get("marker", 0) > 0:
         labels = [str(m) for m in ds["marker"].values]
         groups = subjects(labels)
         if subject is None:
