@@ -57,6 +57,9 @@ class C3DContent:
     event_contexts: list[str] = field(default_factory=list)
     model_outputs: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)  # header/parameter disagreements reconciled
+    # force platforms (ezc3d's computation): force (N), moment (N m), cop (m), free moment (N m)
+    # each (samples, platform, 3) on the analog clock; corners (platform, 4, 3) m
+    platforms: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 def _sign_negative(raw: bytes, processor: str) -> bool:
@@ -195,10 +198,51 @@ def _model_outputs(get: Any) -> list[str]:
     return out
 
 
+_MOMENT_UNITS = {"nmm": 1e-3, "nm": 1.0, "n.mm": 1e-3, "n.m": 1.0}
+_POSITION_UNITS = {"mm": 1e-3, "cm": 1e-2, "m": 1.0}
+
+
+def _platforms(c: Any) -> dict[str, np.ndarray]:
+    """Force, moment, centre of pressure and free moment per platform from an ``ezc3d.c3d``."""
+    plates = c["data"].get("platform", []) if "data" in c else []
+    if not plates:
+        return {}
+    out: dict[str, list[np.ndarray]] = {"force": [], "moment": [], "cop": [], "free_moment": []}
+    corners = []
+    for p in plates:
+        m = _MOMENT_UNITS.get(str(p["unit_moment"]).strip().lower(), 1e-3)
+        x = _POSITION_UNITS.get(str(p["unit_position"]).strip().lower(), 1e-3)
+        out["force"].append(np.asarray(p["force"], float).T)
+        out["moment"].append(np.asarray(p["moment"], float).T * m)
+        out["cop"].append(np.asarray(p["center_of_pressure"], float).T * x)
+        out["free_moment"].append(np.asarray(p["Tz"], float).T * m)
+        corners.append(np.asarray(p["corners"], float).T * x)
+    result = {k: np.stack(v, axis=1) for k, v in out.items()}
+    result["corners"] = np.stack(corners)
+    return result
+
+
+def platforms_ezc3d(path: Path) -> tuple[dict[str, np.ndarray], str]:
+    """Force platforms of a checked file computed by ezc3d: ``(arrays, "")`` or ``({}, why)``."""
+    try:
+        import ezc3d
+
+        return _platforms(ezc3d.c3d(str(path), extract_forceplat_data=True)), ""
+    except ImportError:
+        return {}, "force platforms not computed: ezc3d is not installed"
+    except (RuntimeError, OSError, ValueError, IndexError, KeyError) as exc:
+        return {}, f"force platforms not computed (ezc3d: {exc})"
+
+
 def _load_ezc3d(path: Path) -> C3DContent:
     import ezc3d
 
-    c = ezc3d.c3d(str(path))
+    try:
+        c = ezc3d.c3d(str(path), extract_forceplat_data=True)
+        plates, plate_note = _platforms(c), ""
+    except (RuntimeError, ValueError, IndexError, KeyError) as exc:
+        c = ezc3d.c3d(str(path))  # FORCE_PLATFORM parameters ezc3d cannot use
+        plates, plate_note = {}, f"force platforms not computed (ezc3d: {exc})"
     params = c["parameters"]
 
     def get(group: str, name: str) -> Any:
@@ -249,6 +293,8 @@ def _load_ezc3d(path: Path) -> C3DContent:
         event_labels=ev_l,
         event_contexts=ev_c,
         model_outputs=_model_outputs(get),
+        notes=[plate_note] if plate_note else [],
+        platforms=plates,
     )
 
 
@@ -438,7 +484,14 @@ def load_c3d(path: Path, *, backend: str = "auto") -> C3DContent:
         hdr = replace(hdr, data_block=rec.data_block, parameter_blocks=rec.parameter_blocks)
         check_data_fits(path, hdr, len(rec.data))
     content = _load_checked(path, hdr, backend, rec.data)
-    content.notes = rec.notes
+    if not content.platforms and content.backend.startswith("c3d") and hdr.processor != "mips":
+        # analog-only files are read with the c3d package; ezc3d still computes the plates
+        # when the parameter section is one it handles (checked: it never sees the others)
+        if not check_parameters(path, hdr, raw=rec.data) and rec.data is None:
+            content.platforms, why = platforms_ezc3d(path)
+            if why:
+                content.notes.append(why)
+    content.notes = rec.notes + content.notes
     return content
 
 

@@ -21,6 +21,11 @@ missing), ``marker_residual`` (m, NaN where missing)
 ``time_analog``, ``analog``, ``analog_value`` ``(time_analog, analog)``
     Analog channels at their own rate, scaled by the file's
     ``ANALOG:SCALE/OFFSET/GEN_SCALE``; ``analog_units`` per channel.
+``platform``, ``platform_force``, ``platform_moment``, ``platform_cop``, ``platform_free_moment``
+    Force platforms (``FORCE_PLATFORM`` group) as ezc3d computes them, per
+    platform on the analog clock: force (N), moment at the platform origin
+    (N m), centre of pressure (m, lab frame), free moment (N m);
+    ``platform_corners`` (m). The raw channels stay in ``analog_value``.
 ``event_*``
     ``EVENT`` group (``LABELS``, ``CONTEXTS``, ``TIMES`` as minutes and
     seconds), or the header's event block when there is no such group.
@@ -175,6 +180,7 @@ def read_c3d_trial(
             {"long_name": "analog channels, scaled (units in analog_units)"},
         )
         variables["analog_units"] = (("analog",), np.asarray(content.analog_units, dtype=str), {})
+        variables.update(platform_variables(content))
         clocks["analog"] = {
             "rate_hz": content.analog_rate,
             "source_file": str(path),
@@ -208,6 +214,35 @@ def read_c3d_trial(
     if not eye_paths:
         return ds
     return merge_eye(ds, eye_paths, eye_format=eye_format, eye_offset=float(eye_offset), path=path)
+
+
+def platform_variables(content: C3DContent) -> dict[str, Any]:
+    """``platform_force``/``_moment``/``_cop``/``_free_moment`` (time_analog, platform, space)."""
+    pl = content.platforms
+    if not pl or pl["force"].shape[0] != content.analog.shape[0]:
+        return {}
+    n = pl["force"].shape[1]
+    dims = ("time_analog", "platform", "space")
+    out: dict[str, Any] = {
+        "platform": (("platform",), np.asarray([f"platform_{k + 1}" for k in range(n)]), {}),
+        "platform_corners": (
+            ("platform", "corner", "space"),
+            pl["corners"],
+            {"units": "m", "long_name": "platform corners in the lab frame"},
+        ),
+    }
+    for key, units, long in (
+        ("force", "N", "ground reaction force on the platform"),
+        ("moment", "N m", "moment at the platform origin"),
+        ("cop", "m", "centre of pressure (NaN while unloaded)"),
+        ("free_moment", "N m", "free moment about the vertical (Tz)"),
+    ):
+        out[f"platform_{key}"] = (
+            dims,
+            pl[key],
+            {"units": units, "long_name": long, "computed_by": "ezc3d"},
+        )
+    return out
 
 
 def unique_labels(labels: list[str]) -> tuple[list[str], list[tuple[str, str]]]:

@@ -42,6 +42,8 @@ SCHEMA = Schema(
         Dim("event", description="labelled event"),
         Dim("obstacle", description="obstacle on the path"),
         Dim("parameter", description="model parameter"),
+        Dim("platform", description="force platform"),
+        Dim("corner", size=4, description="corner of a force platform"),
     ),
     variables=(
         Var(

@@ -295,3 +295,30 @@ def test_corrupted_parameter_sections_never_crash_or_hang(tmp_path):
     assert out.returncode == 0, out.stderr[-2000:]
     lines = out.stdout.split()
     assert len(lines) == len(paths) and set(lines) <= {"ok", "FormatError"}
+
+
+def test_force_platforms_are_stored_per_platform(tmp_path):
+    """PiG's two type-2 plates: force = the plate's own Fx, Fy, Fz channels; COP on the plate."""
+    import xarray as xr
+
+    ds = c3d_reader.read_c3d_trial(PIG)
+    assert ds.platform_force.dims == ("time_analog", "platform", "space")
+    assert ds.platform_force.shape == (3150, 2, 3) and ds.platform_force.attrs["units"] == "N"
+    a = ds.analog_value.values
+    labels = [str(x) for x in ds.analog.values]
+    for k in range(2):
+        for j, axis in enumerate("xyz"):
+            raw = a[:, labels.index(f"F{axis}{k + 1}")]
+            np.testing.assert_allclose(np.abs(ds.platform_force.values[:, k, j]), np.abs(raw))
+        loaded = np.abs(ds.platform_force.values[:, k, 2]) > 50
+        assert loaded.sum() > 100
+        cop = ds.platform_cop.values[loaded, k, :2]
+        corners = ds.platform_corners.values[k, :, :2]
+        inside = np.all((cop >= corners.min(0) - 0.02) & (cop <= corners.max(0) + 0.02), axis=1)
+        assert inside.mean() > 0.95  # (COP is noisy at the plate's edge at heel contact)
+    out = tmp_path / "pig.h5"
+    registry.write(out, c3d_reader.read_c3d(PIG))
+    back = xr.open_dataset(out, group="/gaze/PiG_Motion-FlatFoot-Full", engine="cgstore")
+    np.testing.assert_allclose(back.platform_moment.values, ds.platform_moment.values)
+    assert back.platform_moment.attrs["units"] == "N m"
+    back.close()

@@ -140,6 +140,7 @@ def test_kistler_analog_only_with_force_platforms_reads(tmp_path):
     rc, report, arrays = read_in_child(DATA / "mocap" / "Kistler.c3d", tmp_path)
     assert rc == 0, report
     assert report["sizes"]["time_analog"] == 3969 * 10 and report["sizes"]["analog"] == 16
+    assert report["sizes"]["platform"] == 2  # the two Kistler plates, computed by ezc3d
     code = (
         "import ezc3d, numpy as np, sys; c = ezc3d.c3d(sys.argv[1]);"
         "np.save(sys.argv[2], np.asarray(c['data']['analogs'])[0].T)"
