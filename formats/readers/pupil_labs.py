@@ -7,7 +7,10 @@ Streams produced (each on its own clock, never resampled):
     ``eye_yaw`` (rad, Pupil's azimuth, positive to the right), ``gaze_x``,
     ``gaze_y`` (scene-camera pixels; Core: normalised 0-1), ``worn``,
     ``fixation_id``, ``blink_id`` (NaN outside fixations / blinks),
-    Core only: ``confidence`` (samples below ``min_confidence`` get NaN angles).
+    Core only: ``confidence`` (samples below ``min_confidence`` get NaN angles),
+    per eye ``eye0_center``/``eye1_center`` (m), ``eye0_gaze_normal``/...,
+    ``eye_pitch_eye0``/``eye_pitch_eye1`` and ``gaze_eyes`` (1, 2: one eye;
+    3: binocular sample).
 ``imu`` (``time_imu``), read from the ``imu.csv`` beside a ``gaze.csv``
     ``imu_pitch``, ``imu_roll``, ``imu_yaw`` (rad, Pupil's Euler angles,
     unchanged sign: Pupil reports pitch positive with the head tilted *up*,
@@ -242,6 +245,7 @@ def read_core(path: Path, *, min_confidence: float = 0.6, trial: str | None = No
     for col, name in (("norm_pos_x", "gaze_x"), ("norm_pos_y", "gaze_y")):
         if col in cols:
             variables[name] = (("time_eye",), common.numeric(path, col, cols[col]), {"units": "1"})
+    variables.update(_core_per_eye(path, cols, low))
     info = common.clock_info(t, path=path, stream="eye")
     info.update(source_file=str(path), device="Pupil Labs Core", **common.origin_attrs(origin, "s"))
     ds = gaze.from_numpy(
@@ -254,6 +258,49 @@ def read_core(path: Path, *, min_confidence: float = 0.6, trial: str | None = No
         min_confidence=float(min_confidence),
     )
     return common.annotate_clocks(ds, {"eye": info})
+
+
+def _core_per_eye(path: Path, cols: dict[str, np.ndarray], low: np.ndarray) -> dict[str, Any]:
+    """Pupil Core per-eye columns: eye centres, gaze normals, per-eye pitch, which eyes.
+
+    ``eye{k}_center`` (m, scene camera), ``eye{k}_gaze_normal`` (unit vector),
+    ``eye_pitch_eye{k}`` (rad, positive down, NaN below ``min_confidence``)
+    for each eye ``k`` (0: right, 1: left in Pupil's numbering) with columns,
+    and ``gaze_eyes`` per sample: 1 = eye 0 only, 2 = eye 1 only, 3 = both
+    (binocular), 0 = unknown; from ``base_data`` (``"<t>-0 <t>-1"``) when
+    present, else from which eyes have a gaze normal.
+    """
+    out: dict[str, Any] = {}
+    seen = []
+    for k in (0, 1):
+        normal_cols = [f"gaze_normal{k}_{a}" for a in "xyz"]
+        if not all(c in cols for c in normal_cols):
+            continue
+        normal = np.stack([common.numeric(path, c, cols[c]) for c in normal_cols], axis=1)
+        out[f"eye{k}_gaze_normal"] = (("time_eye", "space"), normal, {"units": "1"})
+        centre_cols = [f"eye_center{k}_3d_{a}" for a in "xyz"]
+        if all(c in cols for c in centre_cols):
+            centre = np.stack([common.numeric(path, c, cols[c]) for c in centre_cols], axis=1)
+            out[f"eye{k}_center"] = (("time_eye", "space"), centre * 1e-3, {"units": "m"})
+        pitch = np.arctan2(normal[:, 1], np.hypot(normal[:, 0], normal[:, 2]))
+        pitch[low] = np.nan
+        out[f"eye_pitch_eye{k}"] = (("time_eye",), pitch, {"units": "rad"})
+        seen.append((k, np.all(np.isfinite(normal), axis=1)))
+    eyes = np.zeros(len(low), dtype=np.int8)
+    if "base_data" in cols:
+        for i, text in enumerate(cols["base_data"]):
+            ids = {tok.rsplit("-", 1)[-1] for tok in str(text).split() if "-" in tok}
+            eyes[i] = (1 if "0" in ids else 0) + (2 if "1" in ids else 0)
+    elif seen:
+        for k, ok in seen:
+            eyes += ok.astype(np.int8) * (1 << k)
+    if "base_data" in cols or seen:
+        out["gaze_eyes"] = (
+            ("time_eye",),
+            eyes,
+            {"long_name": "eyes behind the sample: 1 eye0, 2 eye1, 3 both (binocular), 0 unknown"},
+        )
+    return out
 
 
 def read_pupil_labs(path: Path, **options: Any) -> dict[str, Any]:

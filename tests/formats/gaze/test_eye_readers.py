@@ -256,3 +256,39 @@ def test_eyelink_binocular(tmp_path):
     np.testing.assert_allclose(ds.eye_pitch.values[2], expected, rtol=1e-6)
     assert np.isnan(ds.eye_pitch.values[1])  # the right eye was lost in that sample
     assert ds.time_eye.attrs["rate_hz"] == 1000.0
+
+
+def test_pupil_core_keeps_per_eye_columns_and_binocular_flags(tmp_path):
+    import pandas as pd
+
+    header = (
+        "gaze_timestamp,world_index,confidence,norm_pos_x,norm_pos_y,base_data,"
+        "gaze_point_3d_x,gaze_point_3d_y,gaze_point_3d_z,"
+        + ",".join(f"eye_center{k}_3d_{a},gaze_normal{k}_{a}" for k in (0, 1) for a in "xyz")
+    )
+    rng = np.random.default_rng(2)
+    rows = []
+    kinds = ["0 1", "0", "1", "0 1", "0 1"]
+    for i, kind in enumerate(kinds):
+        base = " ".join(f"{100 + i / 120:.4f}-{e}" for e in kind.split())
+        vals = [f"{100 + i / 120:.6f}", str(i), "0.9", "0.5", "0.5", base, "1", "20", "500"]
+        for k in (0, 1):
+            for _ in "xyz":
+                if str(k) in kind.split():
+                    vals += [f"{rng.normal(20, 5):.4f}", f"{rng.normal(0, 0.3):.5f}"]
+                else:
+                    vals += ["", ""]
+        rows.append(",".join(vals))
+    p = tmp_path / "gaze_positions.csv"
+    p.write_text(header + "\n" + "\n".join(rows) + "\n")
+    ds = pupil_labs.read_core(p)
+    ref = pd.read_csv(p)
+    assert ds.gaze_eyes.values.tolist() == [3, 1, 2, 3, 3]
+    for k in (0, 1):
+        normal = ref[[f"gaze_normal{k}_{a}" for a in "xyz"]].to_numpy()
+        np.testing.assert_allclose(ds[f"eye{k}_gaze_normal"].values, normal, equal_nan=True)
+        centre = ref[[f"eye_center{k}_3d_{a}" for a in "xyz"]].to_numpy() / 1000
+        np.testing.assert_allclose(ds[f"eye{k}_center"].values, centre, equal_nan=True)
+        pitch = np.arctan2(normal[:, 1], np.hypot(normal[:, 0], normal[:, 2]))
+        np.testing.assert_allclose(ds[f"eye_pitch_eye{k}"].values, pitch, equal_nan=True)
+    assert np.isnan(ds.eye_pitch_eye1.values[1]) and np.isnan(ds.eye_pitch_eye0.values[2])
