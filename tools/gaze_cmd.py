@@ -311,3 +311,66 @@ def plot_command(store: str, trial: str, out: str, max_cycles: int) -> None:
     ds = st.open_dataset(store, group).load()
     path = plot_fit(ds, out, max_cycles=max_cycles)
     click.echo(f"wrote {path}")
+
+
+@command.command("normalise")
+@click.argument("store", type=click.Path(exists=True, dir_okay=False))
+@click.argument("trial")
+@click.option(
+    "--variable",
+    default="head",
+    show_default=True,
+    help="Stream variable to normalise, or 'head' (the head pitch, from any head source).",
+)
+@click.option("--cycles", "kind", type=click.Choice(["step", "stride"]), default="step")
+@click.option("--points", default=101, show_default=True, help="Samples over 0-100 %.")
+@click.option("--head-markers", default=None, help="As for `gaze fit`.")
+@click.option("--json", "as_json", is_flag=True, help="Print percent, mean, std, n as JSON.")
+def normalise_command(
+    store: str,
+    trial: str,
+    variable: str,
+    kind: str,
+    points: int,
+    head_markers: str | None,
+    as_json: bool,
+) -> None:
+    """Time-normalise a curve of TRIAL to % of gait cycle: mean and spread over cycles."""
+    import json
+
+    import numpy as np
+    from cgstore.formats import store as st
+    from cgstore.sims.gaze import gait
+    from cgstore.sims.gaze.pipeline import head_pitch
+    from cgstore.sims.gaze.processing import normalise_cycles
+
+    group = _group(store, trial)
+    ds = st.open_dataset(store, group).load()
+    if variable == "head":
+        clock, values, _, _ = head_pitch(ds, head_markers=head_markers)
+        units = "rad"
+    else:
+        from cgstore.formats.errors import SchemaError
+
+        if variable not in ds or not str(ds[variable].dims[0]).startswith("time_"):
+            raise SchemaError(f"{group}: no stream variable {variable!r}")
+        clock, values = str(ds[variable].dims[0]), ds[variable].values
+        units = str(ds[variable].attrs.get("units", ""))
+    cycles, used = gait.trial_cycles(ds, kind=kind)
+    res = normalise_cycles(ds[clock].values, values, cycles.start, cycles.end, points)
+    ds.close()
+    scale = 180.0 / np.pi if units == "rad" else 1.0
+    shown = "deg" if units == "rad" else units
+    if as_json:
+        out = {k: np.asarray(res[k]).tolist() for k in ("percent", "n")}
+        out.update({k: (np.asarray(res[k]) * scale).tolist() for k in ("mean", "std")})
+        payload = {"group": group, "variable": variable, "units": shown, "cycles": used}
+        click.echo(json.dumps({**payload, "n_cycles": int(cycles.start.size), **out}))
+        return
+    click.echo(f"{group}: {variable} over {cycles.start.size} {kind} cycles ({used}), {shown}")
+    click.echo("percent     mean      std   n")
+    for i in range(0, points, max(1, (points - 1) // 10)):
+        click.echo(
+            f"{res['percent'][i]:7.1f} {res['mean'][i] * scale:8.3f} "
+            f"{res['std'][i] * scale:8.3f} {res['n'][i]:3d}"
+        )

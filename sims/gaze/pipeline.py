@@ -196,7 +196,12 @@ def add_foot_heights(ds: Any) -> Any:
 
 
 def resample_onto(
-    ds: Any, variable: str, onto: str, *, method: str = "linear", max_gap_s: float | None = None
+    ds: Any,
+    variable: str,
+    onto: str,
+    *,
+    method: str = "linear",
+    max_gap_s: float | str | None = "auto",
 ) -> Any:
     """Add ``<variable>_on_<stream>``: ``variable`` on the clock ``onto`` (e.g. ``time_mocap``).
 

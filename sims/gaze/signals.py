@@ -147,7 +147,7 @@ def resample(
     t_to: np.ndarray,
     *,
     method: str = "linear",
-    max_gap_s: float | None = None,
+    max_gap_s: float | str | None = "auto",
 ) -> tuple[np.ndarray, dict[str, Any]]:
     """Put a signal onto another stream's clock (only when asked; the method is returned).
 
@@ -156,6 +156,11 @@ def resample(
     values, t_from
         Signal and its clock (NaN samples are skipped, not interpolated through
         when the gap between valid neighbours exceeds ``max_gap_s``).
+    max_gap_s
+        Longest gap (s) between valid source samples that is bridged;
+        ``"auto"`` (the default, safe): three nominal source periods, so a
+        lost sample or two is bridged and a blink is not; ``None``: any gap
+        (interpolates through blinks and track loss; only when asked).
     t_to
         Target clock; outside the source's range the result is NaN.
     method
@@ -174,6 +179,11 @@ def resample(
     if ok.sum() < 2:
         raise NumericalError("resample: fewer than two valid samples")
     tv, vv = tf[ok], v[ok]
+    period = float(np.median(np.diff(tf))) if tf.size > 1 else np.inf
+    if isinstance(max_gap_s, str):
+        if max_gap_s != "auto":
+            raise NumericalError(f"max_gap_s {max_gap_s!r}: expected seconds, 'auto' or None")
+        max_gap_s = 3.0 * period
     if method == "linear":
         out = np.interp(tt, tv, vv, left=np.nan, right=np.nan)
     elif method == "nearest":
@@ -186,7 +196,7 @@ def resample(
     if max_gap_s is not None:
         idx = np.clip(np.searchsorted(tv, tt), 1, tv.size - 1)
         out[(tv[idx] - tv[idx - 1]) > max_gap_s] = np.nan
-    rate = 1.0 / np.median(np.diff(tf)) if tf.size > 1 else np.nan
+    rate = 1.0 / period if tf.size > 1 else np.nan
     return out, {
         "resample_method": method,
         "resampled_from_rate_hz": float(rate),
