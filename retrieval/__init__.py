@@ -2,8 +2,9 @@
 
 Pipeline, one module per idea:
 
-* saliency: :mod:`~retrieval.saliency_gbvs` (GBVS, default) and
-  :mod:`~retrieval.saliency_spectral` (spectral residual), same interface;
+* :mod:`~retrieval.saliency`: the registry of saliency models,
+  :mod:`~retrieval.saliency.gbvs` (GBVS, default) and
+  :mod:`~retrieval.saliency.spectral` (spectral residual), same interface;
 * :mod:`~retrieval.weights`: the matrix of weights (Algorithm 1);
 * descriptors: :mod:`~retrieval.sift_pyramid` (dense SIFT, k-means vocabulary,
   spatial pyramid, VA-SP-SIFT), :mod:`~retrieval.gist`, :mod:`~retrieval.fhog`

@@ -28,8 +28,9 @@ from cgstore.formats.errors import SchemaError
 from .fhog import fhog, hog_grid, hog_weight_region, nhog
 from .gist import gist
 from .imageio import resize_square
+from .saliency import saliency_model
 from .sift_pyramid import dense_sift, sp_sift
-from .weights import apply_threshold, matrix_of_weights, saliency_model
+from .weights import apply_threshold, matrix_of_weights
 
 #: Descriptors an index can hold.
 DESCRIPTORS = ("spsift", "gist", "nhog", "fhog")

@@ -7,8 +7,6 @@ that cell, set to zero when it is below the threshold ``T``.
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
 from cgstore.formats.errors import NumericalError
 
@@ -103,16 +101,3 @@ def apply_threshold(weights: np.ndarray, threshold: float) -> np.ndarray:
     """
     w = np.asarray(weights, dtype=np.float64)
     return np.where(w < threshold, 0.0, w)
-
-
-def saliency_model(name: str) -> Callable[[np.ndarray], np.ndarray]:
-    """The saliency function called ``name`` (``"gbvs"`` or ``"spectral"``)."""
-    if name == "gbvs":
-        from .saliency_gbvs import gbvs_saliency
-
-        return gbvs_saliency
-    if name in ("spectral", "spectral_residual"):
-        from .saliency_spectral import spectral_residual_saliency
-
-        return spectral_residual_saliency
-    raise ValueError(f"unknown saliency model {name!r}; expected 'gbvs' or 'spectral'")

@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from cgstore.retrieval.imageio import read_image, resize_square
-from cgstore.retrieval.saliency_gbvs import (
+from cgstore.retrieval.saliency.gbvs import (
     _column_normalise,
     activation,
     gbvs_saliency,
-    normalisation,
+    normalise_activation,
     power_iteration,
 )
-from cgstore.retrieval.saliency_spectral import spectral_residual_saliency
+from cgstore.retrieval.saliency.spectral import spectral_residual_saliency
 
 MODELS = [gbvs_saliency, spectral_residual_saliency]
 
@@ -88,7 +88,7 @@ def test_activation_is_the_principal_eigenvector_of_the_chain():
     vals, vecs = np.linalg.eig(mk)
     v = np.real(vecs[:, np.argmin(np.abs(vals - 1))])
     np.testing.assert_allclose(a.ravel(), v / v.sum(), atol=1e-10)
-    n = normalisation(a, 0.06)
+    n = normalise_activation(a, 0.06)
     w2 = a.ravel()[:, None] * np.exp(-d2 / (2 * (0.06 * 5.5) ** 2))
     vals, vecs = np.linalg.eig(w2 / w2.sum(0))
     v = np.real(vecs[:, np.argmin(np.abs(vals - 1))])
@@ -115,3 +115,57 @@ def test_column_normalisation_of_an_edgeless_graph_has_no_nan():
 def test_unknown_solver():
     with pytest.raises(ValueError, match="unknown solver 'magic'"):
         gbvs_saliency(_blob(), solver="magic")
+
+
+def _attenuate_reference(data, border):
+    """attenuateBordersGBVS.m transcribed line by line (1-based ranges)."""
+    result = np.array(data, dtype=float)
+    rows, cols = result.shape
+    if border * 2 > rows:
+        border = rows // 2
+    if border * 2 > cols:
+        border = cols // 2
+    if border < 1:
+        return result
+    for n in range(1, border + 1):
+        c = n / (border + 1)
+        result[n - 1, :] *= c
+        result[rows - n, :] *= c
+    for n in range(1, border + 1):
+        c = n / (border + 1)
+        result[:, n - 1] *= c
+        result[:, cols - n] *= c
+    return result
+
+
+@pytest.mark.parametrize(("shape", "border"), [((20, 31), 4), ((25, 25), 13), ((3, 9), 2)])
+def test_attenuate_borders_equals_the_matlab_code(shape, border):
+    from cgstore.retrieval.saliency.gbvs import attenuate_borders
+
+    x = np.random.default_rng(0).random(shape)
+    assert np.allclose(attenuate_borders(x, border), _attenuate_reference(x, border), atol=0)
+
+
+@pytest.mark.parametrize("normalisation", ["power", "graph"])
+def test_gbvs_default_is_the_release_pipeline(normalisation):
+    """Master map = attenuate_4(sum over channels of mean(A^1.5)), the release's defaults."""
+    from cgstore.retrieval.saliency.gbvs import attenuate_borders, feature_maps
+    from cgstore.retrieval.weights import normalise_map
+
+    img = _blob()
+    maps = feature_maps(img, map_shape=(32, 32), border_px=13)
+    master = np.zeros((32, 32))
+    for channel in maps.values():
+        acc = np.zeros((32, 32))
+        for f in channel:
+            if np.ptp(f) > 1e-6 * max(1.0, np.abs(f).max()):
+                a = activation(f, 0.15)
+                acc += a**1.5 if normalisation == "power" else normalise_activation(a, 0.06)
+        master += acc / len(channel)
+    ref = normalise_map(attenuate_borders(master, 4))
+    got = gbvs_saliency(img, blur_frac=0.0, return_master=True, normalisation=normalisation)
+    assert np.allclose(got, ref, atol=1e-12)
+    if normalisation == "power":
+        assert np.allclose(gbvs_saliency(img, blur_frac=0.0, return_master=True), ref)
+    with pytest.raises(ValueError, match="unknown GBVS normalisation"):
+        gbvs_saliency(img, normalisation="itti")

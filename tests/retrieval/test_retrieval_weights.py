@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from cgstore.formats.errors import NumericalError
+from cgstore.retrieval.saliency import saliency_model
 from cgstore.retrieval.weights import (
     apply_threshold,
     matrix_of_weights,
     normalise_map,
-    saliency_model,
 )
 
 

@@ -5,10 +5,15 @@ intensity and orientation (Gabor at 0/45/90/135 deg) channels computed at
 pyramid levels 2-4 and resized to a master map whose larger side is 32;
 activation by the equilibrium distribution of a Markov chain whose edge
 weights are ``|M(i) - M(j)| F(i, j)`` (``sigma = 0.15`` x the mean map side),
-normalisation by a second chain with weights ``A(j) F(i, j)`` (sigma fraction
-0.06); channel maps are the mean of their feature maps, the master map their
-sum, blurred (sigma = 0.02 x the larger side), resized to the image and
-normalised to [0, 1].
+normalisation ``A.^1.5`` (the release's default ``normalizationType = 1``,
+``graphsalapply`` algtype 4; ``normalisation="graph"`` runs the paper's second
+chain with weights ``A(j) F(i, j)``, sigma fraction 0.06, the release's type 2);
+Gabor energies are attenuated over 13 px at each border and the master map
+over 4 px (``attenuateBordersGBVS``, :func:`attenuate_borders`); channel maps
+are the mean of their feature maps, the master map their sum, blurred
+(sigma = 0.02 x the larger side), resized to the image and normalised to [0, 1].
+One difference remains: the Gabor energy is ``sqrt(f0^2 + f90^2)`` where the
+release sums ``|f0| + |f90|``.
 
 Equilibrium distributions. Both chains are reversible, so their equilibria
 have closed forms: with symmetric weights ``w_ij`` the stationary distribution
@@ -36,8 +41,8 @@ import numpy as np
 from cgstore.formats.errors import NumericalError
 from numba import njit
 
-from .imageio import as_rgb_uint8
-from .weights import normalise_map
+from ..imageio import as_rgb_uint8
+from ..weights import normalise_map
 
 #: The parameters GBVS uses by default (stored with an index).
 GBVS_DEFAULTS: dict[str, object] = {
@@ -47,7 +52,13 @@ GBVS_DEFAULTS: dict[str, object] = {
     "sigma_frac_norm": 0.06,
     "gabor_angles_deg": (0.0, 45.0, 90.0, 135.0),
     "blur_frac": 0.02,
+    "normalisation": "power",
+    "border_orientation_px": 13,
+    "border_master_px": 4,
 }
+
+#: Normalisations of an activation map: the release's type 1 (default) and type 2.
+NORMALISATIONS = ("power", "graph")
 
 # Opponent axes of DKL space as linear RGB combinations (luminance, L-M, S-(L+M)).
 _DKL = np.array([[0.299, 0.587, 0.114], [0.5, -0.5, 0.0], [-0.25, -0.25, 0.5]])
@@ -165,7 +176,7 @@ def activation(
     return equilibrium(wts, solver=solver, **kw).reshape(h, w)
 
 
-def normalisation(
+def normalise_activation(
     act: np.ndarray, sigma_frac: float = 0.06, *, solver: str = "exact", **kw: object
 ) -> np.ndarray:
     """GBVS normalisation of an (h, w) activation map: equilibrium of ``A_i F_ij``."""
@@ -178,6 +189,33 @@ def normalisation(
     a = act.ravel().astype(np.float64)
     wts = a[:, None] * _falloff(h, w, sigma)
     return equilibrium(wts, solver=solver, **kw).reshape(h, w)
+
+
+def attenuate_borders(data: np.ndarray, border: int) -> np.ndarray:
+    """Linearly attenuate ``border`` pixels on every side (``attenuateBordersGBVS``).
+
+    Row/column ``i`` from an edge (0-based, ``i < border``) is multiplied by
+    ``(i + 1) / (border + 1)``; a border wider than half the map is cut to
+    ``floor(side / 2)`` (Walther's SaliencyToolbox, used by the GBVS release).
+
+    Examples
+    --------
+    >>> attenuate_borders(np.ones((1, 5)), 2).tolist()
+    [[1.0, 1.0, 1.0, 1.0, 1.0]]
+    >>> attenuate_borders(np.ones((5, 5)), 2)[2].round(3).tolist()
+    [0.333, 0.667, 1.0, 0.667, 0.333]
+    """
+    out = np.array(data, dtype=np.float64, copy=True)
+    h, w = out.shape
+    b = min(int(border), h // 2, w // 2)
+    if b < 1:
+        return out
+    c = np.arange(1, b + 1) / (b + 1.0)
+    out[:b] *= c[:, None]
+    out[h - 1 - np.arange(b)] *= c[:, None]
+    out[:, :b] *= c[None, :]
+    out[:, w - 1 - np.arange(b)] *= c[None, :]
+    return out
 
 
 def _pyramid(img: np.ndarray, levels: tuple[int, ...]) -> dict[int, np.ndarray]:
@@ -211,8 +249,13 @@ def feature_maps(
     map_shape: tuple[int, int],
     levels: tuple[int, ...] = (2, 3, 4),
     gabor_angles_deg: tuple[float, ...] = (0.0, 45.0, 90.0, 135.0),
+    border_px: int = 13,
 ) -> dict[str, list[np.ndarray]]:
-    """GBVS raw feature maps per channel (``"D"``, ``"I"``, ``"O"``), each of ``map_shape``."""
+    """GBVS raw feature maps per channel (``"D"``, ``"I"``, ``"O"``), each of ``map_shape``.
+
+    Orientation maps are attenuated over ``border_px`` at their pyramid level
+    (0: not at all), as the release's ``O_orientation`` does.
+    """
     import cv2
 
     rgb = as_rgb_uint8(image).astype(np.float64) / 255.0
@@ -231,7 +274,8 @@ def feature_maps(
         maps["D"].append(to_map(np.ascontiguousarray(p[:, :, 1])))
         maps["D"].append(to_map(np.ascontiguousarray(p[:, :, 2])))
         for ang in gabor_angles_deg:
-            maps["O"].append(to_map(_gabor_energy(lum, np.deg2rad(ang))))
+            energy = _gabor_energy(lum, np.deg2rad(ang))
+            maps["O"].append(to_map(attenuate_borders(energy, border_px)))
     return maps
 
 
@@ -244,6 +288,9 @@ def gbvs_saliency(
     sigma_frac_norm: float = 0.06,
     gabor_angles_deg: tuple[float, ...] = (0.0, 45.0, 90.0, 135.0),
     blur_frac: float = 0.02,
+    normalisation: str = "power",
+    border_orientation_px: int = 13,
+    border_master_px: int = 4,
     solver: str = "exact",
     max_iter: int = 1000,
     tol: float = 1e-10,
@@ -266,6 +313,12 @@ def gbvs_saliency(
         Orientations of the Gabor channel, degrees.
     blur_frac
         Sigma of the final blur as a fraction of the master map's larger side.
+    normalisation
+        ``"power"``: ``A.^1.5`` (the release's default); ``"graph"``: the
+        equilibrium of the normalisation chain (the paper's section 2.3).
+    border_orientation_px, border_master_px
+        Linear border attenuation of the Gabor maps and of the master map,
+        pixels (13 and 4 in the release; 0 turns it off).
     solver
         ``"exact"`` (closed-form equilibria) or ``"power"`` (capped power iteration).
     max_iter, tol
@@ -288,11 +341,19 @@ def gbvs_saliency(
     """
     import cv2
 
+    if normalisation not in NORMALISATIONS:
+        raise ValueError(f"unknown GBVS normalisation {normalisation!r}; expected power or graph")
     rgb = as_rgb_uint8(image)
     h, w = rgb.shape[:2]
     scale = max_map_side / max(h, w)
     hm, wm = max(1, round(h * scale)), max(1, round(w * scale))
-    maps = feature_maps(rgb, map_shape=(hm, wm), levels=levels, gabor_angles_deg=gabor_angles_deg)
+    maps = feature_maps(
+        rgb,
+        map_shape=(hm, wm),
+        levels=levels,
+        gabor_angles_deg=gabor_angles_deg,
+        border_px=border_orientation_px,
+    )
     kw = {"solver": solver, "max_iter": max_iter, "tol": tol}
     master = np.zeros((hm, wm))
     for channel_maps in maps.values():
@@ -301,8 +362,13 @@ def gbvs_saliency(
             # flat (up to OpenCV's float32 pyramid rounding): no edges, no information
             if np.ptp(fmap) <= 1e-6 * max(1.0, float(np.abs(fmap).max())):
                 continue
-            acc += normalisation(activation(fmap, sigma_frac_act, **kw), sigma_frac_norm, **kw)
+            act = activation(fmap, sigma_frac_act, **kw)
+            if normalisation == "power":
+                acc += act**1.5
+            else:
+                acc += normalise_activation(act, sigma_frac_norm, **kw)
         master += acc / len(channel_maps)
+    master = attenuate_borders(master, border_master_px)
     if not np.all(np.isfinite(master)):
         raise NumericalError("gbvs: master map contains NaN or Inf")
     sigma = blur_frac * max(hm, wm)

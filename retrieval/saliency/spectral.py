@@ -1,6 +1,6 @@
 """Spectral-residual saliency (Hou & Zhang, CVPR 2007): the fast comparison model.
 
-Same interface as :func:`retrieval.saliency_gbvs.gbvs_saliency`: an image in,
+Same interface as :func:`retrieval.saliency.gbvs.gbvs_saliency`: an image in,
 an (H, W) float64 map in [0, 1] out (a flat map is returned as ones).
 """
 
@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .imageio import as_rgb_uint8, to_gray
-from .weights import normalise_map
+from ..imageio import as_rgb_uint8, to_gray
+from ..weights import normalise_map
 
 
 def spectral_residual_saliency(
