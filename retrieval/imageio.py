@@ -2,7 +2,10 @@
 
 Every descriptor is computed on a square RGB ``uint8`` image of side
 ``image_size`` (200 px in de Melo et al., section 4.2). Greyscale files are
-expanded to R=G=B, alpha is dropped.
+expanded to R=G=B, alpha is dropped, and the EXIF ``Orientation`` tag (a phone
+photo stored sideways) is applied, as every viewer does, so a rotated, tagged
+copy of an indexed photo describes like the photo. :func:`structure_problem`
+names images with nothing to describe (constant, all black, a few pixels).
 """
 
 from __future__ import annotations
@@ -80,7 +83,76 @@ def read_image(path: str | os.PathLike) -> np.ndarray:
         img = img[:, :, ::-1]
     elif img.ndim == 3 and img.shape[2] == 4:
         img = img[:, :, [2, 1, 0]]
-    return as_rgb_uint8(img)
+    return as_rgb_uint8(apply_orientation(img, exif_orientation(path)))
+
+
+def exif_orientation(path: str | os.PathLike) -> int:
+    """The EXIF ``Orientation`` tag (1-8) of an image file; 1 when absent or unreadable.
+
+    Only the header is parsed (Pillow), the pixels are not decoded.
+    """
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(path) as im:
+            value = int(im.getexif().get(0x0112, 1))
+    except (OSError, UnidentifiedImageError, ValueError, SyntaxError):
+        return 1
+    return value if 1 <= value <= 8 else 1
+
+
+def apply_orientation(image: np.ndarray, orientation: int) -> np.ndarray:
+    """Turn a decoded (H, W[, C]) array upright for EXIF ``Orientation`` 1-8.
+
+    Same results as ``PIL.ImageOps.exif_transpose`` (tested for all eight).
+
+    Examples
+    --------
+    >>> a = np.arange(6).reshape(2, 3)
+    >>> apply_orientation(a, 6).tolist()  # stored rotated 90 deg counter-clockwise
+    [[3, 0], [4, 1], [5, 2]]
+    """
+    a = np.asarray(image)
+    ops = {
+        1: lambda x: x,
+        2: lambda x: x[:, ::-1],
+        3: lambda x: x[::-1, ::-1],
+        4: lambda x: x[::-1],
+        5: lambda x: x.swapaxes(0, 1),
+        6: lambda x: np.rot90(x, -1),
+        7: lambda x: np.rot90(x, 2).swapaxes(0, 1),
+        8: lambda x: np.rot90(x, 1),
+    }
+    return np.ascontiguousarray(ops.get(int(orientation), ops[1])(a))
+
+
+#: Images with a side below this many pixels have no structure to describe (one HOG cell).
+MIN_SIDE_PX = 8
+
+
+def structure_problem(image: np.ndarray) -> str:
+    """Why an image has nothing to describe, or ``""`` when it has structure.
+
+    ``"constant"``: every pixel equal (all black, all white, a flat colour):
+    every descriptor is the same for all such images, so they tie and rank
+    arbitrarily. ``"tiny"``: a side below :data:`MIN_SIDE_PX` pixels (a 1 x 1
+    image is a constant image resized).
+
+    Examples
+    --------
+    >>> structure_problem(np.zeros((50, 60, 3), np.uint8))
+    'constant'
+    >>> structure_problem(np.zeros((1, 1, 3), np.uint8))
+    'tiny'
+    >>> structure_problem(np.eye(20, dtype=np.uint8) * 255)
+    ''
+    """
+    a = np.asarray(image)
+    if a.shape[0] < MIN_SIDE_PX or a.shape[1] < MIN_SIDE_PX:
+        return "tiny"
+    if a.size == 0 or a.min() == a.max():
+        return "constant"
+    return ""
 
 
 def resize_square(image: np.ndarray, size: int = 200) -> np.ndarray:

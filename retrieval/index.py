@@ -4,7 +4,10 @@
 paths, or from a CSV), computes every descriptor of every image in worker
 processes, trains the visual vocabulary (k-means) on a seeded sample, and
 writes one validated ``descriptors`` dataset. Unreadable images are reported
-and skipped, never fatal.
+and skipped, never fatal. Images with no structure (constant, all black,
+under 8 px a side: they tie with each other and rank arbitrarily) are
+indexed, marked in the ``structure`` variable and reported (refused with
+``strict``).
 
 Resuming: when ``out`` already holds an index built with the same parameters,
 images whose path and SHA-256 are already there are skipped, changed ones are
@@ -30,7 +33,7 @@ import numpy as np
 from cgstore.formats.errors import CgstoreError, FormatError, StoreError
 
 from .describe import Parameters, describe_image
-from .imageio import IMAGE_EXTENSIONS, read_image, sha256_file
+from .imageio import IMAGE_EXTENSIONS, read_image, sha256_file, structure_problem
 
 #: Default group of the index in its store.
 DEFAULT_GROUP = "descriptors"
@@ -55,6 +58,7 @@ class BuildReport:
     new: int = 0
     skipped: int = 0
     failed: list[tuple[str, str]] = field(default_factory=list)
+    no_structure: list[tuple[str, str]] = field(default_factory=list)
     seconds: float = 0.0
 
     @property
@@ -158,6 +162,7 @@ def _describe_job(args: tuple[int, str, dict, np.ndarray | None, bool]) -> tuple
     try:
         img = read_image(path)
         out = describe_image(img, params, vocab, keep_sift=keep_sift)
+        out["structure"] = structure_problem(img)
     except CgstoreError as exc:
         return pos, str(exc)
     except Exception as exc:  # noqa: BLE001 - a broken image must never stop a build
@@ -249,8 +254,9 @@ def write_index(
 ) -> None:
     """Write (atomically replace) an index from in-memory rows.
 
-    ``rows`` holds ``label``, ``domain``, ``source``, ``checksum`` and the
-    descriptor arrays (``image`` first), ``weights`` and ``vocabulary``.
+    ``rows`` holds ``label``, ``domain``, ``source``, ``checksum``, optionally
+    ``structure``, the descriptor arrays (``image`` first), ``weights`` and
+    ``vocabulary``.
     """
     from cgstore.formats import store
     from cgstore.formats.schemas import descriptors as schema
@@ -266,6 +272,8 @@ def write_index(
         desc["gist"] = g.reshape(
             g.shape[0], -1, len(params.gist_orientations), params.gist_orientations[0]
         )
+    if rows.get("structure") is not None:
+        desc["structure"] = np.asarray(rows["structure"], dtype=str)
     if rows.get("vocabulary") is not None:
         desc["vocabulary"] = np.asarray(rows["vocabulary"], dtype=np.float32)
     ds = schema.from_numpy(
@@ -336,6 +344,7 @@ def build_index(
     checkpoint_every: int = 256,
     compression: str | None = None,
     force: bool = False,
+    strict: bool = False,
     progress: bool = False,
 ) -> BuildReport:
     """Index every image under ``inputs`` into the store ``out``.
@@ -361,6 +370,10 @@ def build_index(
         HDF5 compression (``gzip:4`` default, ``none`` for the fastest search).
     force
         Rebuild from scratch even if ``out`` holds an index.
+    strict
+        Refuse (:class:`FormatError`) an image with no structure (constant,
+        all black, smaller than 8 px a side) instead of indexing it marked
+        in the ``structure`` variable and listed in ``report.no_structure``.
     progress
         Progress bar on stderr (terminals only).
 
@@ -380,7 +393,7 @@ def build_index(
             f"{'/'.join(sorted(IMAGE_EXTENSIONS))} files, in domain/class/ folders for labels"
         )
     report = BuildReport()
-    rows: dict[str, list] = {k: [] for k in ("label", "domain", "source", "checksum")}
+    rows: dict[str, list] = {k: [] for k in ("label", "domain", "source", "checksum", "structure")}
     for k in (*params.descriptors, "weights"):
         rows[k] = []
     vocab = None
@@ -394,6 +407,7 @@ def build_index(
                 "rebuild it, or the same --descriptors/--saliency/--words to resume"
             )
         vocab = old.get("vocabulary")
+        old.setdefault("structure", np.full(len(old["source"]), "", dtype=object))
         for i in range(len(old["source"])):
             for k in rows:
                 rows[k].append(old[k][i])
@@ -426,6 +440,7 @@ def build_index(
             pool,
             report,
             progress,
+            strict,
             checkpoint_every,
             lambda: _checkpoint(outp, params, rows, vocab, group, compression),
         )
@@ -460,6 +475,7 @@ def _describe_all(
     pool: Any,
     report: BuildReport,
     progress: bool,
+    strict: bool,
     checkpoint_every: int,
     checkpoint: Callable[[], None],
 ) -> None:
@@ -477,10 +493,18 @@ def _describe_all(
                 if isinstance(res, str):
                     report.failed.append((str(rec.path), res))
                     return
+                if res["structure"]:
+                    if strict:
+                        raise FormatError(
+                            f"{rec.path}: {res['structure']} image, nothing to describe "
+                            "(refused in strict mode)"
+                        )
+                    report.no_structure.append((str(rec.path), res["structure"]))
                 rows["label"].append(rec.label)
                 rows["domain"].append(rec.domain)
                 rows["source"].append(str(rec.path))
                 rows["checksum"].append(digest)
+                rows["structure"].append(res["structure"])
                 for k in (*params.descriptors, "weights"):
                     rows[k].append(np.asarray(res[k]))
                 report.new += 1

@@ -5,21 +5,27 @@ from __future__ import annotations
 import base64
 import html
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from cgstore.formats.errors import StoreError
+from cgstore.formats.errors import FormatError, StoreError
 
 from .describe import METRIC_OF, describe_image, query_weights, va_sp_sift
-from .imageio import read_image
+from .imageio import read_image, sha256_file, structure_problem
 from .index import DEFAULT_GROUP
 from .search import search_sharded, search_store
 
 
 @dataclass
 class QueryResult:
-    """A ranked list: scores, indices, labels, domains and source paths, best first."""
+    """A ranked list: scores, indices, labels, domains and source paths, best first.
+
+    ``structure`` is ``""`` for a query with structure, else why it has none
+    (see :func:`retrieval.imageio.structure_problem`); ``is_self`` marks the
+    results that are the query file itself (same SHA-256); ``excluded_self``
+    counts those left out with ``exclude_self``.
+    """
 
     query_path: str
     query_image: np.ndarray
@@ -30,6 +36,9 @@ class QueryResult:
     labels: list[str]
     domains: list[str]
     sources: list[str]
+    is_self: list[bool] = field(default_factory=list)
+    structure: str = ""
+    excluded_self: int = 0
 
 
 def query_image(
@@ -43,6 +52,8 @@ def query_image(
     group: str = DEFAULT_GROUP,
     scheduler: str | None = None,
     shards: int = 4,
+    exclude_self: bool = False,
+    strict: bool = False,
 ) -> QueryResult:
     """Describe ``image_path`` with the index's parameters and search the index.
 
@@ -50,6 +61,10 @@ def query_image(
     (:func:`retrieval.search.search_store`); with ``scheduler`` (a Dask
     distributed address) it runs as ``shards`` shards on that cluster
     (:func:`retrieval.search.search_sharded`).
+
+    ``exclude_self`` leaves out indexed copies of the query file (same
+    SHA-256); ``strict`` refuses (:class:`FormatError`) a query with no
+    structure, which otherwise is answered with ``result.structure`` set.
     """
     import h5py
     from cgstore.formats import store
@@ -75,7 +90,18 @@ def query_image(
             )
 
         labels, domains, sources = strings("label"), strings("domain"), strings("source")
+        checksums = strings("checksum")
     img = read_image(image_path)
+    problem = structure_problem(img)
+    if problem and strict:
+        raise FormatError(
+            f"{image_path}: {problem} image, nothing to describe (refused in strict mode)"
+        )
+    digest = sha256_file(image_path)
+    selves = np.flatnonzero(checksums.astype(str) == digest)
+    k_asked = k
+    if exclude_self:
+        k = k + selves.size
     d = describe_image(img, params, vocab)
     weights = None
     if descriptor == "spsift":
@@ -113,17 +139,23 @@ def query_image(
             )
     idx = res.indices[0]
     ok = idx >= 0
-    idx = idx[ok]
+    if exclude_self:
+        ok &= ~np.isin(idx, selves)
+    scores = res.scores[0][ok][:k_asked]
+    idx = idx[ok][:k_asked]
     return QueryResult(
         str(image_path),
         img,
         d["saliency"],
         res.metric,
-        res.scores[0][ok],
+        scores,
         idx,
         [str(labels[i]) for i in idx],
         [str(domains[i]) for i in idx],
         [str(sources[i]) for i in idx],
+        [bool(np.isin(i, selves)) for i in idx],
+        problem,
+        int(selves.size) if exclude_self else 0,
     )
 
 

@@ -53,6 +53,14 @@ SCHEMA = Schema(
             description="SHA-256 of the image file",
         ),
         Var(
+            "structure",
+            ("image",),
+            dtypes=(STRING,),
+            coord=True,
+            required=False,
+            description="'' for an image with structure, else why it has none: constant, tiny",
+        ),
+        Var(
             "gist",
             ("image", "gist_cell", "scale", "orientation"),
             dtypes=_DESC,

@@ -29,9 +29,10 @@ def test_build_query_evaluate(tmp_path, capsys):
         == 0
     )
     msg = capsys.readouterr().out
-    assert "4 images indexed (4 new, 0 already there, 0 unreadable)" in msg
+    assert "4 images indexed (4 new, 0 already there, 0 unreadable, 0 without structure)" in msg
     assert main(["index", "build", str(tree), str(out), "--words", "8", "--workers", "1"]) == 0
-    assert "(0 new, 4 already there, 0 unreadable) in" in (msg := capsys.readouterr().out)
+    msg = capsys.readouterr().out
+    assert "(0 new, 4 already there, 0 unreadable, 0 without structure) in" in msg
     assert "nothing new to index" in msg
 
     query = sorted((tree / "sketch" / "house").iterdir())[0]
