@@ -10,7 +10,8 @@ descriptors need, concatenated along ``weight_cell``:
 
 * ``grid``: N x N (8 x 8) over the whole image -- GIST cells and the
   VA-SP-SIFT keypoint filter;
-* ``hog``: one weight per HOG cell (23 x 23 over pixels 8..192).
+* ``hog``: one weight per HOG cell (25 x 25 over the whole 200 px image with
+  the paper's ``hog_grid="vlfeat"``; 23 x 23 over pixels 8..192 with ``"voc"``).
 
 Thresholds (0.2 SP-SIFT, 0 GIST, 0.3 NHOG, section 4.2) are applied at query
 time with :func:`retrieval.weights.apply_threshold`.
@@ -19,14 +20,16 @@ time with :func:`retrieval.weights.apply_threshold`.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+from functools import partial
 from typing import Any
 
 import numpy as np
-from cgstore.formats.errors import SchemaError
+from cgstore.formats.errors import ParameterError, SchemaError
 
-from .fhog import fhog, hog_grid, hog_weight_region, nhog
-from .gist import gist
+from .fhog import HOG_GRIDS, fhog, hog_grid, hog_weight_region, nhog
+from .gist import GIST_GREYS, gist
 from .imageio import resize_square
 from .saliency import saliency_model
 from .sift_pyramid import dense_sift, sp_sift
@@ -41,6 +44,14 @@ METRIC_OF = {
     "gist": "sqeuclidean",
     "nhog": "canberra",
     "fhog": "canberra",
+}
+
+#: Settings an index written before they existed was built with (read back by ``from_json``).
+LEGACY_PARAMETERS: dict[str, Any] = {
+    "gist_grey": "luminance",
+    "gist_rescale": False,
+    "hog_grid": "voc",
+    "gbvs_release": False,
 }
 
 #: Which weight grid each descriptor uses.
@@ -59,14 +70,23 @@ class Parameters:
         Descriptors to compute, from :data:`DESCRIPTORS`.
     saliency
         Saliency model (``"gbvs"`` or ``"spectral"``).
+    gbvs_release
+        GBVS as the MATLAB release runs it (``A.^1.5``, border attenuation);
+        ``False``: the paper's graph normalisation, no border attenuation.
     weight_grid
         N of the N x N matrix of weights for GIST and VA-SP-SIFT (8).
     thresholds
         T of Algorithm 1 per descriptor.
     gist_grid, gist_orientations, gist_fc, gist_boundary_extension
         GIST settings (8 x 8 cells, 4 scales x 8 orientations, fc 4, 32 px padding).
+    gist_grey, gist_rescale
+        GIST's grey image: LMgist's mean of RGB rescaled to 0-255 (``"mean"``,
+        ``True``) or luminance as is (``"luminance"``, ``False``).
     hog_cell
-        FHOG cell side, pixels (8; 23 x 23 cells on 200 px, border cells dropped).
+        FHOG cell side, pixels (8).
+    hog_grid
+        ``"vlfeat"``: vl_hog's 25 x 25 cells on 200 px (the paper's 625);
+        ``"voc"``: voc-release / dlib's 23 x 23 (border cells dropped).
     sift_patch, sift_step, words, pyramid_levels
         Dense SIFT patch and grid spacing (16, 8 px), vocabulary size (400) and
         spatial-pyramid levels (3).
@@ -79,6 +99,7 @@ class Parameters:
     image_size: int = 200
     descriptors: tuple[str, ...] = ("spsift", "gist", "nhog")
     saliency: str = "gbvs"
+    gbvs_release: bool = True
     weight_grid: int = 8
     thresholds: dict[str, float] = field(
         default_factory=lambda: {"spsift": 0.2, "gist": 0.0, "nhog": 0.3, "fhog": 0.3}
@@ -87,7 +108,10 @@ class Parameters:
     gist_orientations: tuple[int, ...] = (8, 8, 8, 8)
     gist_fc: float = 4.0
     gist_boundary_extension: int = 32
+    gist_grey: str = "mean"
+    gist_rescale: bool = True
     hog_cell: int = 8
+    hog_grid: str = "vlfeat"
     sift_patch: int = 16
     sift_step: int = 8
     words: int = 400
@@ -108,17 +132,32 @@ class Parameters:
         if self.dtype not in ("float32", "float16"):
             raise SchemaError(f"descriptor dtype must be float32 or float16, got {self.dtype!r}")
         saliency_model(self.saliency)  # raises on an unknown model
+        if self.hog_grid not in HOG_GRIDS:
+            raise ParameterError(
+                f"hog_grid must be one of {', '.join(HOG_GRIDS)}, got {self.hog_grid!r}"
+            )
+        if self.gist_grey not in GIST_GREYS:
+            raise ParameterError(
+                f"gist_grey must be one of {', '.join(GIST_GREYS)}, got {self.gist_grey!r}"
+            )
+
+    def saliency_function(self) -> Callable[[np.ndarray], np.ndarray]:
+        """The saliency model with this index's settings."""
+        fn = saliency_model(self.saliency)
+        if self.saliency == "gbvs" and not self.gbvs_release:
+            return partial(fn, normalisation="graph", border_orientation_px=0, border_master_px=0)
+        return fn
 
     def weight_layout(self) -> dict[str, dict[str, Any]]:
         """Offset, grid side and pixel region of each weight grid along ``weight_cell``."""
         s = self.image_size
-        rows, _ = hog_grid(s, s, self.hog_cell)
+        rows, _ = hog_grid(s, s, self.hog_cell, self.hog_grid)
         return {
             "grid": {"offset": 0, "grid": self.weight_grid, "region": [0, s, 0, s]},
             "hog": {
                 "offset": self.weight_grid**2,
                 "grid": rows,
-                "region": list(hog_weight_region(s, s, self.hog_cell)),
+                "region": list(hog_weight_region(s, s, self.hog_cell, self.hog_grid)),
             },
         }
 
@@ -132,7 +171,11 @@ class Parameters:
         d = asdict(self)
         d["weight_layout"] = self.weight_layout()
         d["metric_of"] = {k: METRIC_OF[k] for k in self.descriptors}
-        d["hog_grid_convention"] = "round(side/cell)-2 cells (border dropped): 23x23 on 200 px"
+        d["hog_grid_convention"] = (
+            "round(side/cell) cells (vl_hog): 25x25 on 200 px"
+            if self.hog_grid == "vlfeat"
+            else "round(side/cell)-2 cells (border dropped): 23x23 on 200 px"
+        )
         d["gist_boundary"] = "symmetric padding (LMgist)"
         return d
 
@@ -142,7 +185,7 @@ class Parameters:
         if isinstance(doc, str):
             doc = json.loads(doc)
         names = set(cls.__dataclass_fields__)
-        kw = {k: v for k, v in doc.items() if k in names}
+        kw = {**LEGACY_PARAMETERS, **{k: v for k, v in doc.items() if k in names}}
         for key in ("descriptors", "gist_orientations"):
             if key in kw:
                 kw[key] = tuple(kw[key])
@@ -209,7 +252,7 @@ def describe_image(
         ``nhog``/``fhog`` (cells, 31), ``spsift`` (bins,).
     """
     img = resize_square(image, params.image_size)
-    sal = saliency_model(params.saliency)(img)
+    sal = params.saliency_function()(img)
     out: dict[str, Any] = {"saliency": sal, "weights": raw_weights(sal, params)}
     if "gist" in params.descriptors:
         out["gist"] = gist(
@@ -218,9 +261,11 @@ def describe_image(
             orientations_per_scale=tuple(params.gist_orientations),
             prefilter_fc=params.gist_fc,
             boundary_extension=params.gist_boundary_extension,
+            grey=params.gist_grey,
+            rescale=params.gist_rescale,
         )
     if "nhog" in params.descriptors or "fhog" in params.descriptors:
-        h = fhog(img, params.hog_cell)
+        h = fhog(img, params.hog_cell, params.hog_grid)
         h = h.reshape(-1, h.shape[-1])
         if "fhog" in params.descriptors:
             out["fhog"] = h

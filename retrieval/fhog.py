@@ -5,13 +5,18 @@ contrast-insensitive bins and 4 texture (gradient-energy) features, each
 normalised by the four 2 x 2-cell blocks around it and truncated at 0.2
 (Felzenszwalb et al., TPAMI 2010, as in voc-release ``features.cc``).
 
-Cell-grid convention: the classic one. An H x W image has
-``round(H / cell)`` x ``round(W / cell)`` histogram cells and the border
-cells are dropped, so a 200 x 200 image gives 23 x 23 = 529 HOG cells
-(16 399 dims), the same as dlib / ``pyfhog``; de Melo et al. quote 25 x 25
-= 625, the grid before dropping the border. HOG cell (r, c) covers pixels
-``[(r + 1) cell, (r + 2) cell)``, which is where the matrix of weights of the
-VA-NHOG variant is computed (:func:`hog_weight_region`).
+Cell grids (:data:`HOG_GRIDS`). ``"voc"``: voc-release / dlib / ``pyfhog``:
+an H x W image has ``round(H / cell)`` x ``round(W / cell)`` histogram cells
+and the border cells are dropped, so 200 x 200 gives 23 x 23 = 529 cells
+(16 399 dims); cell (r, c) covers pixels ``[(r + 1) cell, (r + 2) cell)``.
+``"vlfeat"``: VLFeat ``vl_hog`` (UoCTTI variant, the paper's MATLAB
+reference) keeps every one of the ``round(side / cell)`` cells: 25 x 25 = 625
+at 200 px, de Melo et al.'s 625 cells (19 375 dims); cell (r, c) covers
+``[r cell, (r + 1) cell)``. cgstore computes it as the voc features of the
+image edge-replicated by one cell on each side, so the grid and the 31
+features are vl_hog's while the border cells' block normalisation is
+voc-release's (not bit-identical to vl_hog there). The matrix of weights of
+VA-NHOG is computed over the pixels the cells cover (:func:`hog_weight_region`).
 """
 
 from __future__ import annotations
@@ -23,6 +28,8 @@ from .imageio import as_rgb_uint8
 
 #: Number of features per HOG cell.
 FHOG_BINS = 31
+#: HOG cell-grid conventions: voc-release (border dropped) and VLFeat vl_hog (all cells).
+HOG_GRIDS = ("voc", "vlfeat")
 
 _DIRS = np.array(
     [
@@ -39,18 +46,34 @@ _DIRS = np.array(
 )
 
 
-def hog_grid(height: int, width: int, cell_size: int = 8) -> tuple[int, int]:
-    """(rows, cols) of HOG cells of an image: ``round(side / cell) - 2`` (at least 0)."""
+def _check_grid(grid: str) -> None:
+    if grid not in HOG_GRIDS:
+        raise ValueError(f"unknown HOG grid {grid!r}; expected one of {', '.join(HOG_GRIDS)}")
+
+
+def hog_grid(height: int, width: int, cell_size: int = 8, grid: str = "voc") -> tuple[int, int]:
+    """(rows, cols) of HOG cells: ``round(side / cell) - 2`` (``"voc"``) or ``round(side / cell)``.
+
+    Examples
+    --------
+    >>> hog_grid(200, 200), hog_grid(200, 200, grid="vlfeat")
+    ((23, 23), (25, 25))
+    """
+    _check_grid(grid)
+    drop = 2 if grid == "voc" else 0
     return (
-        max(int(height / cell_size + 0.5) - 2, 0),
-        max(int(width / cell_size + 0.5) - 2, 0),
+        max(int(height / cell_size + 0.5) - drop, 0),
+        max(int(width / cell_size + 0.5) - drop, 0),
     )
 
 
-def hog_weight_region(height: int, width: int, cell_size: int = 8) -> tuple[int, int, int, int]:
+def hog_weight_region(
+    height: int, width: int, cell_size: int = 8, grid: str = "voc"
+) -> tuple[int, int, int, int]:
     """Pixel box ``(y0, y1, x0, x1)`` covered by the HOG cells (for the matrix of weights)."""
-    r, c = hog_grid(height, width, cell_size)
-    return cell_size, cell_size * (r + 1), cell_size, cell_size * (c + 1)
+    r, c = hog_grid(height, width, cell_size, grid)
+    off = cell_size if grid == "voc" else 0
+    return off, off + cell_size * r, off, off + cell_size * c
 
 
 @njit(cache=True)
@@ -163,7 +186,7 @@ def _fhog_kernel(img: np.ndarray, cell: int, dirs: np.ndarray) -> np.ndarray:
     return out
 
 
-def fhog(image: np.ndarray, cell_size: int = 8) -> np.ndarray:
+def fhog(image: np.ndarray, cell_size: int = 8, grid: str = "voc") -> np.ndarray:
     """Felzenszwalb HOG of an RGB (or grey) image.
 
     The gradient of each pixel is the one of the colour channel with the largest
@@ -176,6 +199,8 @@ def fhog(image: np.ndarray, cell_size: int = 8) -> np.ndarray:
         (H, W[, 3]) image, intensities 0-255 (``uint8``) or float in [0, 1].
     cell_size
         Cell side, pixels (8).
+    grid
+        ``"voc"`` (border cells dropped) or ``"vlfeat"`` (every cell, vl_hog's grid).
 
     Returns
     -------
@@ -186,9 +211,17 @@ def fhog(image: np.ndarray, cell_size: int = 8) -> np.ndarray:
     --------
     >>> fhog(np.zeros((200, 200, 3), np.uint8)).shape
     (23, 23, 31)
+    >>> fhog(np.zeros((200, 200, 3), np.uint8), grid="vlfeat").shape
+    (25, 25, 31)
     """
+    _check_grid(grid)
     img = as_rgb_uint8(image)
-    return _fhog_kernel(img, int(cell_size), _DIRS)
+    c = int(cell_size)
+    if grid == "vlfeat":
+        img = np.pad(img, ((c, c), (c, c), (0, 0)), mode="edge")
+        rows, cols = hog_grid(image.shape[0], image.shape[1], c, grid)
+        return _fhog_kernel(img, c, _DIRS)[:rows, :cols]
+    return _fhog_kernel(img, c, _DIRS)
 
 
 def nhog(hog: np.ndarray) -> np.ndarray:

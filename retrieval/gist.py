@@ -1,6 +1,9 @@
 """GIST (Oliva & Torralba 2006), following Torralba's ``LMgist`` reference code.
 
-Greyscale image (0-255) -> prefiltering (log, whitening with a Gaussian
+Grey image: by default as ``LMgist`` makes it, the mean of R, G and B, then
+rescaled so its minimum is 0 and its maximum 255 (``grey="luminance"`` and
+``rescale=False`` give ITU-R 601 luminance without the rescale, what
+cgstore did before) -> prefiltering (log, whitening with a Gaussian
 high-pass of cut-off ``fc = 4`` cycles/image, local contrast normalisation),
 all in the Fourier domain -> energy of a bank of ``scales`` x ``orientations``
 Gabor filters defined in the Fourier domain -> mean energy in each cell of an
@@ -20,7 +23,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .imageio import to_gray
+from .imageio import as_rgb_uint8, to_gray
 
 #: Parameters of the GIST descriptor used in de Melo et al. (stored with an index).
 GIST_DEFAULTS: dict[str, object] = {
@@ -28,7 +31,33 @@ GIST_DEFAULTS: dict[str, object] = {
     "orientations_per_scale": (8, 8, 8, 8),
     "prefilter_fc": 4.0,
     "boundary_extension": 32,
+    "grey": "mean",
+    "rescale": True,
 }
+
+#: Grey conversions: LMgist's mean of RGB, or ITU-R 601 luminance.
+GIST_GREYS = ("mean", "luminance")
+
+
+def gist_grey(image: np.ndarray, grey: str = "mean", rescale: bool = True) -> np.ndarray:
+    """The (H, W) float64 grey image, 0-255, that GIST filters.
+
+    Examples
+    --------
+    >>> gist_grey(np.array([[[10, 20, 30], [20, 40, 60]]], np.uint8)).tolist()
+    [[0.0, 255.0]]
+    """
+    if grey not in GIST_GREYS:
+        raise ValueError(f"unknown GIST grey {grey!r}; expected mean or luminance")
+    if grey == "mean":
+        g = as_rgb_uint8(image).astype(np.float64).mean(axis=2)
+    else:
+        g = to_gray(image) * 255.0
+    if rescale:
+        g = g - g.min()
+        top = g.max()
+        g = 255.0 * g / top if top > 0 else g
+    return g
 
 
 @lru_cache(maxsize=8)
@@ -98,6 +127,8 @@ def gist(
     orientations_per_scale: tuple[int, ...] = (8, 8, 8, 8),
     prefilter_fc: float = 4.0,
     boundary_extension: int = 32,
+    grey: str = "mean",
+    rescale: bool = True,
 ) -> np.ndarray:
     """GIST descriptor of an image.
 
@@ -113,6 +144,8 @@ def gist(
         Cut-off of the whitening filter, cycles per image.
     boundary_extension
         Symmetric padding before the Gabor bank, pixels (0: circular boundary).
+    grey, rescale
+        Grey conversion and 0-255 rescale (:func:`gist_grey`; LMgist's by default).
 
     Returns
     -------
@@ -126,8 +159,7 @@ def gist(
     """
     if len(set(orientations_per_scale)) != 1:
         raise ValueError("orientations_per_scale must be equal for every scale")
-    gray = to_gray(image) * 255.0
-    img = prefilter(gray, prefilter_fc)
+    img = prefilter(gist_grey(image, grey, rescale), prefilter_fc)
     b = int(boundary_extension)
     if b:
         img = np.pad(img, b, mode="symmetric")

@@ -151,3 +151,30 @@ def test_kmeans_recovers_separated_clusters():
     assert np.sqrt(d.min(1)).max() < 1.0
     with pytest.raises(ValueError, match="cannot make 500 words"):
         kmeans_vocabulary(x, 500)
+
+
+def test_vlfeat_grid_keeps_the_border_cells(pacs_dir):
+    """vl_hog's 25 x 25 grid: its inner cells are the voc cells, bit for bit."""
+    img = resize_square(read_image(sorted((pacs_dir / "photo" / "dog").iterdir())[0]), 200)
+    voc, vl = fhog(img), fhog(img, grid="vlfeat")
+    assert vl.shape == (25, 25, 31) and hog_grid(200, 200, grid="vlfeat") == (25, 25)
+    assert hog_weight_region(200, 200, grid="vlfeat") == (0, 200, 0, 200)
+    assert np.array_equal(vl[2:-2, 2:-2], voc[1:-1, 1:-1])
+    assert np.abs(vl[1:-1, 1:-1] - voc).max() > 0  # only the outer ring's normalisation moves
+    with pytest.raises(ValueError, match="unknown HOG grid"):
+        fhog(img, grid="dalal")
+
+
+def test_gist_rescales_like_lmgist(pacs_dir):
+    """LMgist stretches the grey image to 0-255: a brightness offset changes nothing."""
+    from cgstore.retrieval.gist import gist_grey
+
+    img = resize_square(read_image(sorted((pacs_dir / "photo" / "dog").iterdir())[0]), 64)
+    dim = (img // 2).astype(np.uint8)  # 0..127
+    bright = dim + np.uint8(100)  # 100..227: log(I + 1) alone is not offset-invariant
+    assert np.allclose(gist(dim), gist(bright), rtol=1e-9, atol=1e-12)
+    assert not np.allclose(gist(dim, rescale=False), gist(bright, rescale=False), rtol=1e-3)
+    rgb = img.astype(np.float64)
+    assert np.allclose(gist_grey(img, "mean", rescale=False), rgb.mean(axis=2))
+    lum = gist_grey(img, "luminance", rescale=False)
+    assert np.allclose(lum, rgb @ [0.299, 0.587, 0.114])

@@ -94,7 +94,7 @@ def test_evaluate_every_method_and_table(tiny_index):
 
 def test_evaluate_errors(tiny_index):
     _, out = tiny_index
-    with pytest.raises(StoreError, match="no images of domain cartoon"):
+    with pytest.raises(StoreError, match="no images of query domain cartoon"):
         evaluate_index(out, query_domains=("cartoon",))
     with pytest.raises(StoreError, match="no descriptor for sift"):
         evaluate_index(out, methods=("sift",))

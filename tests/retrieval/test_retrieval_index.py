@@ -21,9 +21,9 @@ def test_index_contents(tiny_index, tiny_params):
     assert params == tiny_params
     n = 12
     assert a["gist"].shape == (n, 64, 4, 8)
-    assert a["nhog"].shape == (n, 529, 31) and a["fhog"].shape == (n, 529, 31)
+    assert a["nhog"].shape == (n, 625, 31) and a["fhog"].shape == (n, 625, 31)
     assert a["spsift"].shape == (n, 12 * 21)
-    assert a["weights"].shape == (n, 64 + 529)
+    assert a["weights"].shape == (n, 64 + 625)
     assert a["vocabulary"].shape == (12, 128)
     assert sorted(set(a["domain"])) == ["photo", "sketch"]
     assert sorted(set(a["label"])) == ["dog", "house"]
@@ -44,7 +44,7 @@ def test_index_opens_in_plain_xarray_and_records_parameters(tiny_index):
     try:
         doc = json.loads(ds.attrs["parameters"])
         assert doc["thresholds"] == {"spsift": 0.2, "gist": 0.0, "nhog": 0.3, "fhog": 0.3}
-        assert doc["weight_layout"]["hog"] == {"offset": 64, "grid": 23, "region": [8, 192, 8, 192]}
+        assert doc["weight_layout"]["hog"] == {"offset": 64, "grid": 25, "region": [0, 200, 0, 200]}
         assert doc["gist_boundary_extension"] == 32 and doc["sift_step"] == 8
         assert int(ds.attrs["image_size"]) == 200
         assert ds.nhog.dims == ("image", "hog_cell", "hog_bin")
@@ -152,3 +152,21 @@ def test_bad_parameters():
         Parameters(descriptors=("sift",))
     with pytest.raises(Exception, match="float32 or float16"):
         Parameters(dtype="float64")
+
+
+def test_an_index_written_before_the_faithful_defaults_reads_back_as_built():
+    """Parameters without hog_grid / gist_grey / gbvs_release are the old conventions."""
+    old = Parameters().to_json()
+    for key in ("hog_grid", "gist_grey", "gist_rescale", "gbvs_release"):
+        old.pop(key)
+    p = Parameters.from_json(old)
+    assert (p.hog_grid, p.gist_grey, p.gist_rescale, p.gbvs_release) == (
+        "voc",
+        "luminance",
+        False,
+        False,
+    )
+    assert p.weight_layout()["hog"]["grid"] == 23
+    new = Parameters.from_json(Parameters().to_json())
+    assert (new.hog_grid, new.gist_grey, new.gbvs_release) == ("vlfeat", "mean", True)
+    assert new.weight_layout()["hog"]["grid"] == 25
