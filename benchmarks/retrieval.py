@@ -65,8 +65,9 @@ def subset_tree(src: Path, dst: Path, per_class: int) -> Path:
 
 
 def protocol(tree: Path, out: Path, args) -> dict:
+    """Build the index and run :func:`retrieval.evaluate.evaluate`: means, intervals, VA tests."""
     from cgstore.retrieval.describe import Parameters
-    from cgstore.retrieval.evaluate import DISPLAY, evaluate_index
+    from cgstore.retrieval.evaluate import DISPLAY, evaluate
     from cgstore.retrieval.index import build_index
 
     params = Parameters(
@@ -86,45 +87,179 @@ def protocol(tree: Path, out: Path, args) -> dict:
         compression="none",
     )
     build_s = time.perf_counter() - t0
-    ks = (10, 30)
-    rows = evaluate_index(out, ks=ks, methods=PAPER_METHODS)
-    tables = []
-    for dom in dict.fromkeys(r.query_domain for r in rows):
-        sub = [r for r in rows if r.query_domain == dom]
-        table = [
-            {
-                "method": DISPLAY[r.method],
-                "P@10": r.precision[10],
-                "P@30": r.precision[30],
-                "AP@10": r.average_precision[10],
-                "AP@30": r.average_precision[30],
-            }
-            for r in sub
-        ]
-        tables.append((dom, sub[0].n_queries, table))
-    gains = []
-    for dom, _, table in tables:
-        by = {t["method"]: t for t in table}
-        for d in ("SP-SIFT", "GIST", "NHOG"):
-            gains.append(
-                {
-                    "query domain": dom,
-                    "descriptor": d,
-                    "P@10 gain": by["VA-" + d]["P@10"] - by[d]["P@10"],
-                    "P@30 gain": by["VA-" + d]["P@30"] - by[d]["P@30"],
-                    "AP@10 gain": by["VA-" + d]["AP@10"] - by[d]["AP@10"],
-                    "AP@30 gain": by["VA-" + d]["AP@30"] - by[d]["AP@30"],
-                }
-            )
     return {
         "images": report.indexed,
         "unreadable": report.failed,
         "build_seconds": build_s,
         "images_per_second": report.indexed / build_s,
         "workers": args.workers,
-        "tables": [{"query_domain": d, "queries": n, "rows": t} for d, n, t in tables],
-        "va_gain": gains,
+        **evaluation_tables(out, DISPLAY, evaluate, seed=args.seed),
     }
+
+
+def evaluation_tables(index: Path, display: dict, evaluate, seed: int = 0) -> dict:
+    """Tables 1-3 shape with 95% intervals, per-domain VA gains with paired tests, AP fits."""
+    ks = (10, 30)
+    ev = evaluate(index, ks=ks, methods=PAPER_METHODS, seed=seed)
+    tables = []
+    for dom in dict.fromkeys(r.query_domain for r in ev.rows):
+        sub = [r for r in ev.rows if r.query_domain == dom]
+        table = []
+        for r in sub:
+            row = {"method": display[r.method]}
+            for k in ks:
+                lo, hi = r.interval[f"P@{k}"]
+                row[f"P@{k}"] = f"{r.precision[k]:.3f} [{lo:.3f}, {hi:.3f}]"
+                lo, hi = r.interval[f"AP@{k}"]
+                row[f"AP@{k}"] = f"{r.average_precision[k]:.3f} [{lo:.3f}, {hi:.3f}]"
+            table.append(row)
+        tables.append({"query_domain": dom, "queries": sub[0].n_queries, "rows": table})
+    gains = [
+        {
+            "query domain": c.query_domain,
+            "descriptor": display[c.descriptor],
+            "metric": c.metric,
+            "gain [95% CI]": f"{c.gain:+.3f} [{c.gain_low:+.3f}, {c.gain_high:+.3f}]",
+            "p randomisation": c.p_randomisation,
+            "p t-test": c.p_t_test,
+        }
+        for c in ev.comparisons
+        if c.metric == "P@10"
+    ]
+    return {
+        "tables": tables,
+        "va_gain": gains,
+        "comparisons": ev.to_json()["comparisons"],
+        "settings": ev.settings,
+        "ap_fit": ap_normalisation_fit(index, evaluate, seed),
+    }
+
+
+#: AP@30 / AP@10 of the paper's tables (UFU-DDD, no distractors; 6 methods x 3 query domains).
+PAPER_AP = {
+    "photo": [(0.46, 0.29), (0.64, 0.39), (0.58, 0.36), (0.79, 0.46), (0.53, 0.35), (0.83, 0.50)],
+    "sketch": [(0.31, 0.20), (0.43, 0.25), (0.43, 0.26), (0.57, 0.34), (0.41, 0.26), (0.65, 0.41)],
+    "painting": [
+        (0.38, 0.24),
+        (0.50, 0.31),
+        (0.44, 0.26),
+        (0.58, 0.34),
+        (0.43, 0.28),
+        (0.60, 0.37),
+    ],
+}
+
+
+def ap_normalisation_fit(index: Path, evaluate, seed: int = 0) -> list[dict]:
+    """Which AP@k divisor the paper's numbers fit: the bound and the @30/@10 ratio.
+
+    With R = 49 relevant images per query (UFU-DDD: 50 per class), AP@10 / R
+    can never exceed 10 / 49 = 0.204, yet the paper reports up to 0.83; the two
+    other divisors are compared by the ratio AP@30 / AP@10 measured here.
+    """
+    paper = [b / a for rows in PAPER_AP.values() for a, b in rows]
+    paper_max10 = max(a for rows in PAPER_AP.values() for a, _ in rows)
+    out = []
+    for norm in ("R", "min(k,R)", "hits"):
+        ev = evaluate(
+            index,
+            ks=(10, 30),
+            methods=PAPER_METHODS,
+            ap_normalisation=norm,
+            n_resamples=200,
+            seed=seed,
+        )
+        ratios = [r.average_precision[30] / r.average_precision[10] for r in ev.rows]
+        top10 = max(r.average_precision[10] for r in ev.rows)
+        out.append(
+            {
+                "AP divisor": norm,
+                "AP@30/AP@10 measured (median)": float(np.median(ratios)),
+                "AP@30/AP@10 paper (median)": float(np.median(paper)),
+                "largest AP@10 measured": top10,
+                "largest AP@10 possible with R=49": 10 / 49 if norm == "R" else 1.0,
+                "paper's largest AP@10": paper_max10,
+            }
+        )
+    return out
+
+
+#: Faithful choices: (name, paper, reference implementation, cgstore before, Parameters change).
+CHOICES = (
+    (
+        "GBVS normalisation and borders",
+        "GBVS (Harel et al. 2007)",
+        "MATLAB release: A.^1.5 (normalizationType 1), attenuateBordersGBVS 13 px (Gabor) / 4 px",
+        "graph normalisation chain, no border attenuation",
+        {"gbvs_release": False},
+    ),
+    (
+        "GIST grey image",
+        "GIST (LMgist)",
+        "LMgist: mean of RGB, rescaled to 0-255 before prefiltering",
+        "ITU-R 601 luminance, no rescale",
+        {"gist_grey": "luminance", "gist_rescale": False},
+    ),
+    (
+        "HOG cell grid",
+        "625 cells of 8 x 8 px, 25 x 25 grid, 31 bins",
+        "VLFeat vl_hog (UoCTTI): 25 x 25 cells at 200 px",
+        "voc-release / dlib grid: 23 x 23 (border cells dropped)",
+        {"hog_grid": "voc"},
+    ),
+)
+FAITHFUL_METHODS = ("gist", "va-gist", "nhog", "va-nhog")
+
+
+def faithfulness(index: Path, tmp: Path, seed: int = 0) -> list[dict]:
+    """P@10 of each faithful choice against the previous one, on the same images.
+
+    For each choice the images of ``index`` are re-described (GIST, NHOG, the
+    matrices of weights) with that one setting reverted and written as a second
+    index; both are evaluated with the same queries, and the P@10 difference
+    (faithful minus previous, mean over the query domains) is reported per method.
+    """
+    from dataclasses import replace
+
+    from cgstore.retrieval.describe import describe_image
+    from cgstore.retrieval.evaluate import DISPLAY, evaluate
+    from cgstore.retrieval.imageio import read_image
+    from cgstore.retrieval.index import read_index, write_index
+
+    params, a = read_index(index)
+    base = evaluate(index, ks=(10,), methods=FAITHFUL_METHODS, n_resamples=1000, seed=seed)
+    rows = []
+    for name, paper, reference, before, change in CHOICES:
+        old = replace(params, descriptors=("gist", "nhog"), **change)
+        t0 = time.perf_counter()
+        described = [describe_image(read_image(src), old) for src in a["source"]]
+        arrays = {k: a[k] for k in ("label", "domain", "source", "checksum")}
+        for k in ("gist", "nhog", "weights"):
+            arrays[k] = np.stack([d[k] for d in described])
+        path = tmp / f"variant_{len(rows)}.h5"
+        write_index(path, old, arrays, compression="none")
+        ev = evaluate(path, ks=(10,), methods=FAITHFUL_METHODS, n_resamples=1000, seed=seed)
+        effect = {}
+        for m in FAITHFUL_METHODS:
+            now = np.mean([r.precision[10] for r in base.rows if r.method == m])
+            was = np.mean([r.precision[10] for r in ev.rows if r.method == m])
+            effect[m] = now - was
+        rows.append(
+            {
+                "choice": name,
+                "paper": paper,
+                "reference implementation": reference,
+                "cgstore": "as the reference (default)",
+                "cgstore before": before,
+                "P@10 effect (default minus before)": ", ".join(
+                    f"{DISPLAY[m]} {v:+.3f}" for m, v in effect.items()
+                ),
+                "effect": effect,
+                "seconds": time.perf_counter() - t0,
+            }
+        )
+        print(f"  {name}: {rows[-1]['P@10 effect (default minus before)']}", flush=True)
+    return rows
 
 
 def _timeit(fn, repeats: int) -> tuple[float, float, float, object]:
@@ -223,12 +358,25 @@ def _faiss_from_store(path: Path, variable: str, make):
     return index
 
 
+FAISS_NOTE = "faiss is not installed (optional: pip install -e '.[bench]')"
+
+
+def _faiss():
+    """The faiss module, or None when the optional peer is not installed."""
+    try:
+        import faiss
+    except ImportError:
+        return None
+    return faiss
+
+
 def _latency_at(n: int, path: Path, q: dict, w: dict, repeats: int) -> list[dict]:
     """Latency rows at ``n`` images of one synthetic store: streamed, packed, FAISS."""
     import gc
 
-    import faiss
     from cgstore.retrieval.search import PackedIndex, search_store
+
+    faiss = _faiss()
 
     slow = max(3, repeats // 4) if n > 20_000 else repeats  # streamed and FAISS at 100k
     rows, ours = [], {}
@@ -290,6 +438,9 @@ def _latency_at(n: int, path: Path, q: dict, w: dict, repeats: int) -> list[dict
         )
         del packed
         gc.collect()
+    if faiss is None:
+        print(f"  {n:>7} FAISS rows skipped: {FAISS_NOTE}", flush=True)
+        return rows
     canberra = _faiss_from_store(path, "nhog", lambda d: faiss.IndexFlat(d, faiss.METRIC_Canberra))
     timing = _timeit(partial(canberra.search, q["nhog"].reshape(1, -1), 10), slow)
     ids = timing[3][1]
@@ -312,11 +463,12 @@ def _latency_at(n: int, path: Path, q: dict, w: dict, repeats: int) -> list[dict
 
 def latency(index: Path, tmp: Path, sizes: list[int], repeats: int, seed: int) -> dict:
     """Query latency of cgstore's search and FAISS at each size, on synthetic stores."""
-    import faiss
     from cgstore.retrieval.describe import query_weights
     from cgstore.retrieval.index import read_index
 
-    faiss.omp_set_num_threads(2)
+    faiss = _faiss()
+    if faiss is not None:
+        faiss.omp_set_num_threads(2)
     params, a = read_index(index)
     base = {
         "nhog": a["nhog"].astype(np.float32),
@@ -352,6 +504,7 @@ def latency(index: Path, tmp: Path, sizes: list[int], repeats: int, seed: int) -
         "rows": rows,
         "stores": stores,
         "query_active_cells": active,
+        "faiss": "present" if faiss is not None else f"rows skipped: {FAISS_NOTE}",
         "peak_rss_GiB": _peak_rss_gib(),
     }
 
@@ -379,60 +532,94 @@ def plot(rows: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
-def report(proto: dict, lat: dict, args, load: tuple[str, str]) -> str:
-    """The markdown report: Tables 1-3 shape per query domain, VA gains, throughput, latency."""
+def report(proto: dict, lat: dict | None, faith: list | None, args, load: tuple) -> str:
+    """The markdown report: Tables 1-3 shape per query domain, VA tests, faithfulness, latency."""
     md = [
         f"# Retrieval benchmark ({'quick' if args.quick else 'full'}), {proto['images']} images",
         "",
         f"Machine: {os.cpu_count()} CPUs; load average (1, 5, 15 min) before: {load[0]}; "
-        f"after: {load[1]}. Peak RSS {lat['peak_rss_GiB']:.2f} GiB.",
-        "",
-        "## Indexing throughput",
-        "",
-        markdown_table(
-            [
-                {
-                    "images": proto["images"],
-                    "workers": args.workers,
-                    "seconds": proto["build_seconds"],
-                    "images/s": proto["images_per_second"],
-                    "pipeline": f"GBVS + SP-SIFT ({args.words} words) + GIST + NHOG",
-                }
-            ],
-            ["images", "workers", "seconds", "images/s", "pipeline"],
-        ),
+        f"after: {load[1]}.",
         "",
     ]
+    if proto.get("build_seconds"):
+        md += [
+            "## Indexing throughput",
+            "",
+            markdown_table(
+                [
+                    {
+                        "images": proto["images"],
+                        "workers": args.workers,
+                        "seconds": proto["build_seconds"],
+                        "images/s": proto["images_per_second"],
+                        "pipeline": f"GBVS + SP-SIFT ({args.words} words) + GIST + NHOG",
+                    }
+                ],
+                ["images", "workers", "seconds", "images/s", "pipeline"],
+            ),
+            "",
+        ]
+    st = proto["settings"]
+    md.append(
+        f"Means over queries with {st['confidence']:.0%} percentile bootstrap intervals "
+        f"({st['n_resamples']} resamples, seed {st['seed']}); AP@k divided by "
+        f"{st['ap_normalisation']}; ranked: {st['ranked']}.\n"
+    )
     for t in proto["tables"]:
         md += [
-            f"## Queries from {t['query_domain']} ({t['queries']} images), index: all domains",
+            f"## Queries from {t['query_domain']} ({t['queries']} images)",
             "",
             markdown_table(t["rows"], ["method", "P@10", "P@30", "AP@10", "AP@30"]),
             "",
         ]
     md += [
-        "## VA gain per domain (VA minus plain; positive = VA helps)",
+        "## VA gain at P@10 per domain (VA minus plain, paired by query)",
         "",
         markdown_table(
             proto["va_gain"],
-            ["query domain", "descriptor", "P@10 gain", "P@30 gain", "AP@10 gain", "AP@30 gain"],
+            ["query domain", "descriptor", "gain [95% CI]", "p randomisation", "p t-test"],
         ),
         "",
-        "## Synthetic stores (real descriptors replicated with noise, streamed in chunks)",
+        "## Which AP@k divisor the paper's tables fit",
         "",
-        markdown_table(lat["stores"], ["images", "store_GiB", "write_s", "write_MiB_per_s"]),
+        markdown_table(proto["ap_fit"], list(proto["ap_fit"][0])),
         "",
-        "## Query latency, one query, k = 10",
-        "",
-        f"VA query: {lat['query_active_cells']['nhog']:.0%} of the NHOG cells and "
-        f"{lat['query_active_cells']['gist']:.0%} of the GIST cells have non-zero weight. "
-        "cpu_ms = CPU time of all threads (wall ~ cpu_ms / 2 on 2 free cores). "
-        "Streamed: the store read block by block at every query (from the page cache here).",
-        "",
-        markdown_table(
-            lat["rows"], ["method", "search", "images", "median_ms", "p95_ms", "cpu_ms", "check"]
-        ),
     ]
+    if faith:
+        md += [
+            "## Faithful choices: effect on P@10 (mean over query domains)",
+            "",
+            markdown_table(
+                faith,
+                [
+                    "choice",
+                    "paper",
+                    "reference implementation",
+                    "cgstore before",
+                    "P@10 effect (default minus before)",
+                ],
+            ),
+            "",
+        ]
+    if lat:
+        md += [
+            "## Synthetic stores (real descriptors replicated with noise, streamed in chunks)",
+            "",
+            markdown_table(lat["stores"], ["images", "store_GiB", "write_s", "write_MiB_per_s"]),
+            "",
+            "## Query latency, one query, k = 10",
+            "",
+            f"VA query: {lat['query_active_cells']['nhog']:.0%} of the NHOG cells and "
+            f"{lat['query_active_cells']['gist']:.0%} of the GIST cells have non-zero weight. "
+            "cpu_ms = CPU time of all threads (wall ~ cpu_ms / 2 on 2 free cores). "
+            "Streamed: the store read block by block at every query (from the page cache). "
+            f"Peak RSS {lat['peak_rss_GiB']:.2f} GiB. FAISS: {lat['faiss']}.",
+            "",
+            markdown_table(
+                lat["rows"],
+                ["method", "search", "images", "median_ms", "p95_ms", "cpu_ms", "check"],
+            ),
+        ]
     return "\n".join(md) + "\n"
 
 
@@ -440,12 +627,17 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="small subset, small vocabulary")
     ap.add_argument("--images", type=Path, default=PACS, help="domain/class/file image tree")
+    ap.add_argument("--index", type=Path, help="evaluate this built index instead of building")
     ap.add_argument("--distractors", type=Path, nargs="*", default=[])
     ap.add_argument("--saliency", default="gbvs", choices=["gbvs", "spectral"])
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--sizes", type=int, nargs="*", help="indexed images of the latency rows")
     ap.add_argument("--repeats", type=int, help="timed queries per row (default 5, full: 20)")
+    ap.add_argument("--no-latency", action="store_true", help="skip the query-latency part")
+    ap.add_argument(
+        "--faithfulness", action="store_true", help="measure each faithful choice's P@10 effect"
+    )
     ap.add_argument("--tmp", type=Path, help="folder of the synthetic stores (default: $TMPDIR)")
     args = ap.parse_args(argv)
     args.words = 50 if args.quick else 400
@@ -453,20 +645,37 @@ def main(argv: list[str] | None = None) -> None:
     sizes = args.sizes or ([1_000, 10_000] if args.quick else [1_000, 10_000, 100_000])
     repeats = args.repeats or (5 if args.quick else 20)
     load_before = " ".join(f"{x:.2f}" for x in os.getloadavg())
+    lat = faith = None
     with tempfile.TemporaryDirectory(dir=args.tmp) as tmp:
-        tree = subset_tree(args.images, Path(tmp) / "tree", 3) if args.quick else args.images
-        out = Path(tmp) / "index.h5"
-        proto = protocol(tree, out, args)
-        print(f"indexed {proto['images']} images at {proto['images_per_second']:.2f}/s", flush=True)
-        lat = latency(out, Path(tmp), sizes, repeats, args.seed)
+        if args.index:
+            from cgstore.retrieval.evaluate import DISPLAY, evaluate
+            from cgstore.retrieval.index import read_index
+
+            out = args.index
+            proto = {
+                "images": len(read_index(out)[1]["source"]),
+                **evaluation_tables(out, DISPLAY, evaluate, seed=args.seed),
+            }
+        else:
+            tree = subset_tree(args.images, Path(tmp) / "tree", 3) if args.quick else args.images
+            out = Path(tmp) / "index.h5"
+            proto = protocol(tree, out, args)
+            print(f"indexed {proto['images']} images at {proto['images_per_second']:.2f}/s")
+        if args.faithfulness:
+            faith = faithfulness(out, Path(tmp), args.seed)
+        if not args.no_latency:
+            lat = latency(out, Path(tmp), sizes, repeats, args.seed)
     load_after = " ".join(f"{x:.2f}" for x in os.getloadavg())
-    md = report(proto, lat, args, (load_before, load_after))
+    md = report(proto, lat, faith, args, (load_before, load_after))
     print(md)
     name = "retrieval_quick" if args.quick else "retrieval"
-    path = save(name, {"protocol": proto, "latency": lat, "quick": args.quick})
+    path = save(
+        name, {"protocol": proto, "latency": lat, "faithfulness": faith, "quick": args.quick}
+    )
     (RESULTS / f"{name}.md").write_text(md)
-    plot(lat["rows"], RESULTS / f"{name}.png")
-    print(f"\nwrote {path}, {RESULTS / (name + '.md')} and {RESULTS / (name + '.png')}")
+    if lat:
+        plot(lat["rows"], RESULTS / f"{name}.png")
+    print(f"\nwrote {path} and {RESULTS / (name + '.md')}")
 
 
 if __name__ == "__main__":
