@@ -184,7 +184,8 @@ def ap_normalisation_fit(index: Path, evaluate, seed: int = 0) -> list[dict]:
     return out
 
 
-#: Faithful choices: (name, paper, reference implementation, cgstore before, Parameters change).
+#: Faithful choices: name, paper, reference implementation, cgstore before, the Parameters
+#: change that reverts it, and the stored arrays that change.
 CHOICES = (
     (
         "GBVS normalisation and borders",
@@ -192,6 +193,7 @@ CHOICES = (
         "MATLAB release: A.^1.5 (normalizationType 1), attenuateBordersGBVS 13 px (Gabor) / 4 px",
         "graph normalisation chain, no border attenuation",
         {"gbvs_release": False},
+        ("weights",),
     ),
     (
         "GIST grey image",
@@ -199,6 +201,7 @@ CHOICES = (
         "LMgist: mean of RGB, rescaled to 0-255 before prefiltering",
         "ITU-R 601 luminance, no rescale",
         {"gist_grey": "luminance", "gist_rescale": False},
+        ("gist",),
     ),
     (
         "HOG cell grid",
@@ -206,6 +209,7 @@ CHOICES = (
         "VLFeat vl_hog (UoCTTI): 25 x 25 cells at 200 px",
         "voc-release / dlib grid: 23 x 23 (border cells dropped)",
         {"hog_grid": "voc"},
+        ("nhog", "weights"),
     ),
 )
 FAITHFUL_METHODS = ("gist", "va-gist", "nhog", "va-nhog")
@@ -214,28 +218,47 @@ FAITHFUL_METHODS = ("gist", "va-gist", "nhog", "va-nhog")
 def faithfulness(index: Path, tmp: Path, seed: int = 0) -> list[dict]:
     """P@10 of each faithful choice against the previous one, on the same images.
 
-    For each choice the images of ``index`` are re-described (GIST, NHOG, the
-    matrices of weights) with that one setting reverted and written as a second
-    index; both are evaluated with the same queries, and the P@10 difference
-    (faithful minus previous, mean over the query domains) is reported per method.
+    For each choice the arrays it changes (GIST, NHOG or the matrices of
+    weights) are recomputed for the images of ``index`` with that one setting
+    reverted, the others copied, and written as a second index; both are
+    evaluated with the same queries, and the P@10 difference (faithful minus
+    previous, mean over the query domains) is reported per method.
     """
     from dataclasses import replace
 
-    from cgstore.retrieval.describe import describe_image
+    from cgstore.retrieval.describe import raw_weights
     from cgstore.retrieval.evaluate import DISPLAY, evaluate
-    from cgstore.retrieval.imageio import read_image
+    from cgstore.retrieval.fhog import fhog, nhog
+    from cgstore.retrieval.gist import gist
+    from cgstore.retrieval.imageio import read_image, resize_square
     from cgstore.retrieval.index import read_index, write_index
+
+    def redescribe(src: str, p, part: str) -> np.ndarray:
+        img = resize_square(read_image(src), p.image_size)
+        if part == "weights":
+            return raw_weights(p.saliency_function()(img), p)
+        if part == "gist":
+            return gist(
+                img,
+                grid=p.gist_grid,
+                orientations_per_scale=tuple(p.gist_orientations),
+                prefilter_fc=p.gist_fc,
+                boundary_extension=p.gist_boundary_extension,
+                grey=p.gist_grey,
+                rescale=p.gist_rescale,
+            )
+        return nhog(fhog(img, p.hog_cell, p.hog_grid).reshape(-1, 31))
 
     params, a = read_index(index)
     base = evaluate(index, ks=(10,), methods=FAITHFUL_METHODS, n_resamples=1000, seed=seed)
     rows = []
-    for name, paper, reference, before, change in CHOICES:
+    for name, paper, reference, before, change, parts in CHOICES:
         old = replace(params, descriptors=("gist", "nhog"), **change)
         t0 = time.perf_counter()
-        described = [describe_image(read_image(src), old) for src in a["source"]]
-        arrays = {k: a[k] for k in ("label", "domain", "source", "checksum")}
-        for k in ("gist", "nhog", "weights"):
-            arrays[k] = np.stack([d[k] for d in described])
+        arrays = {k: a[k] for k in ("label", "domain", "source", "checksum", "gist", "nhog")}
+        arrays["weights"] = a["weights"]
+        for part in parts:
+            arrays[part] = np.stack([redescribe(str(s), old, part) for s in a["source"]])
         path = tmp / f"variant_{len(rows)}.h5"
         write_index(path, old, arrays, compression="none")
         ev = evaluate(path, ks=(10,), methods=FAITHFUL_METHODS, n_resamples=1000, seed=seed)
