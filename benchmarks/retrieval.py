@@ -4,8 +4,12 @@
    (default ``../shared/data/images/pacs_subset``, 4 domains x 7 classes):
    every image of a query domain queries the whole index (itself excluded);
    P@k and AP@k at k = 10, 30 for SP-SIFT, GIST, NHOG with and without visual
-   attention (GBVS), one table per query domain in the shape of Tables 1-3,
-   and the VA gain per domain. Optional distractor folders (``--distractors``).
+   attention (GBVS), one table per query domain in the shape of Tables 1-3
+   with 95 % bootstrap intervals over queries, the VA gain per domain with
+   paired randomisation and t-tests, and which AP@k divisor the paper's
+   numbers fit. Optional distractor folders (``--distractors``).
+   ``--faithfulness``: P@10 effect of each faithful choice (GBVS ``A.^1.5``
+   and borders, LMgist's grey image, vl_hog's 25 x 25 grid) on the same images.
 2. Indexing throughput (images/s) of ``build_index`` with 2 worker processes.
 3. Query latency (median, p95 over repeats) of one query at 1k, 10k, 100k
    indexed images: real descriptors replicated with noise are streamed block
@@ -15,8 +19,9 @@
    Canberra NHOG (plain and VA), weighted Euclidean VA-GIST and SP-SIFT
    intersection, beside FAISS ``IndexFlat(METRIC_Canberra)`` and ``IndexFlatIP``
    filled from the same store in the same run (top-1 agreement reported; one
-   FAISS index in memory at a time). Target: one weighted-Canberra NHOG query
-   over 10k images < 50 ms on 2 cores.
+   FAISS index in memory at a time; without the optional ``faiss`` those rows
+   are skipped with a note). Target: one weighted-Canberra NHOG query over 10k
+   images < 50 ms on 2 cores.
 
 Measured (2026-12-16, under the benchmark lock, other jobs loading the 2 cores):
 full run 10 min 14 s (load 5-7.5, 100k store 10 GiB written in 87 s); quick run at
@@ -27,6 +32,7 @@ cells active) 56.0 ms median packed float32 and 47.4 ms packed float16, against
     python benchmarks/retrieval.py            # full PACS subset, 400 words, 1k/10k/100k
     python benchmarks/retrieval.py --quick    # 3 images per class, 50 words, 1k/10k
     python benchmarks/retrieval.py --quick --sizes 1000 --repeats 2   # smoke test
+    python benchmarks/retrieval.py --index pacs.h5 --no-latency --faithfulness
 """
 
 from __future__ import annotations
@@ -44,6 +50,7 @@ import numpy as np
 _HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(_HERE))
 from _report import RESULTS, markdown_table, save  # noqa: E402
+from _retrieval_protocol import evaluation_tables, faithfulness  # noqa: E402
 
 # this script is called retrieval.py: keep its folder off sys.path so that
 # ``import retrieval`` finds the package, not the script
@@ -51,7 +58,6 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
 sys.path.insert(0, str(_HERE.parent))
 
 PACS = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "images" / "pacs_subset"
-PAPER_METHODS = ("spsift", "va-spsift", "gist", "va-gist", "nhog", "va-nhog")
 
 
 def subset_tree(src: Path, dst: Path, per_class: int) -> Path:
@@ -95,194 +101,6 @@ def protocol(tree: Path, out: Path, args) -> dict:
         "workers": args.workers,
         **evaluation_tables(out, DISPLAY, evaluate, seed=args.seed),
     }
-
-
-def evaluation_tables(index: Path, display: dict, evaluate, seed: int = 0) -> dict:
-    """Tables 1-3 shape with 95% intervals, per-domain VA gains with paired tests, AP fits."""
-    ks = (10, 30)
-    ev = evaluate(index, ks=ks, methods=PAPER_METHODS, seed=seed)
-    tables = []
-    for dom in dict.fromkeys(r.query_domain for r in ev.rows):
-        sub = [r for r in ev.rows if r.query_domain == dom]
-        table = []
-        for r in sub:
-            row = {"method": display[r.method]}
-            for k in ks:
-                lo, hi = r.interval[f"P@{k}"]
-                row[f"P@{k}"] = f"{r.precision[k]:.3f} [{lo:.3f}, {hi:.3f}]"
-                lo, hi = r.interval[f"AP@{k}"]
-                row[f"AP@{k}"] = f"{r.average_precision[k]:.3f} [{lo:.3f}, {hi:.3f}]"
-            table.append(row)
-        tables.append({"query_domain": dom, "queries": sub[0].n_queries, "rows": table})
-    gains = [
-        {
-            "query domain": c.query_domain,
-            "descriptor": display[c.descriptor],
-            "metric": c.metric,
-            "gain [95% CI]": f"{c.gain:+.3f} [{c.gain_low:+.3f}, {c.gain_high:+.3f}]",
-            "p randomisation": c.p_randomisation,
-            "p t-test": c.p_t_test,
-        }
-        for c in ev.comparisons
-        if c.metric == "P@10"
-    ]
-    return {
-        "tables": tables,
-        "va_gain": gains,
-        "comparisons": ev.to_json()["comparisons"],
-        "settings": ev.settings,
-        "ap_fit": ap_normalisation_fit(index, evaluate, seed),
-    }
-
-
-#: AP@30 / AP@10 of the paper's tables (UFU-DDD, no distractors; 6 methods x 3 query domains).
-PAPER_AP = {
-    "photo": [(0.46, 0.29), (0.64, 0.39), (0.58, 0.36), (0.79, 0.46), (0.53, 0.35), (0.83, 0.50)],
-    "sketch": [(0.31, 0.20), (0.43, 0.25), (0.43, 0.26), (0.57, 0.34), (0.41, 0.26), (0.65, 0.41)],
-    "painting": [
-        (0.38, 0.24),
-        (0.50, 0.31),
-        (0.44, 0.26),
-        (0.58, 0.34),
-        (0.43, 0.28),
-        (0.60, 0.37),
-    ],
-}
-
-
-def ap_normalisation_fit(index: Path, evaluate, seed: int = 0) -> list[dict]:
-    """Which AP@k divisor the paper's numbers fit: the bound and the @30/@10 ratio.
-
-    With R = 49 relevant images per query (UFU-DDD: 50 per class), AP@10 / R
-    can never exceed 10 / 49 = 0.204, yet the paper reports up to 0.83; the two
-    other divisors are compared by the ratio AP@30 / AP@10 measured here.
-    """
-    paper = [b / a for rows in PAPER_AP.values() for a, b in rows]
-    paper_max10 = max(a for rows in PAPER_AP.values() for a, _ in rows)
-    out = []
-    for norm in ("R", "min(k,R)", "hits"):
-        ev = evaluate(
-            index,
-            ks=(10, 30),
-            methods=PAPER_METHODS,
-            ap_normalisation=norm,
-            n_resamples=200,
-            seed=seed,
-        )
-        ratios = [r.average_precision[30] / r.average_precision[10] for r in ev.rows]
-        top10 = max(r.average_precision[10] for r in ev.rows)
-        out.append(
-            {
-                "AP divisor": norm,
-                "AP@30/AP@10 measured (median)": float(np.median(ratios)),
-                "AP@30/AP@10 paper (median)": float(np.median(paper)),
-                "largest AP@10 measured": top10,
-                "largest AP@10 possible with R=49": 10 / 49 if norm == "R" else 1.0,
-                "paper's largest AP@10": paper_max10,
-            }
-        )
-    return out
-
-
-#: Faithful choices: name, paper, reference implementation, cgstore before, the Parameters
-#: change that reverts it, and the stored arrays that change.
-CHOICES = (
-    (
-        "GBVS normalisation and borders",
-        "GBVS (Harel et al. 2007)",
-        "MATLAB release: A.^1.5 (normalizationType 1), attenuateBordersGBVS 13 px (Gabor) / 4 px",
-        "graph normalisation chain, no border attenuation",
-        {"gbvs_release": False},
-        ("weights",),
-    ),
-    (
-        "GIST grey image",
-        "GIST (LMgist)",
-        "LMgist: mean of RGB, rescaled to 0-255 before prefiltering",
-        "ITU-R 601 luminance, no rescale",
-        {"gist_grey": "luminance", "gist_rescale": False},
-        ("gist",),
-    ),
-    (
-        "HOG cell grid",
-        "625 cells of 8 x 8 px, 25 x 25 grid, 31 bins",
-        "VLFeat vl_hog (UoCTTI): 25 x 25 cells at 200 px",
-        "voc-release / dlib grid: 23 x 23 (border cells dropped)",
-        {"hog_grid": "voc"},
-        ("nhog", "weights"),
-    ),
-)
-FAITHFUL_METHODS = ("gist", "va-gist", "nhog", "va-nhog")
-
-
-def faithfulness(index: Path, tmp: Path, seed: int = 0) -> list[dict]:
-    """P@10 of each faithful choice against the previous one, on the same images.
-
-    For each choice the arrays it changes (GIST, NHOG or the matrices of
-    weights) are recomputed for the images of ``index`` with that one setting
-    reverted, the others copied, and written as a second index; both are
-    evaluated with the same queries, and the P@10 difference (faithful minus
-    previous, mean over the query domains) is reported per method.
-    """
-    from dataclasses import replace
-
-    from cgstore.retrieval.describe import raw_weights
-    from cgstore.retrieval.evaluate import DISPLAY, evaluate
-    from cgstore.retrieval.fhog import fhog, nhog
-    from cgstore.retrieval.gist import gist
-    from cgstore.retrieval.imageio import read_image, resize_square
-    from cgstore.retrieval.index import read_index, write_index
-
-    def redescribe(src: str, p, part: str) -> np.ndarray:
-        img = resize_square(read_image(src), p.image_size)
-        if part == "weights":
-            return raw_weights(p.saliency_function()(img), p)
-        if part == "gist":
-            return gist(
-                img,
-                grid=p.gist_grid,
-                orientations_per_scale=tuple(p.gist_orientations),
-                prefilter_fc=p.gist_fc,
-                boundary_extension=p.gist_boundary_extension,
-                grey=p.gist_grey,
-                rescale=p.gist_rescale,
-            )
-        return nhog(fhog(img, p.hog_cell, p.hog_grid).reshape(-1, 31))
-
-    params, a = read_index(index)
-    base = evaluate(index, ks=(10,), methods=FAITHFUL_METHODS, n_resamples=1000, seed=seed)
-    rows = []
-    for name, paper, reference, before, change, parts in CHOICES:
-        old = replace(params, descriptors=("gist", "nhog"), **change)
-        t0 = time.perf_counter()
-        arrays = {k: a[k] for k in ("label", "domain", "source", "checksum", "gist", "nhog")}
-        arrays["weights"] = a["weights"]
-        for part in parts:
-            arrays[part] = np.stack([redescribe(str(s), old, part) for s in a["source"]])
-        path = tmp / f"variant_{len(rows)}.h5"
-        write_index(path, old, arrays, compression="none")
-        ev = evaluate(path, ks=(10,), methods=FAITHFUL_METHODS, n_resamples=1000, seed=seed)
-        effect = {}
-        for m in FAITHFUL_METHODS:
-            now = np.mean([r.precision[10] for r in base.rows if r.method == m])
-            was = np.mean([r.precision[10] for r in ev.rows if r.method == m])
-            effect[m] = now - was
-        rows.append(
-            {
-                "choice": name,
-                "paper": paper,
-                "reference implementation": reference,
-                "cgstore": "as the reference (default)",
-                "cgstore before": before,
-                "P@10 effect (default minus before)": ", ".join(
-                    f"{DISPLAY[m]} {v:+.3f}" for m, v in effect.items()
-                ),
-                "effect": effect,
-                "seconds": time.perf_counter() - t0,
-            }
-        )
-        print(f"  {name}: {rows[-1]['P@10 effect (default minus before)']}", flush=True)
-    return rows
 
 
 def _timeit(fn, repeats: int) -> tuple[float, float, float, object]:

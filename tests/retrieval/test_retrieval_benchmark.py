@@ -14,12 +14,20 @@ SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "retrieval.py"
 def bench():
     spec = importlib.util.spec_from_file_location("retrieval_benchmark", SCRIPT)
     mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    spec.loader.exec_module(mod)  # puts benchmarks/ on sys.path for its helpers
     return mod
+
+
+@pytest.fixture(scope="module")
+def proto(bench):
+    import _retrieval_protocol
+
+    return _retrieval_protocol
 
 
 def test_latency_without_faiss_skips_its_rows(bench, tiny_index, tmp_path, monkeypatch):
     monkeypatch.setattr(bench, "_faiss", lambda: None)  # as on a machine without faiss-cpu
+    monkeypatch.setattr(bench, "_timeit", lambda fn, repeats: (0.0, 0.0, 0.0, fn()))  # no timing
     _, out = tiny_index
     lat = bench.latency(out, tmp_path, [200], 1, 0)
     assert lat["faiss"].startswith("rows skipped: faiss is not installed")
@@ -27,11 +35,11 @@ def test_latency_without_faiss_skips_its_rows(bench, tiny_index, tmp_path, monke
     assert "NHOG canberra" in methods and not any("FAISS" in m for m in methods)
 
 
-def test_protocol_tables_intervals_and_ap_fit(bench, tiny_index):
+def test_protocol_tables_intervals_and_ap_fit(proto, tiny_index):
     from cgstore.retrieval.evaluate import DISPLAY, evaluate
 
     _, out = tiny_index
-    t = bench.evaluation_tables(out, DISPLAY, evaluate)
+    t = proto.evaluation_tables(out, DISPLAY, evaluate)
     assert {x["query_domain"] for x in t["tables"]} == {"photo", "sketch"}
     assert "[" in t["tables"][0]["rows"][0]["P@10"]  # mean [low, high]
     assert {g["descriptor"] for g in t["va_gain"]} == {"SP-SIFT", "GIST", "NHOG"}
@@ -40,12 +48,12 @@ def test_protocol_tables_intervals_and_ap_fit(bench, tiny_index):
     assert fit["R"]["largest AP@10 possible with R=49"] < fit["R"]["paper's largest AP@10"]
 
 
-def test_faithfulness_variants_describe_the_same_images(bench, tiny_index, tmp_path):
+def test_faithfulness_variants_describe_the_same_images(proto, tiny_index, tmp_path):
     _, out = tiny_index
-    rows = bench.faithfulness(out, tmp_path)
-    assert [r["choice"] for r in rows] == [c[0] for c in bench.CHOICES]
+    rows = proto.faithfulness(out, tmp_path)
+    assert [r["choice"] for r in rows] == [c[0] for c in proto.CHOICES]
     for r in rows:
-        assert set(r["effect"]) == set(bench.FAITHFUL_METHODS)
+        assert set(r["effect"]) == set(proto.FAITHFUL_METHODS)
         assert all(-1 <= v <= 1 for v in r["effect"].values())
     # the HOG grid changes NHOG, never GIST (same images, same GIST settings)
     hog = rows[2]["effect"]
