@@ -26,6 +26,13 @@ _JSON_HELP = "Print one JSON document (for scripts) instead of text."
     "--saliency", type=click.Choice(["gbvs", "spectral"]), default="gbvs", show_default=True
 )
 @click.option("--words", type=int, default=400, show_default=True, help="Vocabulary size.")
+@click.option(
+    "--hog-grid",
+    type=click.Choice(["vlfeat", "voc"]),
+    default="vlfeat",
+    show_default=True,
+    help="HOG cells: vl_hog's 25 x 25 at 200 px (the paper's) or voc/dlib's 23 x 23.",
+)
 @click.option("--image-size", type=int, default=200, show_default=True)
 @click.option("--labels", "labels_csv", type=click.Path(), help="CSV with path,label[,domain].")
 @click.option("--distractors", multiple=True, type=click.Path(), help="Folder of distractors.")
@@ -43,6 +50,7 @@ def build_cmd(
     descriptors,
     saliency,
     words,
+    hog_grid,
     image_size,
     labels_csv,
     distractors,
@@ -67,6 +75,7 @@ def build_cmd(
         descriptors=tuple(d.strip() for d in descriptors.split(",") if d.strip()),
         saliency=saliency,
         words=words,
+        hog_grid=hog_grid,
         vocab_seed=seed,
         dtype="float16" if float16 else "float32",
     )

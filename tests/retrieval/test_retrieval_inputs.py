@@ -91,9 +91,11 @@ def test_cli_warns_refuses_and_excludes_self(tmp_path, capsys):
     assert cap.err.count("no structure to describe") == 3
     assert main([*base, str(tmp_path / "s.h5"), *opts, "--strict"]) == 1
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
-    assert main([*base, str(tmp_path / "j.h5"), *opts, "--json"]) == 0
+    assert main([*base, str(tmp_path / "j.h5"), *opts, "--json", "--hog-grid", "voc"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["indexed"] == 5 and len(doc["no_structure"]) == 3
+    assert read_index(tmp_path / "j.h5")[1]["nhog"].shape[1] == 23 * 23
+    assert read_index(out)[1]["nhog"].shape[1] == 25 * 25
 
     black = tmp_path / "odd" / "photo" / "dog" / "black.png"
     assert main(["index", "query", str(out), str(black), "-k", "2"]) == 0
