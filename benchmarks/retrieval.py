@@ -4,8 +4,12 @@
    (default ``../shared/data/images/pacs_subset``, 4 domains x 7 classes):
    every image of a query domain queries the whole index (itself excluded);
    P@k and AP@k at k = 10, 30 for SP-SIFT, GIST, NHOG with and without visual
-   attention (GBVS), one table per query domain in the shape of Tables 1-3,
-   and the VA gain per domain. Optional distractor folders (``--distractors``).
+   attention (GBVS), one table per query domain in the shape of Tables 1-3
+   with 95 % bootstrap intervals over queries, the VA gain per domain with
+   paired randomisation and t-tests, and which AP@k divisor the paper's
+   numbers fit. Optional distractor folders (``--distractors``).
+   ``--faithfulness``: P@10 effect of each faithful choice (GBVS ``A.^1.5``
+   and borders, LMgist's grey image, vl_hog's 25 x 25 grid) on the same images.
 2. Indexing throughput (images/s) of ``build_index`` with 2 worker processes.
 3. Query latency (median, p95 over repeats) of one query at 1k, 10k, 100k
    indexed images: real descriptors replicated with noise are streamed block
@@ -15,8 +19,9 @@
    Canberra NHOG (plain and VA), weighted Euclidean VA-GIST and SP-SIFT
    intersection, beside FAISS ``IndexFlat(METRIC_Canberra)`` and ``IndexFlatIP``
    filled from the same store in the same run (top-1 agreement reported; one
-   FAISS index in memory at a time). Target: one weighted-Canberra NHOG query
-   over 10k images < 50 ms on 2 cores.
+   FAISS index in memory at a time; without the optional ``faiss`` those rows
+   are skipped with a note). Target: one weighted-Canberra NHOG query over 10k
+   images < 50 ms on 2 cores.
 
 Measured (2026-12-16, under the benchmark lock, other jobs loading the 2 cores):
 full run 10 min 14 s (load 5-7.5, 100k store 10 GiB written in 87 s); quick run at
@@ -27,6 +32,7 @@ cells active) 56.0 ms median packed float32 and 47.4 ms packed float16, against
     python benchmarks/retrieval.py            # full PACS subset, 400 words, 1k/10k/100k
     python benchmarks/retrieval.py --quick    # 3 images per class, 50 words, 1k/10k
     python benchmarks/retrieval.py --quick --sizes 1000 --repeats 2   # smoke test
+    python benchmarks/retrieval.py --index pacs.h5 --no-latency --faithfulness
 """
 
 from __future__ import annotations
@@ -44,6 +50,7 @@ import numpy as np
 _HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(_HERE))
 from _report import RESULTS, markdown_table, save  # noqa: E402
+from _retrieval_protocol import evaluation_tables, faithfulness  # noqa: E402
 
 # this script is called retrieval.py: keep its folder off sys.path so that
 # ``import retrieval`` finds the package, not the script
@@ -51,7 +58,6 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
 sys.path.insert(0, str(_HERE.parent))
 
 PACS = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "images" / "pacs_subset"
-PAPER_METHODS = ("spsift", "va-spsift", "gist", "va-gist", "nhog", "va-nhog")
 
 
 def subset_tree(src: Path, dst: Path, per_class: int) -> Path:
@@ -65,8 +71,9 @@ def subset_tree(src: Path, dst: Path, per_class: int) -> Path:
 
 
 def protocol(tree: Path, out: Path, args) -> dict:
+    """Build the index and run :func:`retrieval.evaluate.evaluate`: means, intervals, VA tests."""
     from cgstore.retrieval.describe import Parameters
-    from cgstore.retrieval.evaluate import DISPLAY, evaluate_index
+    from cgstore.retrieval.evaluate import DISPLAY, evaluate
     from cgstore.retrieval.index import build_index
 
     params = Parameters(
@@ -86,44 +93,13 @@ def protocol(tree: Path, out: Path, args) -> dict:
         compression="none",
     )
     build_s = time.perf_counter() - t0
-    ks = (10, 30)
-    rows = evaluate_index(out, ks=ks, methods=PAPER_METHODS)
-    tables = []
-    for dom in dict.fromkeys(r.query_domain for r in rows):
-        sub = [r for r in rows if r.query_domain == dom]
-        table = [
-            {
-                "method": DISPLAY[r.method],
-                "P@10": r.precision[10],
-                "P@30": r.precision[30],
-                "AP@10": r.average_precision[10],
-                "AP@30": r.average_precision[30],
-            }
-            for r in sub
-        ]
-        tables.append((dom, sub[0].n_queries, table))
-    gains = []
-    for dom, _, table in tables:
-        by = {t["method"]: t for t in table}
-        for d in ("SP-SIFT", "GIST", "NHOG"):
-            gains.append(
-                {
-                    "query domain": dom,
-                    "descriptor": d,
-                    "P@10 gain": by["VA-" + d]["P@10"] - by[d]["P@10"],
-                    "P@30 gain": by["VA-" + d]["P@30"] - by[d]["P@30"],
-                    "AP@10 gain": by["VA-" + d]["AP@10"] - by[d]["AP@10"],
-                    "AP@30 gain": by["VA-" + d]["AP@30"] - by[d]["AP@30"],
-                }
-            )
     return {
         "images": report.indexed,
         "unreadable": report.failed,
         "build_seconds": build_s,
         "images_per_second": report.indexed / build_s,
         "workers": args.workers,
-        "tables": [{"query_domain": d, "queries": n, "rows": t} for d, n, t in tables],
-        "va_gain": gains,
+        **evaluation_tables(out, DISPLAY, evaluate, seed=args.seed),
     }
 
 
@@ -223,12 +199,25 @@ def _faiss_from_store(path: Path, variable: str, make):
     return index
 
 
+FAISS_NOTE = "faiss is not installed (optional: pip install -e '.[bench]')"
+
+
+def _faiss():
+    """The faiss module, or None when the optional peer is not installed."""
+    try:
+        import faiss
+    except ImportError:
+        return None
+    return faiss
+
+
 def _latency_at(n: int, path: Path, q: dict, w: dict, repeats: int) -> list[dict]:
     """Latency rows at ``n`` images of one synthetic store: streamed, packed, FAISS."""
     import gc
 
-    import faiss
     from cgstore.retrieval.search import PackedIndex, search_store
+
+    faiss = _faiss()
 
     slow = max(3, repeats // 4) if n > 20_000 else repeats  # streamed and FAISS at 100k
     rows, ours = [], {}
@@ -290,6 +279,9 @@ def _latency_at(n: int, path: Path, q: dict, w: dict, repeats: int) -> list[dict
         )
         del packed
         gc.collect()
+    if faiss is None:
+        print(f"  {n:>7} FAISS rows skipped: {FAISS_NOTE}", flush=True)
+        return rows
     canberra = _faiss_from_store(path, "nhog", lambda d: faiss.IndexFlat(d, faiss.METRIC_Canberra))
     timing = _timeit(partial(canberra.search, q["nhog"].reshape(1, -1), 10), slow)
     ids = timing[3][1]
@@ -312,11 +304,12 @@ def _latency_at(n: int, path: Path, q: dict, w: dict, repeats: int) -> list[dict
 
 def latency(index: Path, tmp: Path, sizes: list[int], repeats: int, seed: int) -> dict:
     """Query latency of cgstore's search and FAISS at each size, on synthetic stores."""
-    import faiss
     from cgstore.retrieval.describe import query_weights
     from cgstore.retrieval.index import read_index
 
-    faiss.omp_set_num_threads(2)
+    faiss = _faiss()
+    if faiss is not None:
+        faiss.omp_set_num_threads(2)
     params, a = read_index(index)
     base = {
         "nhog": a["nhog"].astype(np.float32),
@@ -352,6 +345,7 @@ def latency(index: Path, tmp: Path, sizes: list[int], repeats: int, seed: int) -
         "rows": rows,
         "stores": stores,
         "query_active_cells": active,
+        "faiss": "present" if faiss is not None else f"rows skipped: {FAISS_NOTE}",
         "peak_rss_GiB": _peak_rss_gib(),
     }
 
@@ -379,60 +373,94 @@ def plot(rows: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
-def report(proto: dict, lat: dict, args, load: tuple[str, str]) -> str:
-    """The markdown report: Tables 1-3 shape per query domain, VA gains, throughput, latency."""
+def report(proto: dict, lat: dict | None, faith: list | None, args, load: tuple) -> str:
+    """The markdown report: Tables 1-3 shape per query domain, VA tests, faithfulness, latency."""
     md = [
         f"# Retrieval benchmark ({'quick' if args.quick else 'full'}), {proto['images']} images",
         "",
         f"Machine: {os.cpu_count()} CPUs; load average (1, 5, 15 min) before: {load[0]}; "
-        f"after: {load[1]}. Peak RSS {lat['peak_rss_GiB']:.2f} GiB.",
-        "",
-        "## Indexing throughput",
-        "",
-        markdown_table(
-            [
-                {
-                    "images": proto["images"],
-                    "workers": args.workers,
-                    "seconds": proto["build_seconds"],
-                    "images/s": proto["images_per_second"],
-                    "pipeline": f"GBVS + SP-SIFT ({args.words} words) + GIST + NHOG",
-                }
-            ],
-            ["images", "workers", "seconds", "images/s", "pipeline"],
-        ),
+        f"after: {load[1]}.",
         "",
     ]
+    if proto.get("build_seconds"):
+        md += [
+            "## Indexing throughput",
+            "",
+            markdown_table(
+                [
+                    {
+                        "images": proto["images"],
+                        "workers": args.workers,
+                        "seconds": proto["build_seconds"],
+                        "images/s": proto["images_per_second"],
+                        "pipeline": f"GBVS + SP-SIFT ({args.words} words) + GIST + NHOG",
+                    }
+                ],
+                ["images", "workers", "seconds", "images/s", "pipeline"],
+            ),
+            "",
+        ]
+    st = proto["settings"]
+    md.append(
+        f"Means over queries with {st['confidence']:.0%} percentile bootstrap intervals "
+        f"({st['n_resamples']} resamples, seed {st['seed']}); AP@k divided by "
+        f"{st['ap_normalisation']}; ranked: {st['ranked']}.\n"
+    )
     for t in proto["tables"]:
         md += [
-            f"## Queries from {t['query_domain']} ({t['queries']} images), index: all domains",
+            f"## Queries from {t['query_domain']} ({t['queries']} images)",
             "",
             markdown_table(t["rows"], ["method", "P@10", "P@30", "AP@10", "AP@30"]),
             "",
         ]
     md += [
-        "## VA gain per domain (VA minus plain; positive = VA helps)",
+        "## VA gain at P@10 per domain (VA minus plain, paired by query)",
         "",
         markdown_table(
             proto["va_gain"],
-            ["query domain", "descriptor", "P@10 gain", "P@30 gain", "AP@10 gain", "AP@30 gain"],
+            ["query domain", "descriptor", "gain [95% CI]", "p randomisation", "p t-test"],
         ),
         "",
-        "## Synthetic stores (real descriptors replicated with noise, streamed in chunks)",
+        "## Which AP@k divisor the paper's tables fit",
         "",
-        markdown_table(lat["stores"], ["images", "store_GiB", "write_s", "write_MiB_per_s"]),
+        markdown_table(proto["ap_fit"], list(proto["ap_fit"][0])),
         "",
-        "## Query latency, one query, k = 10",
-        "",
-        f"VA query: {lat['query_active_cells']['nhog']:.0%} of the NHOG cells and "
-        f"{lat['query_active_cells']['gist']:.0%} of the GIST cells have non-zero weight. "
-        "cpu_ms = CPU time of all threads (wall ~ cpu_ms / 2 on 2 free cores). "
-        "Streamed: the store read block by block at every query (from the page cache here).",
-        "",
-        markdown_table(
-            lat["rows"], ["method", "search", "images", "median_ms", "p95_ms", "cpu_ms", "check"]
-        ),
     ]
+    if faith:
+        md += [
+            "## Faithful choices: effect on P@10 (mean over query domains)",
+            "",
+            markdown_table(
+                faith,
+                [
+                    "choice",
+                    "paper",
+                    "reference implementation",
+                    "cgstore before",
+                    "P@10 effect (default minus before)",
+                ],
+            ),
+            "",
+        ]
+    if lat:
+        md += [
+            "## Synthetic stores (real descriptors replicated with noise, streamed in chunks)",
+            "",
+            markdown_table(lat["stores"], ["images", "store_GiB", "write_s", "write_MiB_per_s"]),
+            "",
+            "## Query latency, one query, k = 10",
+            "",
+            f"VA query: {lat['query_active_cells']['nhog']:.0%} of the NHOG cells and "
+            f"{lat['query_active_cells']['gist']:.0%} of the GIST cells have non-zero weight. "
+            "cpu_ms = CPU time of all threads (wall ~ cpu_ms / 2 on 2 free cores). "
+            "Streamed: the store read block by block at every query (from the page cache). "
+            f"Peak RSS {lat['peak_rss_GiB']:.2f} GiB. FAISS: {lat['faiss']}.",
+            "",
+            markdown_table(
+                lat["rows"],
+                ["method", "search", "images", "median_ms", "p95_ms", "cpu_ms", "check"],
+            ),
+        ]
     return "\n".join(md) + "\n"
 
 
@@ -440,12 +468,17 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="small subset, small vocabulary")
     ap.add_argument("--images", type=Path, default=PACS, help="domain/class/file image tree")
+    ap.add_argument("--index", type=Path, help="evaluate this built index instead of building")
     ap.add_argument("--distractors", type=Path, nargs="*", default=[])
     ap.add_argument("--saliency", default="gbvs", choices=["gbvs", "spectral"])
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--sizes", type=int, nargs="*", help="indexed images of the latency rows")
     ap.add_argument("--repeats", type=int, help="timed queries per row (default 5, full: 20)")
+    ap.add_argument("--no-latency", action="store_true", help="skip the query-latency part")
+    ap.add_argument(
+        "--faithfulness", action="store_true", help="measure each faithful choice's P@10 effect"
+    )
     ap.add_argument("--tmp", type=Path, help="folder of the synthetic stores (default: $TMPDIR)")
     args = ap.parse_args(argv)
     args.words = 50 if args.quick else 400
@@ -453,20 +486,37 @@ def main(argv: list[str] | None = None) -> None:
     sizes = args.sizes or ([1_000, 10_000] if args.quick else [1_000, 10_000, 100_000])
     repeats = args.repeats or (5 if args.quick else 20)
     load_before = " ".join(f"{x:.2f}" for x in os.getloadavg())
+    lat = faith = None
     with tempfile.TemporaryDirectory(dir=args.tmp) as tmp:
-        tree = subset_tree(args.images, Path(tmp) / "tree", 3) if args.quick else args.images
-        out = Path(tmp) / "index.h5"
-        proto = protocol(tree, out, args)
-        print(f"indexed {proto['images']} images at {proto['images_per_second']:.2f}/s", flush=True)
-        lat = latency(out, Path(tmp), sizes, repeats, args.seed)
+        if args.index:
+            from cgstore.retrieval.evaluate import DISPLAY, evaluate
+            from cgstore.retrieval.index import read_index
+
+            out = args.index
+            proto = {
+                "images": len(read_index(out)[1]["source"]),
+                **evaluation_tables(out, DISPLAY, evaluate, seed=args.seed),
+            }
+        else:
+            tree = subset_tree(args.images, Path(tmp) / "tree", 3) if args.quick else args.images
+            out = Path(tmp) / "index.h5"
+            proto = protocol(tree, out, args)
+            print(f"indexed {proto['images']} images at {proto['images_per_second']:.2f}/s")
+        if args.faithfulness:
+            faith = faithfulness(out, Path(tmp), args.seed)
+        if not args.no_latency:
+            lat = latency(out, Path(tmp), sizes, repeats, args.seed)
     load_after = " ".join(f"{x:.2f}" for x in os.getloadavg())
-    md = report(proto, lat, args, (load_before, load_after))
+    md = report(proto, lat, faith, args, (load_before, load_after))
     print(md)
     name = "retrieval_quick" if args.quick else "retrieval"
-    path = save(name, {"protocol": proto, "latency": lat, "quick": args.quick})
+    path = save(
+        name, {"protocol": proto, "latency": lat, "faithfulness": faith, "quick": args.quick}
+    )
     (RESULTS / f"{name}.md").write_text(md)
-    plot(lat["rows"], RESULTS / f"{name}.png")
-    print(f"\nwrote {path}, {RESULTS / (name + '.md')} and {RESULTS / (name + '.png')}")
+    if lat:
+        plot(lat["rows"], RESULTS / f"{name}.png")
+    print(f"\nwrote {path} and {RESULTS / (name + '.md')}")
 
 
 if __name__ == "__main__":
