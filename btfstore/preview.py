@@ -65,7 +65,7 @@ def read_abrdf(path: str | os.PathLike, group: str, y: int, x: int) -> np.ndarra
     group = resolve_group(path, group)
     kind, attrs = _kind(path, group)
     if kind == "btf_factors":
-        return decode_factors(path, group, region=(y, y + 1, x, x + 1), dtype=np.float64)[..., 0, 0]
+        return decode_factors(path, group, region=(x, y, 1, 1), dtype=np.float64)[..., 0, 0]
     if kind != "btf":
         raise SchemaError(f"{where(path, group)}: cannot preview a {kind!r} dataset")
     with open_h5(path) as f:

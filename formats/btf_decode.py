@@ -25,6 +25,7 @@ import numpy as np
 
 from .color_models import ColorModel, color_model_from_config, get_color_model
 from .errors import FormatError, SchemaError, where
+from .regions import check_region, parse_region
 
 Index = int | slice | Sequence[int] | np.ndarray | None
 
@@ -122,7 +123,7 @@ def decode_dataset(ds: Any, *, dtype: Any = np.float32, light_chunk: int = 1) ->
     attrs["reader"] = "btf_decode"
     attrs["decoded_from"] = "btf_factors"
     attrs["decoded_color_model"] = json.dumps(model.config())
-    channel = [str(c) for c in ds["channel"].values]
+    channel = model.decoded_names([str(c) for c in ds["channel"].values])
     return btf.from_numpy(
         refl,
         ds["light_theta"].values,
@@ -148,23 +149,12 @@ def _indices(sel: Index, n: int, what: str) -> np.ndarray:
     return idx % n
 
 
-def _region(region: Any, height: int, width: int) -> tuple[slice, slice]:
+def _region(region: Any, height: int, width: int, location: str) -> tuple[slice, slice]:
     if region is None:
         return slice(0, height), slice(0, width)
-    if len(region) == 2 and all(isinstance(s, slice) for s in region):
-        ys, xs = region
-    elif len(region) == 4:
-        y0, y1, x0, x1 = (int(v) for v in region)
-        ys, xs = slice(y0, y1), slice(x0, x1)
-    else:
-        raise FormatError(
-            f"decode_factors: region must be (y0, y1, x0, x1) or (slice_y, slice_x), got {region!r}"
-        )
-    ys = slice(*ys.indices(height)[:2])
-    xs = slice(*xs.indices(width)[:2])
-    if ys.stop <= ys.start or xs.stop <= xs.start:
-        raise FormatError(f"decode_factors: region {region!r} is empty for {height} x {width}")
-    return ys, xs
+    reg = parse_region(region)
+    check_region(reg, height, width, "region", location)
+    return reg.ys, reg.xs
 
 
 def _read_rows(dset: Any, g: int, rows: np.ndarray, k: int) -> np.ndarray:
@@ -203,8 +193,8 @@ def decode_factors(
     lights, views
         Light and view indices (int, slice or sequence; default all).
     region
-        Texel region ``(y0, y1, x0, x1)`` (half-open) or ``(slice_y, slice_x)``;
-        default the whole texture.
+        Texel region ``x0,y0,w,h`` (text, 4-tuple or :class:`~.regions.Region`,
+        see :mod:`formats.regions`); default the whole texture.
     components
         Use only the first ``components`` components of each group (default
         each group's rank).
@@ -225,7 +215,7 @@ def decode_factors(
     ...                            [0.0, 0.5], [0, 0], [0.0], [0.0])
     >>> path = os.path.join(tempfile.mkdtemp(), "f.h5")
     >>> write_datasets(path, {"btf/f": f})
-    >>> decode_factors(path, "btf/f", lights=[1], region=(0, 1, 0, 2)).shape
+    >>> decode_factors(path, "btf/f", lights=[1], region=(0, 0, 2, 1)).shape
     (1, 1, 3, 1, 2)
     """
     from .store import open_h5, resolve_group
@@ -247,7 +237,7 @@ def decode_factors(
         ranks = np.asarray(g_obj["rank"][...], np.int64)
         li = _indices(lights, n_l, "lights")
         vi = _indices(views, n_v, "views")
-        ys, xs = _region(region, height, width)
+        ys, xs = _region(region, height, width, where(path, group))
         if components is not None and int(components) < 1:
             raise FormatError(f"decode_factors: components must be >= 1, got {components}")
         base = ((li[:, None] * n_v + vi[None, :]) * cpg)[..., None] + np.arange(cpg)
@@ -272,3 +262,83 @@ def decode_factors(
 
         raise NumericalError(f"{where(path, group, 'reflectance')}: decoding produced NaN/Inf")
     return out.astype(dtype)
+
+
+def decoded_btf(
+    path: str | os.PathLike,
+    group: str | None = None,
+    lights: Index = None,
+    views: Index = None,
+    region: Any = None,
+    components: int | None = None,
+    *,
+    dtype: Any = np.float32,
+) -> Any:
+    """A decoded subset of a stored ``btf_factors`` dataset, as a validated ``btf`` dataset.
+
+    What ``cgstore btf decode`` writes: :func:`decode_factors` of the subset with
+    its directions, channel names (the colour model's decoded names: ``R, G, B``
+    for linear RGB, the same as ``engine="cgstore"`` gives) and provenance.
+
+    Parameters
+    ----------
+    path, group
+        Store and ``btf_factors`` group (``None``: the store's only dataset).
+    lights, views
+        Light and view indices (int, slice or sequence; default all).
+    region
+        Texel region ``x0,y0,w,h`` (see :mod:`formats.regions`); default all.
+    components
+        Use only the first ``components`` components of each group.
+    dtype
+        Floating dtype of the reflectance.
+
+    Returns
+    -------
+    xarray.Dataset
+        A ``btf`` dataset (light, view, channel, y, x), linear values.
+    """
+    from .schemas import btf
+    from .store import open_dataset, resolve_group
+
+    group = resolve_group(path, group)
+    values = decode_factors(path, group, lights, views, region, components, dtype=dtype)
+    src = open_dataset(path, group, decode=False)
+    try:
+        n_l, n_v = int(src.sizes["light"]), int(src.sizes["view"])
+        li, vi = _indices(lights, n_l, "lights"), _indices(views, n_v, "views")
+        angles = [
+            src[k].values[idx]
+            for k, idx in (
+                ("light_theta", li),
+                ("light_phi", li),
+                ("view_theta", vi),
+                ("view_phi", vi),
+            )
+        ]
+        model = model_of(dict(src.attrs), path, group)
+        channel = model.decoded_names([str(c) for c in src["channel"].values])
+        keep = ("sampling", "device", "sample_size_m", "image_origin")
+        attrs = {k: src.attrs[k] for k in keep if k in src.attrs}
+    finally:
+        src.close()
+    subset = []
+    if lights is not None:
+        subset.append(f"lights {li.tolist()}")
+    if views is not None:
+        subset.append(f"views {vi.tolist()}")
+    if region is not None:
+        subset.append(f"region {parse_region(region).as_text()}")
+    if components is not None:
+        subset.append(f"components {int(components)}")
+    return btf.from_numpy(
+        values,
+        *angles,
+        channel=channel,
+        color_space=_decoded_space(model, len(channel)),
+        source_file=f"{os.fspath(path)}:{group}" + (f" ({', '.join(subset)})" if subset else ""),
+        reader="cgstore.formats.btf_decode.decoded_btf",
+        decoded_from="btf_factors",
+        decoded_color_model=json.dumps(model.config()),
+        **attrs,
+    )

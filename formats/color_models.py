@@ -56,7 +56,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -65,6 +65,9 @@ import numpy as np
 from . import color_kernels
 from .color_kernels import as_outer_channel_inner
 from .errors import FormatError, SchemaError
+
+#: Channel names of linear RGB data (what every 3-channel model decodes to).
+LINEAR_RGB_NAMES = ("R", "G", "B")
 
 #: Bonn's dynamic-range epsilon (btflib ``drr_eps``; not stored in the files).
 BONN_EPS = 1e-5
@@ -106,6 +109,43 @@ class ColorModel:
     bonn_code: ClassVar[int]
     #: Required channel count (``None``: any).
     channels: ClassVar[int | None] = 3
+    #: Names of the coded channels (3-channel models; per-channel models derive them).
+    coded_channels: ClassVar[tuple[str, ...]] = ()
+    #: Prefix of a per-channel model's coded names (``"log"``: ``R`` -> ``logR``).
+    coded_prefix: ClassVar[str] = ""
+
+    # -- channel names (the one place they are defined) ---------------------
+    def coded_names(self, linear: Sequence[str]) -> list[str]:
+        """Names of the coded channels for data whose linear channels are ``linear``.
+
+        Examples
+        --------
+        >>> get_color_model("yuv_log").coded_names(["R", "G", "B"])
+        ['logY', 'U/Y', 'V/Y']
+        >>> get_color_model("rgb").coded_names(["R", "G", "B"])
+        ['R', 'G', 'B']
+        """
+        self._check_channels(len(linear))
+        if self.channels:
+            return list(self.coded_channels)
+        return [self.coded_prefix + str(c) for c in linear]
+
+    def decoded_names(self, coded: Sequence[str]) -> list[str]:
+        """Names of the linear channels that decoding channels named ``coded`` gives.
+
+        A 3-channel model decodes to linear RGB (``R, G, B``); a per-channel model
+        keeps the stored names (e.g. spectral bands).
+
+        Examples
+        --------
+        >>> get_color_model("yuv_log").decoded_names(["logY", "U/Y", "V/Y"])
+        ['R', 'G', 'B']
+        """
+        self._check_channels(len(coded))
+        if self.channels:
+            return list(LINEAR_RGB_NAMES)
+        n = len(self.coded_prefix)
+        return [str(c)[n:] if n and str(c).startswith(self.coded_prefix) else str(c) for c in coded]
 
     # -- public API ---------------------------------------------------------
     def encode(self, rgb: Any, axis: int = -1) -> Any:
@@ -240,6 +280,7 @@ class YUV(ColorModel):
     """Bonn YUV (Bonn 1), linear."""
 
     name: ClassVar[str] = "yuv"
+    coded_channels: ClassVar[tuple[str, ...]] = ("Y", "U", "V")
     color_space: ClassVar[str] = "yuv"
     bonn_code: ClassVar[int] = 1
 
@@ -255,6 +296,7 @@ class YCoCg(ColorModel):
     """YCoCg (Bonn 4), linear."""
 
     name: ClassVar[str] = "ycocg"
+    coded_channels: ClassVar[tuple[str, ...]] = ("Y", "Co", "Cg")
     color_space: ClassVar[str] = "ycocg"
     bonn_code: ClassVar[int] = 4
 
@@ -279,6 +321,7 @@ class PCA(ColorModel):
     """
 
     name: ClassVar[str] = "pca"
+    coded_channels: ClassVar[tuple[str, ...]] = ("pca0", "pca1", "pca2")
     # No PCA value exists in the schema's COLOR_SPACES: a linear luma/chroma-like
     # decorrelation, like YUV; ``color_model`` holds the exact parameters.
     color_space: ClassVar[str] = "yuv"
@@ -336,6 +379,7 @@ class YlogUV(_LogModel):
     """Bonn 9: ``log(Y + eps), U, V``."""
 
     name: ClassVar[str] = "ylog_uv"
+    coded_channels: ClassVar[tuple[str, ...]] = ("logY", "U", "V")
     color_space: ClassVar[str] = "yuv_log"
     bonn_code: ClassVar[int] = 9
 
@@ -359,6 +403,7 @@ class YlogUlogVlog(_LogModel):
     """
 
     name: ClassVar[str] = "ylog_ulog_vlog"
+    coded_channels: ClassVar[tuple[str, ...]] = ("logY", "logU", "logV")
     color_space: ClassVar[str] = "yuv_log"
     bonn_code: ClassVar[int] = 10
 
@@ -383,6 +428,7 @@ class YUVLog(_LogModel):
     """The paper's range reduction (Bonn 11): ``log(Y + eps), U/(Y + eps), V/(Y + eps)``."""
 
     name: ClassVar[str] = "yuv_log"
+    coded_channels: ClassVar[tuple[str, ...]] = ("logY", "U/Y", "V/Y")
     color_space: ClassVar[str] = "yuv_log"
     bonn_code: ClassVar[int] = 11
 
@@ -413,6 +459,7 @@ class RGBLog(_LogModel):
     """Bonn 12: ``log(c + eps)`` per channel (any number of channels)."""
 
     name: ClassVar[str] = "rgb_log"
+    coded_prefix: ClassVar[str] = "log"
     # No log-RGB value exists in the schema's COLOR_SPACES; ``color_model`` is exact.
     color_space: ClassVar[str] = "linear_rgb"
     bonn_code: ClassVar[int] = 12

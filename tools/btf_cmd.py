@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import click
 from cgstore.tools.options import force_option
 
@@ -25,20 +27,6 @@ def _indices(text: str | None) -> list[int] | slice | None:
         return [int(t) for t in text.split(",") if t.strip()]
     except ValueError:
         raise CgstoreError(f"bad index list {text!r}; use e.g. 0,5,9 or 2:10 or all") from None
-
-
-def _region(text: str | None) -> tuple[int, int, int, int] | None:
-    from cgstore.formats.errors import CgstoreError
-
-    if text is None:
-        return None
-    try:
-        ys, xs = text.split(",")
-        y0, y1 = (int(v) for v in ys.split(":"))
-        x0, x1 = (int(v) for v in xs.split(":"))
-    except ValueError:
-        raise CgstoreError(f"bad region {text!r}; use Y0:Y1,X0:X1 (half-open)") from None
-    return (y0, y1, x0, x1)
 
 
 @command.command("generate")
@@ -206,9 +194,10 @@ def compress(
 @click.option("--out-group", default=None, help="btf group in OUT (default btf/<name>).")
 @click.option("--lights", default=None, help="Light indices: 0,5,9 or 2:10 (default all).")
 @click.option("--views", default=None, help="View indices (default all).")
-@click.option("--region", default=None, help="Texels Y0:Y1,X0:X1 (default all).")
+@click.option("--region", default=None, help="Texels x0,y0,w,h (default all).")
 @click.option("--components", default=None, type=int, help="Use the first K components.")
 @force_option
+@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
 def decode(
     inp: str,
     out: str,
@@ -219,40 +208,26 @@ def decode(
     region: str | None,
     components: int | None,
     force: bool,
+    as_json: bool,
 ) -> None:
-    """Decode (a subset of) compressed factors in IN into a btf dataset in the new store OUT.
+    """Decode (a subset of) compressed factors in IN into a btf dataset in OUT (new or existing).
     Only the rows, tiles and components the request touches are read."""
-    import numpy as np
     from cgstore.formats import store
-    from cgstore.formats.btf_decode import decode_factors
-    from cgstore.formats.schemas import btf
+    from cgstore.formats.btf_decode import decoded_btf
 
     group = store.resolve_group(inp, group)
-    li, vi, reg = _indices(lights), _indices(views), _region(region)
-    values = decode_factors(inp, group, li, vi, reg, components)
-    src = store.open_dataset(inp, group, decode=False)
-    lsel = slice(None) if li is None else li
-    vsel = slice(None) if vi is None else vi
-    lt, lp = src["light_theta"].values[lsel], src["light_phi"].values[lsel]
-    vt, vp = src["view_theta"].values[vsel], src["view_phi"].values[vsel]
-    n_ch = values.shape[2]
-    names = ["R", "G", "B"] if n_ch == 3 else [f"band{i}" for i in range(n_ch)]
-    ds = btf.from_numpy(
-        values.astype(np.float32),
-        lt,
-        lp,
-        vt,
-        vp,
-        channel=names,
-        color_space="linear_rgb" if n_ch <= 3 else "spectral",
-        sampling=str(src.attrs.get("sampling", "custom")),
-        source_file=f"{inp}:{group}",
-        reader="cgstore btf decode",
-    )
-    src.close()
+    ds = decoded_btf(inp, group, _indices(lights), _indices(views), region, components)
     out_group = out_group or "btf/" + group.rsplit("/", 1)[-1]
-    store.write_dataset(out, out_group, ds, if_exists="replace_group" if force else "fail")
-    click.echo(f"wrote {out}:{out_group} {tuple(values.shape)}")
+    written = store.write_dataset(
+        out, out_group, ds, if_exists="replace_group" if force else "fail"
+    )
+    shape = tuple(int(n) for n in ds.reflectance.shape)
+    if as_json:
+        info = {"output": out, "group": written, "shape": shape}
+        info["channel"] = [str(c) for c in ds["channel"].values]
+        click.echo(json.dumps(info))
+        return
+    click.echo(f"wrote {out}:{written} {shape}")
 
 
 @command.command("preview")

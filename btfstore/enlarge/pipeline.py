@@ -125,6 +125,7 @@ class EnlargementResult:
 
 def factors_dataset(result: EnlargementResult, Z: np.ndarray | None = None) -> Any:
     """The ``btf_factors`` dataset of ``U_S`` and a synthesised Sigma V^T (default the final)."""
+    from cgstore.formats.color_models import color_model_from_config
     from cgstore.formats.schemas import btf_factors
     from cgstore.formats.store import open_dataset
 
@@ -138,12 +139,11 @@ def factors_dataset(result: EnlargementResult, Z: np.ndarray | None = None) -> A
     try:
         angles = [src[v].values for v in ("light_theta", "light_phi", "view_theta", "view_phi")]
         sampling = str(src.attrs.get("sampling", "custom"))
+        src_channels = src["channel"].values
     finally:
         src.close()
-    names = (
-        ["logY", "U/Y", "V/Y"]
-        if inp.sample.color_model.get("name") == "yuv_log" and inp.n_channel == 3
-        else [f"c{i}" for i in range(inp.n_channel)]
+    names = color_model_from_config(inp.sample.color_model).coded_names(
+        [str(c) for c in src_channels]
     )
     params = result.summary()
     params.pop("output", None)

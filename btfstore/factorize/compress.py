@@ -232,14 +232,7 @@ def compress_btf(
         )
     config = model.config() if model is not None else None
     out_space = model.color_space if model is not None else space
-    if model is not None and len(names) == 3:
-        coded_names = {
-            "yuv_log": ["logY", "U/Y", "V/Y"],
-            "yuv": ["Y", "U", "V"],
-            "ycocg": ["Y", "Co", "Cg"],
-        }.get(config["name"], [f"{config['name']}{i}" for i in range(3)])
-    else:
-        coded_names = names
+    coded_names = model.coded_names(names) if model is not None else names
     nc = len(names)
     if layout == "dfmf":
         group_channels = [(c,) for c in range(nc)]

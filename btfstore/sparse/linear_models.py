@@ -36,14 +36,6 @@ from cgstore.formats.errors import SchemaError, where
 
 from .patches import PatchGrid, extract_patches
 
-#: Coded channel names of the colour models with three channels.
-CODED_NAMES = {
-    "yuv_log": ("logY", "U/Y", "V/Y"),
-    "yuv": ("Y", "U", "V"),
-    "ycocg": ("Y", "Co", "Cg"),
-    "rgb": ("R", "G", "B"),
-}
-
 
 @dataclass
 class LinearModel:
@@ -334,8 +326,7 @@ def fit_cluster(
         if model.name != "rgb":
             config = model.config()
     nc = len(info["channel"])
-    names = list(CODED_NAMES.get(config["name"], info["channel"])) if config else info["channel"]
-    names = names[:nc]
+    names = model.coded_names(info["channel"]) if config else list(info["channel"])
     ranks = list(material_ranks)
     if len(ranks) == 1:
         ranks = ranks * nc

@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from cgstore.formats.color_models import color_model_from_config
 from cgstore.formats.errors import NumericalError, SchemaError
 
 from .measurements import ArrayMeasurement, StoredMeasurement, _space_of, stored_measurement
@@ -273,8 +274,6 @@ def reconstruct_rows(
     a, b = halo_rows(y0, y1, ny, recon.patch_size) if recon.patch_size > 1 else (y0, y1)
     coded = recon.coded_block(measurement.read(a, b), channels, rows=(y0 - a, y1 - a))
     if decode and recon.color_model is not None:
-        from cgstore.formats.color_models import color_model_from_config
-
         with np.errstate(over="ignore"):
             coded = color_model_from_config(recon.color_model).decode(coded, axis=2)
     _check_float32_range(coded, y0, recon)
@@ -474,7 +473,9 @@ def reconstruct(
         ds = btf.from_numpy(
             data,
             *angles,
-            channel=("R", "G", "B") if decoded and nc == 3 else coded_names,
+            channel=color_model_from_config(config).decoded_names(coded_names)
+            if decoded
+            else coded_names,
             color_space="linear_rgb" if decoded else space,
             sampling=model.sampling,
             reader="cgstore.btfstore.sparse.reconstruct",

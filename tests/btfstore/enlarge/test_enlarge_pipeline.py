@@ -72,9 +72,9 @@ def test_mean_colour_image_is_averaged_in_linear_rgb(wood_store, tmp_path):
 
 def test_regions_outside_the_target_are_rejected(wood_store, tmp_path):
     with pytest.raises(
-        SchemaError,
+        ParameterError,
         match=r"sample region x0,y0,w,h=20,0,16,16 lies outside the "
-        r"target of 32 x 16 texels",
+        r"texture of 32 x 16 texels",
     ):
         prepare_inputs(wood_store, None, "20,0,16,16", rank=4, work_dir=tmp_path)
     with pytest.raises(ParameterError, match="target region x0,y0,w,h=0,8,16,16 lies outside"):

@@ -90,12 +90,14 @@ def test_generate_compress_decode_preview(tmp_path, generated, capsys):
                 "--views",
                 "2:6",
                 "--region",
-                "1:4,0:6",
+                "0,1,6,3",
             ]
         )
         == 0
     )
-    got = store.open_dataset(dec).reflectance.values
+    decoded = store.open_dataset(dec)
+    assert [str(c) for c in decoded["channel"].values] == ["R", "G", "B"]
+    got = decoded.reflectance.values
     ref = ds.reflectance.values[[0, 5, 9]][:, 2:6, :, 1:4, :]
     assert got.shape == (3, 4, 3, 3, 6)
     np.testing.assert_allclose(got, ref, rtol=2e-3, atol=2e-3 * np.abs(ref).max())

@@ -10,7 +10,7 @@ import pytest
 from btf_bonn_fixtures import factors_dataset
 from cgstore.formats.btf_decode import decode_dataset, decode_factors
 from cgstore.formats.color_models import get_color_model
-from cgstore.formats.errors import FormatError, SchemaError
+from cgstore.formats.errors import FormatError, ParameterError, SchemaError
 from cgstore.formats.readers.ubo2014 import read_ubo2014, write_ubo2014
 from cgstore.formats.schemas import btf_factors
 from cgstore.formats.store import open_dataset, write_datasets
@@ -88,7 +88,7 @@ def test_subset_decode_equals_the_full_decode_and_reads_only_what_it_needs(tmp_p
     path = tmp_path / "f.h5"
     write_datasets(path, {"btf/f": ds}, chunks={"y": 64, "x": 64})
     full = decode_dataset(ds).reflectance
-    lights, views, region = [4, 1], slice(1, 4), (10, 30, 70, 75)
+    lights, views, region = [4, 1], slice(1, 4), (70, 10, 5, 20)  # x0, y0, w, h
     part = decode_factors(path, "btf/f", lights=lights, views=views, region=region)
     expected = full.isel(light=lights, view=views, y=slice(10, 30), x=slice(70, 75)).values
     np.testing.assert_allclose(part, expected, rtol=1e-5, atol=1e-6)
@@ -96,7 +96,7 @@ def test_subset_decode_equals_the_full_decode_and_reads_only_what_it_needs(tmp_p
 
     io = Path("/proc/self/io")
     before = int(io.read_text().split("rchar: ")[1].split()[0])
-    decode_factors(path, "btf/f", lights=[0], views=[0], region=(0, 8, 0, 8))
+    decode_factors(path, "btf/f", lights=[0], views=[0], region="0,0,8,8")
     read = int(io.read_text().split("rchar: ")[1].split()[0]) - before
     size = path.stat().st_size
     assert size > 5_000_000
@@ -136,10 +136,14 @@ def test_decode_errors(tmp_path):
     write_datasets(tmp_path / "e.h5", {"btf/e": ds})
     with pytest.raises(FormatError, match=r"lights \[7\] out of range 0..2"):
         decode_factors(tmp_path / "e.h5", "btf/e", lights=[7])
-    with pytest.raises(FormatError, match="region must be"):
+    with pytest.raises(ParameterError, match="region must have 4 values x0,y0,w,h"):
         decode_factors(tmp_path / "e.h5", "btf/e", region=(1, 2))
-    with pytest.raises(FormatError, match="is empty for 6 x 5"):
+    with pytest.raises(ParameterError, match="x0, y0 must be >= 0 and w, h >= 1"):
         decode_factors(tmp_path / "e.h5", "btf/e", region=(3, 3, 0, 5))
+    with pytest.raises(
+        ParameterError, match=r"e.h5:/btf/e: region x0,y0,w,h=4,0,2,6 lies outside the texture"
+    ):
+        decode_factors(tmp_path / "e.h5", "btf/e", region="4,0,2,6")
     with pytest.raises(FormatError, match="components must be >= 1"):
         decode_factors(tmp_path / "e.h5", "btf/e", components=0)
     with pytest.raises(SchemaError, match="expects a 'btf_factors' dataset, got 'btf'"):
@@ -183,3 +187,40 @@ def test_generated_material_through_dfmf_matches_the_generator_to_half_precision
     rel = np.abs(decoded - truth) / np.maximum(truth.max(axis=2, keepdims=True), 1e-3)
     assert np.median(rel) < 2e-3, np.median(rel)
     assert np.percentile(rel, 99) < 2e-2, np.percentile(rel, 99)
+
+
+@pytest.mark.parametrize("model", ["yuv_log", "ycocg", "rgb"])
+def test_engine_library_and_cli_label_decoded_channels_alike(tmp_path, model):
+    """Decoded data are linear RGB, named R, G, B by the engine, decoded_btf and `btf decode`."""
+    import json
+
+    from cgstore.formats.btf_decode import decoded_btf
+    from cgstore.tools.cli import main
+
+    ds = factors_dataset(3, 2, 6, 5, (2, 2, 2), model=model, seed=1)
+    # the factors carry the coded channel names, as `btf compress` writes them
+    ds = ds.assign_coords(channel=get_color_model(model).coded_names(["R", "G", "B"]))
+    path = tmp_path / "f.h5"
+    write_datasets(path, {"btf/f": ds})
+    coded = [str(c) for c in ds["channel"].values]
+    engine = open_dataset(path, "btf/f")
+    lib = decoded_btf(path, None, lights=[2, 0], region="1,2,3,4")
+    out = tmp_path / "d.h5"
+    args = ["btf", "decode", str(path), str(out), "--lights", "2,0", "--region", "1,2,3,4"]
+    import contextlib
+    import io
+
+    text = io.StringIO()
+    with contextlib.redirect_stdout(text):
+        assert main([*args, "--json"]) == 0
+    report = json.loads(text.getvalue())
+    cli = open_dataset(out, report["group"])
+    for decoded in (engine, lib, cli):
+        assert [str(c) for c in decoded["channel"].values] == ["R", "G", "B"]
+        assert decoded.attrs["color_space"] == "linear_rgb"
+    assert report["channel"] == ["R", "G", "B"] and report["shape"] == [2, 2, 3, 4, 3]
+    assert (coded != ["R", "G", "B"]) == (model != "rgb")
+    expected = engine.reflectance.isel(light=[2, 0], y=slice(2, 6), x=slice(1, 4)).values
+    np.testing.assert_allclose(lib.reflectance.values, expected, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(cli.reflectance.values, expected, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(cli["light_theta"].values, ds["light_theta"].values[[2, 0]])
