@@ -11,15 +11,12 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
-
 from ._build import build_dataset
+from ._directions import DIRECTION_DIMS, DIRECTION_VARS, direction_values
 from ._spec import STRING, Attr, Dim, Schema, Var
 
 #: Accepted values of the ``color_space`` attribute.
 COLOR_SPACES = ("linear_rgb", "yuv_log", "yuv", "ycocg", "pca", "rgb_log", "spectral")
-
-_ANGLES = dict(dtypes=("float64", "float32"), units="rad", coord=True)
 
 SCHEMA = Schema(
     kind="btf",
@@ -29,8 +26,7 @@ SCHEMA = Schema(
         "Rows of the BTF matrix stack (light, view, channel); columns stack (y, x)."
     ),
     dims=(
-        Dim("light", description="light direction"),
-        Dim("view", description="view direction"),
+        *DIRECTION_DIMS,
         Dim("channel", description="colour channel (R, G, B, or a range-reduced channel)"),
         Dim("y", description="texel row"),
         Dim("x", description="texel column"),
@@ -43,10 +39,7 @@ SCHEMA = Schema(
             units="1",
             description="apparent BRDF value per texel (HDR, not clamped)",
         ),
-        Var("light_theta", ("light",), description="light polar angle", **_ANGLES),
-        Var("light_phi", ("light",), description="light azimuth", **_ANGLES),
-        Var("view_theta", ("view",), description="view polar angle", **_ANGLES),
-        Var("view_phi", ("view",), description="view azimuth", **_ANGLES),
+        *DIRECTION_VARS,
         Var("channel", ("channel",), dtypes=(STRING,), coord=True, description="channel name"),
     ),
     attrs=(
@@ -118,10 +111,7 @@ def from_numpy(
         SCHEMA,
         {
             "reflectance": reflectance,
-            "light_theta": np.asarray(light_theta, dtype=np.float64),
-            "light_phi": np.asarray(light_phi, dtype=np.float64),
-            "view_theta": np.asarray(view_theta, dtype=np.float64),
-            "view_phi": np.asarray(view_phi, dtype=np.float64),
+            **direction_values(light_theta, light_phi, view_theta, view_phi),
             "channel": list(channel),
         },
         {"color_space": color_space, "sampling": sampling, **attrs},

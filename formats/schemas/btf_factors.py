@@ -17,10 +17,10 @@ from typing import Any
 import numpy as np
 
 from ._build import build_dataset
+from ._directions import DIRECTION_DIMS, DIRECTION_VARS, direction_values
 from ._spec import STRING, Attr, Dim, Schema, Var
 from .btf import COLOR_SPACES
 
-_ANGLES = dict(dtypes=("float64", "float32"), units="rad", coord=True)
 _FLOATS = ("float32", "float16", "float64")
 
 SCHEMA = Schema(
@@ -33,8 +33,7 @@ SCHEMA = Schema(
         Dim("component", description="singular component"),
         Dim("y", description="texel row"),
         Dim("x", description="texel column"),
-        Dim("light", description="light direction"),
-        Dim("view", description="view direction"),
+        *DIRECTION_DIMS,
         Dim("channel", description="colour channel"),
     ),
     variables=(
@@ -59,10 +58,7 @@ SCHEMA = Schema(
             required=False,
             description="per-row mean of a centred model",
         ),
-        Var("light_theta", ("light",), description="light polar angle", **_ANGLES),
-        Var("light_phi", ("light",), description="light azimuth", **_ANGLES),
-        Var("view_theta", ("view",), description="view polar angle", **_ANGLES),
-        Var("view_phi", ("view",), description="view azimuth", **_ANGLES),
+        *DIRECTION_VARS,
         Var("channel", ("channel",), dtypes=(STRING,), coord=True, description="channel name"),
     ),
     attrs=(
@@ -145,10 +141,7 @@ def from_numpy(
             "V": V,
             "rank": np.asarray(rank, dtype=np.int32),
             "mean": mean,
-            "light_theta": np.asarray(light_theta, dtype=np.float64),
-            "light_phi": np.asarray(light_phi, dtype=np.float64),
-            "view_theta": np.asarray(view_theta, dtype=np.float64),
-            "view_phi": np.asarray(view_phi, dtype=np.float64),
+            **direction_values(light_theta, light_phi, view_theta, view_phi),
             "channel": list(channel),
         },
         {"color_space": color_space, "sampling": sampling, "channels_per_group": cpg, **attrs},
