@@ -562,8 +562,9 @@ def write_datasets(
         ``"fail"`` (default): create the file, or add the groups to an
         existing store; a group that already exists is an error naming
         ``--force``. ``"replace_group"``: replace those groups, keep every
-        other group of the store. ``"replace_file"``: recreate the file (every
-        other group is dropped).
+        other group of the store (an existing file that is not an HDF5 store
+        is replaced). ``"replace_file"``: recreate the file (every other group
+        is dropped).
     chunks
         Chunk length per dimension (every group), overriding the schema defaults.
     compression
@@ -596,8 +597,13 @@ def write_datasets(
             f"{path}: if_exists={if_exists!r}; expected one of {', '.join(IF_EXISTS)}"
         )
     path = Path(path)
-    if if_exists == "replace_file" or not path.exists():
-        ctx = create(path, overwrite=if_exists == "replace_file")
+    foreign = path.is_file() and not is_hdf5(path)  # an existing file that is no store
+    if foreign and if_exists == "fail":
+        raise StoreError(
+            f"{path}: already exists and is not an HDF5 store; pass --force to replace it"
+        )
+    if if_exists == "replace_file" or not path.exists() or foreign:
+        ctx = create(path, overwrite=path.exists())
     else:
         ctx = update(path)
     items = datasets.items() if isinstance(datasets, Mapping) else datasets

@@ -88,3 +88,15 @@ def test_new_file_and_unknown_if_exists(tmp_path, sample_datasets):
     assert written == ["/btf/a"] and [d.group for d in store.list_datasets(path)] == written
     with pytest.raises(ParameterError, match=r"if_exists='overwrite'; expected one of fail"):
         store.write_dataset(path, "btf/a", sample_datasets["btf/sample"], if_exists="overwrite")
+
+
+def test_a_file_that_is_no_store_is_replaced_only_with_force(tmp_path, sample_datasets):
+    path = tmp_path / "notes.h5"
+    path.write_bytes(b"precious")
+    with pytest.raises(
+        StoreError, match=r"notes.h5: already exists and is not an HDF5 store; pass"
+    ):
+        store.write_dataset(path, "btf/a", sample_datasets["btf/sample"])
+    assert path.read_bytes() == b"precious"
+    store.write_dataset(path, "btf/a", sample_datasets["btf/sample"], if_exists="replace_group")
+    assert [d.group for d in store.list_datasets(path)] == ["/btf/a"]
