@@ -12,7 +12,7 @@ import os
 from typing import Any
 
 import numpy as np
-from cgstore.formats.errors import SchemaError, where
+from cgstore.formats.errors import ParameterError, where
 
 
 def tone_map(rgb: np.ndarray, exposure: float = 1.0) -> np.ndarray:
@@ -52,7 +52,7 @@ def read_images(path: str | os.PathLike, group: str, pairs: list[tuple[int, int]
             if attrs.get("color_space") != "linear_rgb":
                 img = model_of(attrs, path, group).decode(img, axis=0)
         else:
-            raise SchemaError(f"{where(path, group)}: cannot preview a {kind!r} dataset")
+            raise ParameterError(f"{where(path, group)}: cannot preview a {kind!r} dataset")
         images.append(np.moveaxis(img, 0, -1))
     return np.stack(images)
 
@@ -67,11 +67,11 @@ def read_abrdf(path: str | os.PathLike, group: str, y: int, x: int) -> np.ndarra
     if kind == "btf_factors":
         return decode_factors(path, group, region=(x, y, 1, 1), dtype=np.float64)[..., 0, 0]
     if kind != "btf":
-        raise SchemaError(f"{where(path, group)}: cannot preview a {kind!r} dataset")
+        raise ParameterError(f"{where(path, group)}: cannot preview a {kind!r} dataset")
     with open_h5(path) as f:
         dset = f[group]["reflectance"]
         if not (0 <= y < dset.shape[3] and 0 <= x < dset.shape[4]):
-            raise SchemaError(
+            raise ParameterError(
                 f"{where(path, group, 'reflectance')}: texel ({y}, {x}) outside "
                 f"{dset.shape[3]} x {dset.shape[4]}"
             )

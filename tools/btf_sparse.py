@@ -243,15 +243,17 @@ def reconstruct(
     from cgstore.btfstore.sparse.linear_models import read_model
     from cgstore.btfstore.sparse.reconstruct import reconstruct as run
     from cgstore.btfstore.sparse.reconstruct import stored_measurement
-    from cgstore.formats.errors import SchemaError
+    from cgstore.formats.errors import ParameterError
     from cgstore.formats.progress import progress_bar
 
     model = read_model(basis, group)
     planned = read_model(plan_store, plan_group)
     if planned.plan is None:
-        raise SchemaError(f"{plan_store}: holds no sampling plan; make one with `cgstore btf plan`")
+        raise ParameterError(
+            f"{plan_store}: holds no sampling plan; make one with `cgstore btf plan`"
+        )
     if (planned.n_light, planned.n_view) != (model.n_light, model.n_view):
-        raise SchemaError(
+        raise ParameterError(
             f"{plan_store}: plan is for {planned.n_light} x {planned.n_view} directions, the "
             f"basis has {model.n_light} x {model.n_view}"
         )

@@ -33,7 +33,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-from cgstore.formats.errors import NumericalError, SchemaError
+from cgstore.formats.errors import NumericalError, ParameterError
 
 
 @dataclass
@@ -87,14 +87,14 @@ def solve_equality_qp(
     b1 = np.asarray(b1, np.float64)
     b2 = np.asarray(b2, np.float64)
     if A.ndim != 2:
-        raise SchemaError(f"QP: A must be (constraints, k), got shape {A.shape}")
+        raise ParameterError(f"QP: A must be (constraints, k), got shape {A.shape}")
     m, k = A.shape
     if b1.shape != b2.shape or b1.ndim != 2 or b1.shape[0] != k:
-        raise SchemaError(f"QP: b1 {b1.shape} and b2 {b2.shape} must both be (k={k}, positions)")
+        raise ParameterError(f"QP: b1 {b1.shape} and b2 {b2.shape} must both be (k={k}, positions)")
     if b.shape != (m, b1.shape[1]):
-        raise SchemaError(f"QP: b has shape {b.shape}, expected ({m}, {b1.shape[1]})")
+        raise ParameterError(f"QP: b has shape {b.shape}, expected ({m}, {b1.shape[1]})")
     if alpha < 0 or beta < 0 or alpha + beta <= 0:
-        raise SchemaError(f"QP: need alpha, beta >= 0 and alpha + beta > 0, got {alpha}, {beta}")
+        raise ParameterError(f"QP: need alpha, beta >= 0 and alpha + beta > 0, got {alpha}, {beta}")
     for name, arr in (("A", A), ("b", b), ("b1", b1), ("b2", b2)):
         if not np.isfinite(arr).all():
             raise NumericalError(f"QP: {name} holds NaN or Inf")
@@ -191,7 +191,7 @@ def alternate_synthesis_and_qp(
     """
     k, H, W = R.shape
     if b.shape[1:] != (H, W):
-        raise SchemaError(
+        raise ParameterError(
             f"QP: constraint images are {b.shape[1]} x {b.shape[2]} texels, the synthesised "
             f"texture {H} x {W}"
         )

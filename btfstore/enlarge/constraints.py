@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from cgstore.formats.errors import SchemaError
+from cgstore.formats.errors import ParameterError
 
 if TYPE_CHECKING:
     from .regions import Region
@@ -87,7 +87,7 @@ def constraint_pairs(
     10
     """
     if kind not in CONSTRAINT_KINDS:
-        raise SchemaError(
+        raise ParameterError(
             f"unknown constraint set {kind!r}; choose from {', '.join(CONSTRAINT_KINDS)}"
         )
     lt, vt = top_index(light_theta), top_index(view_theta)
@@ -98,7 +98,7 @@ def constraint_pairs(
     nl, nv = len(light_theta), len(view_theta)
     others = np.setdiff1d(np.arange(nl * nv), [lt * nv + vt])
     if others.size < n_random:
-        raise SchemaError(
+        raise ParameterError(
             f"random constraints need {n_random} (light, view) pairs besides the top one, "
             f"the sampling has only {others.size}"
         )

@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from cgstore.formats.errors import SchemaError, where
+from cgstore.formats.errors import ParameterError, SchemaError, where
 
 from .constraints import (  # noqa: F401 (re-exported)
     CONSTRAINT_KINDS,
@@ -203,7 +203,7 @@ def sample_svd(
         k = int(min(rank, S.size))
         return SampleSVD(U[:, :k], S[:k], Vt[:k].reshape(k, ny, nx), config)
     if method not in ("empca", "merge"):
-        raise SchemaError(f"unknown SVD method {method!r}; use auto, numpy, empca or merge")
+        raise ParameterError(f"unknown SVD method {method!r}; use auto, numpy, empca or merge")
     # the factors go to a small store beside the crop: an atomic update of the
     # crop itself would copy the whole (multi-GB) file first
     factors_path = os.fspath(crop_path) + ".svd.h5"
@@ -277,7 +277,7 @@ def prepare_inputs(
 
     Raises
     ------
-    SchemaError
+    ParameterError
         A region lies outside the stored BTF, or the constraint set is unknown.
     """
     group, height, width = btf_extent(path, group)
@@ -303,7 +303,7 @@ def prepare_inputs(
         say(f"rank-{rank} SVD of the sample ({svd_method})")
         sample = sample_svd(crop_path, crop_group, rank, method=svd_method)
     elif sample.V.shape[1:] != (sample_region.h, sample_region.w):
-        raise SchemaError(
+        raise ParameterError(
             f"{loc}: the given sample SVD is {sample.V.shape[1]} x {sample.V.shape[2]} texels, "
             f"the sample region {sample_region.h} x {sample_region.w}"
         )

@@ -17,7 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from cgstore.formats.errors import NumericalError, SchemaError
+from cgstore.formats.errors import NumericalError, ParameterError
 
 
 def patch_corners(height: int, width: int, n: int, step: int = 1) -> tuple[np.ndarray, np.ndarray]:
@@ -33,7 +33,7 @@ def patch_corners(height: int, width: int, n: int, step: int = 1) -> tuple[np.nd
     ([0, 2, 3], [0, 2])
     """
     if n > height or n > width:
-        raise SchemaError(f"patch size {n} exceeds the image of {height} x {width} texels")
+        raise ParameterError(f"patch size {n} exceeds the image of {height} x {width} texels")
     gy = np.unique(np.r_[np.arange(0, height - n + 1, step), height - n])
     gx = np.unique(np.r_[np.arange(0, width - n + 1, step), width - n])
     yy, xx = np.meshgrid(gy, gx, indexing="ij")
@@ -184,7 +184,7 @@ class PatchIndex:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Nearest exemplar patch corner ``(qy, qx)`` and projected distance per query patch."""
         if image.shape[0] != self.shape[0]:
-            raise SchemaError(
+            raise ParameterError(
                 f"patch search: query image has {image.shape[0]} channels, the exemplar "
                 f"{self.shape[0]}"
             )

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 from cgstore.formats import store
-from cgstore.formats.errors import SchemaError
+from cgstore.formats.errors import ParameterError
 
 from .constrained_qp import AlternationResult, alternate_synthesis_and_qp
 from .inputs import EnlargementInputs, Region, SampleSVD, prepare_inputs
@@ -329,5 +329,7 @@ def check_constraint_choice(kind: str) -> str:
     from .inputs import CONSTRAINT_KINDS
 
     if kind not in CONSTRAINT_KINDS:
-        raise SchemaError(f"unknown constraint set {kind!r}; choose {'|'.join(CONSTRAINT_KINDS)}")
+        raise ParameterError(
+            f"unknown constraint set {kind!r}; choose {'|'.join(CONSTRAINT_KINDS)}"
+        )
     return kind

@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 from typing import Any
 
-from cgstore.formats.errors import SchemaError, where
+from cgstore.formats.errors import ParameterError, where
 from cgstore.formats.regions import Region, check_region, parse_region
 
 __all__ = ["Region", "btf_dataset", "btf_extent", "check_region", "parse_region"]
@@ -25,11 +25,11 @@ def btf_dataset(path: str | os.PathLike, group: str | None) -> tuple[str, Any]:
     if ds.attrs.get("cgstore_kind") != "btf":
         kind = ds.attrs.get("cgstore_kind")
         ds.close()
-        raise SchemaError(f"{where(path, group)}: is a {kind!r} dataset, expected 'btf'")
+        raise ParameterError(f"{where(path, group)}: is a {kind!r} dataset, expected 'btf'")
     if ds.attrs.get("color_space") != "linear_rgb":
         space = ds.attrs.get("color_space")
         ds.close()
-        raise SchemaError(
+        raise ParameterError(
             f"{where(path, group)}: color_space {space!r}, expected 'linear_rgb' (enlargement "
             "range-reduces the data itself)"
         )

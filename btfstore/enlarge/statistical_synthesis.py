@@ -31,7 +31,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from cgstore.formats.errors import NumericalError, SchemaError
+from cgstore.formats.errors import NumericalError, ParameterError
 
 
 def match_histogram(values: np.ndarray, reference: np.ndarray) -> np.ndarray:
@@ -139,12 +139,12 @@ def statistical_synthesis(
     image = np.asarray(image, np.float64)
     exemplar = np.asarray(exemplar, np.float64)
     if image.ndim != 3 or exemplar.ndim != 3 or image.shape[0] != exemplar.shape[0]:
-        raise SchemaError(
+        raise ParameterError(
             f"statistical synthesis: image {image.shape} and exemplar {exemplar.shape} must be "
             "(k, y, x) with the same k"
         )
     if min(image.shape[1:] + exemplar.shape[1:]) < 8:
-        raise SchemaError(
+        raise ParameterError(
             f"statistical synthesis: images of {image.shape[1:]} and {exemplar.shape[1:]} texels "
             "are too small for a steerable pyramid (need >= 8 x 8)"
         )

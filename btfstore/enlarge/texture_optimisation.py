@@ -38,7 +38,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from cgstore.formats.errors import NumericalError, SchemaError
+from cgstore.formats.errors import NumericalError, ParameterError
 
 from .patch_search import PatchIndex, patch_corners
 
@@ -77,33 +77,43 @@ class TextureOptimisationResult:
 def check_texture_inputs(
     exemplar: np.ndarray, exemplar_constraints: np.ndarray, constraints: np.ndarray
 ) -> None:
-    """Raise :class:`SchemaError` for inconsistent shapes, :class:`NumericalError` for NaN/Inf."""
+    """Raise :class:`ParameterError` for inconsistent shapes, :class:`NumericalError` for NaN."""
     for name, arr in (
         ("exemplar (Sigma V^T)", exemplar),
         ("sample constraint images C_S", exemplar_constraints),
         ("constraint images C", constraints),
     ):
         if np.ndim(arr) != 3:
-            raise SchemaError(
+            raise ParameterError(
                 f"texture optimisation: {name} must be (channel, y, x), got shape {np.shape(arr)}"
             )
         if not np.isfinite(arr).all():
             raise NumericalError(f"texture optimisation: {name} holds NaN or Inf")
     if exemplar_constraints.shape[1:] != exemplar.shape[1:]:
-        raise SchemaError(
+        raise ParameterError(
             "texture optimisation: sample constraint images C_S are "
             f"{exemplar_constraints.shape[1]} x {exemplar_constraints.shape[2]} texels, expected "
             f"the sample's {exemplar.shape[1]} x {exemplar.shape[2]}"
         )
     if constraints.shape[0] != exemplar_constraints.shape[0]:
-        raise SchemaError(
+        raise ParameterError(
             f"texture optimisation: {constraints.shape[0]} constraint channels in C but "
             f"{exemplar_constraints.shape[0]} in C_S; they must be the same images"
         )
 
 
+#: Channels per ``cv2.resize`` call: OpenCV's area interpolation takes at most 4 channels
+#: when the scale ratio is not an integer (it refuses more).
+_RESIZE_CHANNELS = 4
+
+
 def resize_channels(image: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-    """Resize (channel, h, w) to (channel, *shape): area average down, bilinear up."""
+    """Resize (channel, h, w) to (channel, *shape): area average down, bilinear up.
+
+    Works for any channel count and any sizes (OpenCV is called on at most
+    four channels at a time, the most its area interpolation takes for a
+    non-integer ratio).
+    """
     import cv2
 
     h, w = image.shape[1:]
@@ -111,10 +121,11 @@ def resize_channels(image: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
         return image.copy()
     interp = cv2.INTER_AREA if shape[0] <= h and shape[1] <= w else cv2.INTER_LINEAR
     out = np.empty((image.shape[0],) + tuple(shape), np.float64)
-    for c0 in range(0, image.shape[0], 128):
-        part = np.ascontiguousarray(np.moveaxis(image[c0 : c0 + 128], 0, -1), np.float64)
+    step = _RESIZE_CHANNELS
+    for c0 in range(0, image.shape[0], step):
+        part = np.ascontiguousarray(np.moveaxis(image[c0 : c0 + step], 0, -1), np.float64)
         res = cv2.resize(part, (shape[1], shape[0]), interpolation=interp)
-        out[c0 : c0 + 128] = np.moveaxis(res.reshape(shape[0], shape[1], -1), -1, 0)
+        out[c0 : c0 + step] = np.moveaxis(res.reshape(shape[0], shape[1], -1), -1, 0)
     return out
 
 
@@ -253,12 +264,14 @@ def texture_optimisation(
     constraints = np.asarray(constraints, np.float64)
     check_texture_inputs(exemplar, exemplar_constraints, constraints)
     if not (np.isfinite(lam) and lam >= 0):
-        raise SchemaError(f"texture optimisation: lambda must be finite and >= 0, got {lam}")
+        raise ParameterError(f"texture optimisation: lambda must be finite and >= 0, got {lam}")
     if neighbourhood < 1:
-        raise SchemaError(f"texture optimisation: neighbourhood must be >= 1, got {neighbourhood}")
+        raise ParameterError(
+            f"texture optimisation: neighbourhood must be >= 1, got {neighbourhood}"
+        )
     levels = [float(f) for f in levels]
     if not levels or any(not 0 < f <= 1 for f in levels) or sorted(levels) != levels:
-        raise SchemaError(f"texture optimisation: levels must increase in (0, 1], got {levels}")
+        raise ParameterError(f"texture optimisation: levels must increase in (0, 1], got {levels}")
     ex_shape = exemplar.shape[1:]
     tg_shape = constraints.shape[1:]
     X: np.ndarray | None = None

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from cgstore.formats.errors import SchemaError, where
+from cgstore.formats.errors import ParameterError, where
 
 from .empca import SVDResult, empca
 from .matrix import BTFMatrix
@@ -70,7 +70,7 @@ def _source_metadata(path: str | os.PathLike, group: str) -> Any:
     ds = store.open_dataset(path, group, decode=False)
     kind = ds.attrs.get("cgstore_kind")
     if kind != "btf":
-        raise SchemaError(f"{where(path, group)}: is a {kind!r} dataset, expected 'btf'")
+        raise ParameterError(f"{where(path, group)}: is a {kind!r} dataset, expected 'btf'")
     return ds
 
 
@@ -88,11 +88,13 @@ def parse_ranks(text: str | int | tuple[int, ...] | list[int]) -> tuple[int, ...
         try:
             values = [int(t) for t in text.split(",") if t.strip()]
         except ValueError:
-            raise SchemaError(f"ranks must be integers separated by commas, got {text!r}") from None
+            raise ParameterError(
+                f"ranks must be integers separated by commas, got {text!r}"
+            ) from None
     else:
         values = [int(v) for v in text]
     if not values or any(v < 1 for v in values):
-        raise SchemaError(f"ranks must be >= 1, got {text!r}")
+        raise ParameterError(f"ranks must be >= 1, got {text!r}")
     return tuple(values)
 
 
@@ -132,7 +134,7 @@ def fit_groups(
         return merged_svd_groups(
             matrix, groups, list(ranks), compute_v=True, scheduler=scheduler, **allowed
         )
-    raise SchemaError(f"unknown method {method!r}; use 'empca' or 'merge'")
+    raise ParameterError(f"unknown method {method!r}; use 'empca' or 'merge'")
 
 
 def fit_group(
@@ -146,7 +148,7 @@ def fit_group(
             k: v for k, v in options.items() if k in ("oversample", "center", "block_texels")
         }
         return merged_svd(matrix, rank, compute_v=True, scheduler=scheduler, **allowed)
-    raise SchemaError(f"unknown method {method!r}; use 'empca' or 'merge'")
+    raise ParameterError(f"unknown method {method!r}; use 'empca' or 'merge'")
 
 
 def compress_btf(
@@ -221,7 +223,7 @@ def compress_btf(
     model = None
     if color_model is not None and color_model != "rgb":
         if space != "linear_rgb":
-            raise SchemaError(
+            raise ParameterError(
                 f"{where(path, group)}: data is already in color_space {space!r}; "
                 "pass color_model=None (--color-model rgb)"
             )
@@ -239,12 +241,12 @@ def compress_btf(
     elif layout == "fmf":
         group_channels = [tuple(range(nc))]
     else:
-        raise SchemaError(f"unknown layout {layout!r}; use 'dfmf' or 'fmf'")
+        raise ParameterError(f"unknown layout {layout!r}; use 'dfmf' or 'fmf'")
     ranks = parse_ranks(ranks)
     if len(ranks) == 1:
         ranks = ranks * len(group_channels)
     if len(ranks) != len(group_channels):
-        raise SchemaError(
+        raise ParameterError(
             f"{where(path, group)}: {len(ranks)} ranks given for {len(group_channels)} channel "
             f"groups ({layout}); give one rank or {len(group_channels)}"
         )

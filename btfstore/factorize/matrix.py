@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 from cgstore.formats.blocks import iter_blocks, variable_info
-from cgstore.formats.errors import NumericalError, SchemaError, where
+from cgstore.formats.errors import NumericalError, ParameterError, where
 
 from .block_cache import _BLOCK_CACHE
 
@@ -70,7 +70,7 @@ class BTFMatrix:
         info = variable_info(self.path, self.group, self.variable)
         expected = ("light", "view", "channel", "y", "x")
         if tuple(info["dims"]) != expected:
-            raise SchemaError(
+            raise ParameterError(
                 f"{where(self.path, self.group, self.variable)}: expected dims "
                 f"{expected}, found {tuple(info['dims'])}"
             )
@@ -79,7 +79,7 @@ class BTFMatrix:
         if self.channels is not None:
             bad = [c for c in self.channels if not 0 <= c < nc]
             if bad:
-                raise SchemaError(
+                raise ParameterError(
                     f"{where(self.path, self.group, self.variable)}: channel indices {bad} "
                     f"out of range 0..{nc - 1}"
                 )

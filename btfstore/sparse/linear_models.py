@@ -32,7 +32,7 @@ import numpy as np
 from cgstore.btfstore.factorize.matrix import BTFMatrix
 from cgstore.btfstore.factorize.merge import EigenModel, fit_model, merge, merge_tree
 from cgstore.btfstore.synthesis.database import MaterialEntry
-from cgstore.formats.errors import SchemaError, where
+from cgstore.formats.errors import ParameterError, SchemaError, where
 
 from .patches import PatchGrid, extract_patches
 
@@ -202,12 +202,12 @@ def material_model(
     nl, nv, _, ny, nx = matrix.shape5
     p = int(patch_size)
     if p > ny or p > nx:
-        raise SchemaError(
+        raise ParameterError(
             f"{where(path, group)}: patch size {p} exceeds the {ny} x {nx} texels of the material"
         )
     s = int(fit_stride or p)
     if not 1 <= s <= p:
-        raise SchemaError(f"fit stride {s} must lie in 1 ... p = {p}")
+        raise ParameterError(f"fit stride {s} must lie in 1 ... p = {p}")
     if rows_per_block:
         # a row of patch origins holds about nx / s patch columns: as many columns as
         # `rows_per_block` texel rows hold ABRDFs
@@ -246,13 +246,13 @@ def _check_same_sampling(entries: Sequence[MaterialEntry]) -> dict[str, Any]:
             continue
         for k in ("light_theta", "light_phi", "view_theta", "view_phi"):
             if ref[k].shape != info[k].shape or not np.allclose(ref[k], info[k], atol=1e-6):
-                raise SchemaError(
+                raise ParameterError(
                     f"{where(e.path, e.group, k)}: direction sampling differs from the first "
                     f"material's ({ref[k].size} vs {info[k].size} directions); a cluster needs "
                     "one sampling"
                 )
     if ref is None:
-        raise SchemaError("no materials to fit")
+        raise ParameterError("no materials to fit")
     return ref
 
 
@@ -313,7 +313,7 @@ def fit_cluster(
     from cgstore.formats.color_models import color_model_from_config, get_color_model
 
     if not entries:
-        raise SchemaError("fit_cluster: no training materials")
+        raise ParameterError("fit_cluster: no training materials")
     t0 = time.perf_counter()
     info = _check_same_sampling(entries)
     config = None
@@ -331,7 +331,7 @@ def fit_cluster(
     if len(ranks) == 1:
         ranks = ranks * nc
     if len(ranks) != nc:
-        raise SchemaError(f"{len(ranks)} material ranks given for {nc} channels")
+        raise ParameterError(f"{len(ranks)} material ranks given for {nc} channels")
     bases = []
     for c in range(nc):
         models = []
@@ -466,9 +466,10 @@ def read_model(path: str | os.PathLike, prefix: str | None = None) -> LinearMode
 
     Raises
     ------
+    ParameterError
+        No or several models and no ``prefix``, or no model under ``prefix``.
     SchemaError
-        No or several models and no ``prefix``, or a group lacks the attributes
-        written by :func:`write_model`.
+        A group lacks the attributes written by :func:`write_model`.
     """
     from cgstore.formats import store
 
@@ -477,7 +478,7 @@ def read_model(path: str | os.PathLike, prefix: str | None = None) -> LinearMode
     groups = model_groups(path)
     if prefix is None:
         if len(groups) != 1:
-            raise SchemaError(
+            raise ParameterError(
                 f"{path}: holds {len(groups)} bases ({', '.join(groups) or 'none'}); "
                 "choose one with --group/prefix"
             )
@@ -487,7 +488,7 @@ def read_model(path: str | os.PathLike, prefix: str | None = None) -> LinearMode
         if prefix in {g for gs in groups.values() for g in gs}:
             groups = {prefix: [prefix]}
         else:
-            raise SchemaError(f"{path}: no basis under {prefix!r}; found {', '.join(groups)}")
+            raise ParameterError(f"{path}: no basis under {prefix!r}; found {', '.join(groups)}")
     bases, names = [], []
     attrs: dict[str, Any] = {}
     training: list[str] = []

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from cgstore.formats.errors import NumericalError, SchemaError, where
+from cgstore.formats.errors import NumericalError, ParameterError, where
 
 from .sampling_plans import Plan
 
@@ -96,7 +96,7 @@ def stored_measurement(
 
     Raises
     ------
-    SchemaError
+    ParameterError
         A planned direction is not in the store (within ``atol_rad``), or the
         data's colour space does not match the basis.
     """
@@ -119,7 +119,7 @@ def stored_measurement(
             err = angular_distance(have.subset(near), want)
             if np.any(err > atol_rad):
                 bad = int(np.argmax(err))
-                raise SchemaError(
+                raise ParameterError(
                     f"{where(path, group)}: planned {kind} direction (theta "
                     f"{np.degrees(want.theta[bad]):.2f} deg, phi {np.degrees(want.phi[bad]):.2f} "
                     f"deg) is not measured (nearest is {np.degrees(err[bad]):.2f} deg away)"
@@ -131,7 +131,7 @@ def stored_measurement(
     config = model.color_model
     if space != "linear_rgb":
         if config is not None and space != _space_of(config):
-            raise SchemaError(
+            raise ParameterError(
                 f"{where(path, group)}: measurement is in {space!r}, the basis models "
                 f"{_space_of(config)!r} values of linear RGB data"
             )

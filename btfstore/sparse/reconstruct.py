@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 from cgstore.formats.color_models import color_model_from_config
-from cgstore.formats.errors import NumericalError, SchemaError
+from cgstore.formats.errors import NumericalError, ParameterError
 
 from .measurements import ArrayMeasurement, StoredMeasurement, _space_of, stored_measurement
 from .patches import PatchGrid, extract_patches, halo_rows
@@ -212,7 +212,7 @@ def make_reconstructor(
 
     Raises
     ------
-    SchemaError
+    ParameterError
         No plan, indices outside the sampling, or fewer samples than
         ``ceil(k / p^2)`` (the message names the minimum).
     NumericalError
@@ -220,9 +220,9 @@ def make_reconstructor(
     """
     plan = plan if plan is not None else model.plan
     if plan is None:
-        raise SchemaError("no sampling plan: make one with `cgstore btf plan` or pass plan=")
+        raise ParameterError("no sampling plan: make one with `cgstore btf plan` or pass plan=")
     if plan.n_samples == 0 or plan.light.max() >= model.n_light or plan.view.max() >= model.n_view:
-        raise SchemaError(
+        raise ParameterError(
             f"plan indices exceed the model's {model.n_light} lights x {model.n_view} views"
         )
     dups = duplicate_samples(plan)
@@ -442,7 +442,9 @@ def reconstruct(
     )
     ny, nx = measurement.shape
     if model.patch_size > min(ny, nx):
-        raise SchemaError(f"patch size {model.patch_size} exceeds the {ny} x {nx} measured texels")
+        raise ParameterError(
+            f"patch size {model.patch_size} exceeds the {ny} x {nx} measured texels"
+        )
     rows = int(rows_per_block or _default_rows(recon, nx, max_bytes))
     ranges = _blocks(ny, rows)
     runner = get_runner(scheduler)
@@ -460,7 +462,7 @@ def reconstruct(
         shape_of = lambda y0, y1: (nc, kmax, y1 - y0, nx)  # noqa: E731
         extra = ()
     else:
-        raise SchemaError(f"unknown output {output!r}; use 'btf' or 'btf_factors'")
+        raise ParameterError(f"unknown output {output!r}; use 'btf' or 'btf_factors'")
     data = _lazy_rows(runner, fn, measurement, recon, ranges, shape_of, extra, progress)
     angles = (model.light_theta, model.light_phi, model.view_theta, model.view_phi)
     space = (

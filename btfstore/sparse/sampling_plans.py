@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from cgstore.formats.errors import NumericalError, SchemaError
+from cgstore.formats.errors import NumericalError, ParameterError
 
 from .kappa_tracking import make_tracker
 
@@ -115,7 +115,7 @@ class Plan:
         self.light = np.asarray(self.light, np.int64).ravel()
         self.view = np.asarray(self.view, np.int64).ravel()
         if self.light.shape != self.view.shape:
-            raise SchemaError(
+            raise ParameterError(
                 f"plan: {self.light.size} light indices but {self.view.size} view indices"
             )
 
@@ -224,7 +224,7 @@ def row_groups(U: np.ndarray, patch_size: int) -> np.ndarray:
     p2 = int(patch_size) ** 2
     n, k = U.shape
     if n % p2:
-        raise SchemaError(f"basis has {n} rows, not a multiple of p^2 = {p2}")
+        raise ParameterError(f"basis has {n} rows, not a multiple of p^2 = {p2}")
     return U.reshape(n // p2, p2, k)
 
 
@@ -265,10 +265,10 @@ def minimum_samples(rank: int, patch_size: int = 1) -> int:
 
 
 def check_sample_count(n_samples: int, rank: int, patch_size: int = 1) -> None:
-    """Raise :class:`SchemaError` when ``n_samples`` direction pairs cannot determine the basis."""
+    """Raise :class:`ParameterError` when ``n_samples`` pairs cannot determine the basis."""
     need = minimum_samples(rank, patch_size)
     if n_samples < need:
-        raise SchemaError(
+        raise ParameterError(
             f"{n_samples} samples cannot determine {rank} basis coefficients with patch size "
             f"{patch_size}: the minimum is ceil({rank} / {patch_size}^2) = {need} samples "
             "(more for a robust reconstruction); lower --rank or raise --samples"
@@ -345,7 +345,7 @@ def optimise_plan(
 
     Raises
     ------
-    SchemaError
+    ParameterError
         Too few samples for the basis (the message names the minimum), or an
         unknown device.
 
@@ -364,9 +364,11 @@ def optimise_plan(
     A = row_groups(U, patch_size)  # (n_dir, p^2, k)
     n_dir = n_light * n_view
     if A.shape[0] != n_dir:
-        raise SchemaError(f"basis has {A.shape[0]} direction pairs, expected {n_light} x {n_view}")
+        raise ParameterError(
+            f"basis has {A.shape[0]} direction pairs, expected {n_light} x {n_view}"
+        )
     if init is not None and device != "free":
-        raise SchemaError("a start plan (init) is only supported for the free device")
+        raise ParameterError("a start plan (init) is only supported for the free device")
     if device == "free":
         units = np.arange(n_dir)[:, None]  # (n_units, directions per unit)
         n_units = int(n_samples) if init is None else init.n_samples
@@ -375,11 +377,11 @@ def optimise_plan(
         units = li[None, :] * n_view + np.arange(n_view)[:, None]  # view v -> its lights
         n_units = -(-int(n_samples) // li.size)
     else:
-        raise SchemaError(f"unknown device {device!r}; use 'free', 'dome' (or pmap7_plan)")
+        raise ParameterError(f"unknown device {device!r}; use 'free', 'dome' (or pmap7_plan)")
     per_unit = units.shape[1]
     check_sample_count(n_units * per_unit, k, patch_size)
     if n_units > units.shape[0]:
-        raise SchemaError(
+        raise ParameterError(
             f"{n_units} {'views' if device == 'dome' else 'samples'} requested but only "
             f"{units.shape[0]} exist"
         )
@@ -396,7 +398,7 @@ def optimise_plan(
     else:
         chosen = np.unique(init.direction_index(n_view))
         if chosen.size != n_units:
-            raise SchemaError("the start plan measures some (light, view) pair twice")
+            raise ParameterError("the start plan measures some (light, view) pair twice")
     in_plan = np.zeros(units.shape[0], bool)
     in_plan[chosen] = True
 
@@ -528,7 +530,7 @@ def plan_for_model(
         )
     else:
         if n_samples is None:
-            raise SchemaError("an optimised plan needs a sample count (--samples)")
+            raise ParameterError("an optimised plan needs a sample count (--samples)")
         plan = optimise_plan(
             model.basis(channel, rank),
             int(n_samples),

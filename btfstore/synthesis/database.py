@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from cgstore.formats.errors import SchemaError, where
+from cgstore.formats.errors import ParameterError, where
 
 #: The paper's nine material classes.
 PAPER_CLASSES = (
@@ -106,12 +106,12 @@ class Database:
 
         Raises
         ------
-        SchemaError
+        ParameterError
             No material has that label.
         """
         out = [e for e in self.entries if e.label == label]
         if not out:
-            raise SchemaError(
+            raise ParameterError(
                 f"no material of class {label!r} in the database; classes: "
                 f"{', '.join(self.classes()) or 'none'}"
             )
@@ -122,14 +122,14 @@ class Database:
 
         Raises
         ------
-        SchemaError
+        ParameterError
             A class has no more than ``holdout`` materials.
         """
         train, test = [], []
         for label in self.classes():
             members = self.cluster(label)
             if len(members) <= holdout:
-                raise SchemaError(
+                raise ParameterError(
                     f"class {label!r} has {len(members)} materials; holding out {holdout} "
                     "leaves none to fit"
                 )
@@ -161,7 +161,7 @@ def scan(
 
     Raises
     ------
-    SchemaError
+    ParameterError
         A store holds no ``btf`` dataset, or a material has no label.
     """
     from cgstore.formats import store
@@ -171,7 +171,7 @@ def scan(
         path = os.fspath(path)
         infos = [i for i in store.list_datasets(path) if i.kind == "btf"]
         if not infos:
-            raise SchemaError(f"{path}: holds no btf dataset to fit")
+            raise ParameterError(f"{path}: holds no btf dataset to fit")
         for info in infos:
             group = "/" + info.group.strip("/")
             cls = label
@@ -184,9 +184,10 @@ def scan(
                     cls = cls.decode()
             cls = default if cls is None else cls
             if cls is None:
-                raise SchemaError(
-                    f"{where(path, group)}: no class label; pass a cluster name "
-                    "(--cluster NAME) or store a 'material_class' attribute"
+                raise ParameterError(
+                    f"{where(path, group)}: no class label (no 'material_class' attribute); "
+                    "pass default=NAME (`--cluster NAME --unlabelled`) or store a "
+                    "'material_class' attribute"
                 )
             entries.append(MaterialEntry(path, group, str(cls)))
     return Database(entries)
@@ -227,7 +228,7 @@ def generate_database(
 
     for cls in classes:
         if cls not in GENERATOR_RECIPES:
-            raise SchemaError(
+            raise ParameterError(
                 f"no generator recipe for class {cls!r}; choose from {', '.join(GENERATOR_RECIPES)}"
             )
     rng = np.random.default_rng(seed)

@@ -11,7 +11,7 @@ from cgstore.btfstore.enlarge.patch_search import (
     patch_corners,
     patch_vectors,
 )
-from cgstore.formats.errors import SchemaError
+from cgstore.formats.errors import ParameterError
 
 
 def _images(seed=0):
@@ -25,7 +25,7 @@ def test_corners_cover_every_texel():
     for y, x in zip(ys, xs, strict=True):
         cover[y : y + 4, x : x + 4] += 1
     assert cover.min() >= 1
-    with pytest.raises(SchemaError, match="patch size 5 exceeds the image of 4 x 9"):
+    with pytest.raises(ParameterError, match="patch size 5 exceeds the image of 4 x 9"):
         patch_corners(4, 9, 5)
 
 
@@ -76,5 +76,5 @@ def test_pca_basis_is_the_leading_subspace_of_the_patches():
 def test_query_with_wrong_channel_count_is_rejected():
     ex, query = _images()
     index = PatchIndex(ex, 3, 4)
-    with pytest.raises(SchemaError, match="query image has 2 channels, the exemplar 3"):
+    with pytest.raises(ParameterError, match="query image has 2 channels, the exemplar 3"):
         index.query(query[:2], np.array([0]), np.array([0]))

@@ -11,7 +11,7 @@ from cgstore.btfstore.enlarge.error import abrdf_rmse_columns, region_rmse
 from cgstore.btfstore.enlarge.inputs import constraint_pairs, parse_region, prepare_inputs
 from cgstore.btfstore.enlarge.pipeline import enlarge_btf, paper_lambda
 from cgstore.formats.color_models import get_color_model
-from cgstore.formats.errors import ParameterError, SchemaError
+from cgstore.formats.errors import ParameterError
 
 
 def _stored(path):
@@ -83,7 +83,7 @@ def test_regions_outside_the_target_are_rejected(wood_store, tmp_path):
         )
     with pytest.raises(ParameterError, match="region must have 4 values"):
         parse_region("1,2,3")
-    with pytest.raises(SchemaError, match="unknown constraint set 'five'"):
+    with pytest.raises(ParameterError, match="unknown constraint set 'five'"):
         constraint_pairs("five", np.zeros(3), np.zeros(3))
 
 
@@ -167,7 +167,7 @@ def test_a_shared_sample_svd_gives_the_same_inputs(wood_store, inputs, tmp_path)
     np.testing.assert_array_equal(again.A, inputs.A)
     np.testing.assert_array_equal(again.constraints.images, inputs.constraints.images)
     with pytest.raises(
-        SchemaError, match="given sample SVD is 16 x 16 texels, the sample region 8 x 8"
+        ParameterError, match="given sample SVD is 16 x 16 texels, the sample region 8 x 8"
     ):
         prepare_inputs(wood_store, None, "0,0,8,8", work_dir=tmp_path, sample=inputs.sample)
 
@@ -211,3 +211,30 @@ def test_out_of_core_sample_svd_matches_numpy_and_leaves_the_crop_alone(
     np.testing.assert_allclose(got.S, ref.S, rtol=2e-3)
     P = got.U @ got.U.T @ ref.U  # the same rank-8 subspace
     assert np.linalg.norm(P - ref.U) / np.linalg.norm(ref.U) < 5e-3
+
+
+def test_odd_region_sizes_enlarge_at_rank_24(tmp_path):
+    """The issue's crash: sample 0,0,18,18, target 14,0,18,30, rank 24 (24 component images)."""
+    from cgstore.btfstore import sampling
+    from cgstore.btfstore.synthesis import generator
+    from cgstore.btfstore.synthesis.materials import make_material
+
+    dirs = sampling.dome1().subset(np.arange(0, 151, 19))  # 8 directions: 192 coded rows
+    path = tmp_path / "odd.h5"
+    generator.write_generated(path, "btf/w", make_material("wood", (30, 32), seed=1), dirs, dirs)
+    res = enlarge_btf(
+        path,
+        None,
+        "0,0,18,18",
+        None,
+        constraints="top",
+        target_region="14,0,18,30",
+        rank=24,
+        max_iter=2,
+        max_qp_iter=1,
+        work_dir=tmp_path,
+    )
+    assert res.Z_final.shape == (24, 30, 18)
+    assert np.isfinite(res.Z_final).all()
+    b = res.inputs.constraints.images.reshape(3, -1)
+    assert np.max(np.abs(res.inputs.A @ res.Z_final.reshape(24, -1) - b)) < 1e-6

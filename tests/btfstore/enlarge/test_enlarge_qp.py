@@ -10,7 +10,7 @@ from cgstore.btfstore.enlarge.constrained_qp import (
     kkt_matrix,
     solve_equality_qp,
 )
-from cgstore.formats.errors import NumericalError, SchemaError
+from cgstore.formats.errors import NumericalError, ParameterError
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.linalg import null_space
@@ -62,11 +62,11 @@ def test_dependent_rows_give_the_nearest_feasible_point():
 
 def test_bad_inputs_are_reported():
     A, b, b1, b2 = _problem()
-    with pytest.raises(SchemaError, match=r"b has shape \(3, 50\), expected \(6, 50\)"):
+    with pytest.raises(ParameterError, match=r"b has shape \(3, 50\), expected \(6, 50\)"):
         solve_equality_qp(A, b[:3], b1, b2)
-    with pytest.raises(SchemaError, match="must both be"):
+    with pytest.raises(ParameterError, match="must both be"):
         solve_equality_qp(A, b, b1[:3], b2)
-    with pytest.raises(SchemaError, match="alpha \\+ beta > 0"):
+    with pytest.raises(ParameterError, match="alpha \\+ beta > 0"):
         solve_equality_qp(A, b, b1, b2, alpha=0.0, beta=0.0)
     b1 = b1.copy()
     b1[0, 0] = np.nan
@@ -96,7 +96,7 @@ def test_alternation_converges_to_the_fixed_point():
 
 def test_alternation_rejects_constraint_images_of_the_wrong_size():
     A, b, _, _ = _problem(m=3, k=5, P=12)
-    with pytest.raises(SchemaError, match="constraint images are 4 x 3 texels, the synthesised"):
+    with pytest.raises(ParameterError, match="constraint images are 4 x 3 texels, the synthesised"):
         alternate_synthesis_and_qp(np.zeros((5, 3, 4)), A, b.reshape(3, 4, 3), lambda R: R)
 
 

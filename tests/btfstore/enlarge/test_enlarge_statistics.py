@@ -6,7 +6,7 @@ import numpy as np
 import pyrtools as pt
 import pytest
 from cgstore.btfstore.enlarge.statistical_synthesis import match_histogram, statistical_synthesis
-from cgstore.formats.errors import SchemaError
+from cgstore.formats.errors import ParameterError
 
 
 def test_histogram_matching_gives_the_reference_distribution():
@@ -50,7 +50,7 @@ def test_only_fine_scales_when_asked():
 
 
 def test_shape_errors():
-    with pytest.raises(SchemaError, match="same k"):
+    with pytest.raises(ParameterError, match="same k"):
         statistical_synthesis(np.zeros((2, 16, 16)), np.zeros((3, 16, 16)))
-    with pytest.raises(SchemaError, match="too small for a steerable pyramid"):
+    with pytest.raises(ParameterError, match="too small for a steerable pyramid"):
         statistical_synthesis(np.zeros((1, 4, 16)), np.zeros((1, 16, 16)))

@@ -8,7 +8,7 @@ from cgstore.btfstore.enlarge.texture_optimisation import (
     resize_channels,
     texture_optimisation,
 )
-from cgstore.formats.errors import NumericalError, SchemaError
+from cgstore.formats.errors import NumericalError, ParameterError
 
 
 def _smooth(rng, shape, sigma=1.5):
@@ -64,15 +64,29 @@ def test_resize_is_an_area_average_down():
 def test_inconsistent_inputs_are_reported():
     rng = np.random.default_rng(0)
     Z, C = rng.random((4, 16, 16)), rng.random((3, 16, 16))
-    with pytest.raises(SchemaError, match="C_S are 12 x 16 texels, expected the sample's 16 x 16"):
+    with pytest.raises(ParameterError, match="C_S are 12 x 16 texels, expected the sample's 16"):
         texture_optimisation(Z, C[:, :12], C)
-    with pytest.raises(SchemaError, match="2 constraint channels in C but 3 in C_S"):
+    with pytest.raises(ParameterError, match="2 constraint channels in C but 3 in C_S"):
         texture_optimisation(Z, C, rng.random((2, 20, 20)))
-    with pytest.raises(SchemaError, match="must be \\(channel, y, x\\)"):
+    with pytest.raises(ParameterError, match="must be \\(channel, y, x\\)"):
         texture_optimisation(Z, C, C[0])
-    with pytest.raises(SchemaError, match="levels must increase"):
+    with pytest.raises(ParameterError, match="levels must increase"):
         texture_optimisation(Z, C, C, levels=(1.0, 0.5))
     bad = C.copy()
     bad[1, 2, 3] = np.inf
     with pytest.raises(NumericalError, match="constraint images C holds NaN or Inf"):
         texture_optimisation(Z, C, bad)
+
+
+@pytest.mark.parametrize("shape", [(5, 7), (13, 11), (30, 22)])
+def test_resize_works_for_any_channel_count_and_size(shape):
+    """24 channels at non-integer ratios (OpenCV's area mode refuses > 4 channels there)."""
+    import cv2
+
+    image = np.random.default_rng(1).random((24, 18, 17))
+    out = resize_channels(image, shape)
+    assert out.shape == (24, *shape)
+    interp = cv2.INTER_AREA if shape[0] <= 18 and shape[1] <= 17 else cv2.INTER_LINEAR
+    for c in range(24):  # one channel at a time: OpenCV takes that at any ratio
+        expected = cv2.resize(image[c], (shape[1], shape[0]), interpolation=interp)
+        np.testing.assert_allclose(out[c], expected, rtol=0, atol=1e-12)

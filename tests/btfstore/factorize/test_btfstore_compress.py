@@ -11,7 +11,7 @@ from cgstore.btfstore.factorize.matrix import BTFMatrix
 from cgstore.btfstore.synthesis import generator
 from cgstore.formats import store
 from cgstore.formats.color_models import color_model_from_config, get_color_model
-from cgstore.formats.errors import SchemaError
+from cgstore.formats.errors import ParameterError
 
 LIGHTS = sampling.ubo2003().subset(range(0, 81, 4))  # 21 directions
 
@@ -89,12 +89,12 @@ def test_fmf_layout_and_error_measures(tmp_path, generated):
 
 def test_bad_requests(tmp_path, generated):
     path, _ = generated
-    with pytest.raises(SchemaError, match="2 ranks given for 3 channel groups"):
+    with pytest.raises(ParameterError, match="2 ranks given for 3 channel groups"):
         compress_btf(path, None, tmp_path / "x.h5", ranks="5,5")
-    with pytest.raises(SchemaError, match="ranks must be >= 1"):
+    with pytest.raises(ParameterError, match="ranks must be >= 1"):
         parse_ranks("5,0")
-    with pytest.raises(SchemaError, match="unknown method 'svd'"):
+    with pytest.raises(ParameterError, match="unknown method 'svd'"):
         compress_btf(path, None, tmp_path / "x.h5", ranks=3, method="svd")
     compress_btf(path, None, tmp_path / "y.h5", ranks=2, rows_per_block=6)
-    with pytest.raises(SchemaError, match="is a 'btf_factors' dataset, expected 'btf'"):
+    with pytest.raises(ParameterError, match="is a 'btf_factors' dataset, expected 'btf'"):
         compress_btf(tmp_path / "y.h5", None, tmp_path / "z.h5", ranks=2)

@@ -8,7 +8,7 @@ import click
 import numpy as np
 import pytest
 from cgstore.formats import store
-from cgstore.formats.errors import NumericalError, SchemaError
+from cgstore.formats.errors import NumericalError, ParameterError
 from cgstore.tools.btf_sparse import commands
 from click.testing import CliRunner
 
@@ -114,10 +114,10 @@ def test_errors(cli, tiny_db, tmp_path):
         == 0
     )
     r = cli("plan", basis, "--samples", 20)
-    assert isinstance(r.exception, SchemaError)
+    assert isinstance(r.exception, ParameterError)
     assert "minimum is ceil(30 / 1^2) = 30 samples" in str(r.exception)
     r = cli("fit-basis", db, "--cluster", "metal", "-o", tmp_path / "m.h5")
-    assert isinstance(r.exception, SchemaError) and "no material of class 'metal'" in str(
+    assert isinstance(r.exception, ParameterError) and "no material of class 'metal'" in str(
         r.exception
     )
     r = cli(
@@ -129,7 +129,7 @@ def test_errors(cli, tiny_db, tmp_path):
         "--measurement-group",
         tiny_db.entries[0].group,
     )
-    assert isinstance(r.exception, SchemaError) and "holds no sampling plan" in str(r.exception)
+    assert isinstance(r.exception, ParameterError) and "holds no sampling plan" in str(r.exception)
     # a plan with too high kappa for the demanded limit is refused, not solved
     assert cli("plan", basis, "--samples", 30, "--steps", 5).exit_code == 0
     r = cli(

@@ -8,7 +8,7 @@ from cgstore.btfstore.factorize.matrix import BTFMatrix
 from cgstore.btfstore.sparse.linear_models import fit_cluster, read_model, write_model
 from cgstore.btfstore.sparse.patches import PatchGrid, extract_patches
 from cgstore.btfstore.synthesis.database import Database, MaterialEntry, scan
-from cgstore.formats.errors import SchemaError
+from cgstore.formats.errors import ParameterError
 
 
 def _coded(entry, channel, model):
@@ -65,7 +65,7 @@ def test_overlapping_training_patches_equal_the_svd_of_all_patches(tiny_db, rows
         assert D.shape[1] == 2 * 36
         s = np.linalg.svd(D, compute_uv=False)
         np.testing.assert_allclose(model.bases[c].S, s[: model.ranks[c]], rtol=1e-8)
-    with pytest.raises(SchemaError, match="fit stride 4"):
+    with pytest.raises(ParameterError, match="fit stride 4"):
         fit_cluster(members, patch_size=3, fit_stride=4, rank=8, material_ranks=[4])
 
 
@@ -111,9 +111,9 @@ def test_database_scan_labels_and_split(tiny_db, tmp_path):
     assert db.classes() == ["leather", "wood"] and len(db) == 6
     train, test = db.split(1)
     assert len(train) == 4 and [e.label for e in test.entries] == ["leather", "wood"]
-    with pytest.raises(SchemaError, match="no material of class 'metal'"):
+    with pytest.raises(ParameterError, match="no material of class 'metal'"):
         db.cluster("metal")
-    with pytest.raises(SchemaError, match="leaves none to fit"):
+    with pytest.raises(ParameterError, match="leaves none to fit"):
         Database([MaterialEntry("a", "/b", "wood")]).split(1)
 
 
@@ -122,7 +122,11 @@ def test_unlabelled_materials_need_a_cluster(tmp_path, tiny_sampling):
 
     path = tmp_path / "u.h5"
     write_generated(path, "btf/x", "wood", tiny_sampling, tiny_sampling, size=4)
-    with pytest.raises(SchemaError, match="no class label; pass a cluster name"):
+    with pytest.raises(
+        ParameterError,
+        match=r"no class label \(no .material_class. attribute\); "
+        r"pass default=NAME \(`--cluster NAME --unlabelled`\)",
+    ):
         scan([path])
     assert scan([path], default="wood").classes() == ["wood"]
 
@@ -135,7 +139,7 @@ def test_mixed_samplings_are_refused(tmp_path, tiny_db):
     path = tmp_path / "o.h5"
     write_generated(path, "btf/o", "wood", other, other, size=8)
     entries = [tiny_db.entries[0], MaterialEntry(str(path), "/btf/o", "leather")]
-    with pytest.raises(SchemaError, match="direction sampling differs"):
+    with pytest.raises(ParameterError, match="direction sampling differs"):
         fit_cluster(entries, rank=4, material_ranks=[2])
 
 

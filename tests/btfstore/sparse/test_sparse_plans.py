@@ -19,7 +19,7 @@ from cgstore.btfstore.sparse.sampling_plans import (
     plan_kappa,
     pmap_plan,
 )
-from cgstore.formats.errors import SchemaError
+from cgstore.formats.errors import ParameterError
 from sparse_helpers import orthonormal
 
 
@@ -65,9 +65,9 @@ def test_convergence_report_stops_early():
 def test_too_few_samples_names_the_minimum():
     U = orthonormal(36 * 9, 20, seed=1)
     assert minimum_samples(20, 3) == 3
-    with pytest.raises(SchemaError, match=r"minimum is ceil\(20 / 3\^2\) = 3 samples"):
+    with pytest.raises(ParameterError, match=r"minimum is ceil\(20 / 3\^2\) = 3 samples"):
         optimise_plan(U, 2, n_light=6, n_view=6, patch_size=3)
-    with pytest.raises(SchemaError, match="minimum is ceil"):
+    with pytest.raises(ParameterError, match="minimum is ceil"):
         optimise_plan(orthonormal(36, 20), 19, n_light=6, n_view=6)
 
 
@@ -93,7 +93,7 @@ def test_pmap7_has_37_directions_and_1369_samples_on_dome1():
 
 
 def test_bad_device():
-    with pytest.raises(SchemaError, match="unknown device 'kaleidoscope'"):
+    with pytest.raises(ParameterError, match="unknown device 'kaleidoscope'"):
         optimise_plan(orthonormal(36, 3), 4, n_light=6, n_view=6, device="kaleidoscope")
 
 
@@ -137,7 +137,7 @@ def test_plan_on_model_storage_export_and_cross_cluster(tiny_db, tiny_models, tm
 
 
 def test_plan_indices_must_match():
-    with pytest.raises(SchemaError, match="light indices"):
+    with pytest.raises(ParameterError, match="light indices"):
         Plan([0, 1], [0])
 
 
@@ -148,5 +148,5 @@ def test_algorithm1_can_start_from_the_pmap7_baseline(tiny_models):
     assert opt.n_samples == pm.n_samples
     assert opt.report.initial_kappa == pytest.approx(pm.kappa[0], rel=1e-9)
     assert opt.kappa[0] <= pm.kappa[0]
-    with pytest.raises(SchemaError, match="only supported for the free device"):
+    with pytest.raises(ParameterError, match="only supported for the free device"):
         plan_for_model(model, pm.n_samples, device="dome", init=pm)

@@ -122,13 +122,13 @@ def test_block_size_does_not_change_the_result(tiny_db, tiny_models):
 def test_measurement_must_hold_the_planned_directions(tmp_path, tiny_db, tiny_models):
     from cgstore.btfstore.sampling import dome1
     from cgstore.btfstore.synthesis.database import generate_database
-    from cgstore.formats.errors import SchemaError
+    from cgstore.formats.errors import ParameterError
 
     model = tiny_models[1]
     plan = pmap_plan(model.light_theta, model.light_phi, model.view_theta, model.view_phi)
     other = dome1().subset([1, 2, 4, 5])
     db = generate_database(tmp_path / "o.h5", ["wood"], 1, other, other, size=4)
-    with pytest.raises(SchemaError, match="is not measured"):
+    with pytest.raises(ParameterError, match="is not measured"):
         stored_measurement(db.entries[0].path, db.entries[0].group, model, plan)
 
 

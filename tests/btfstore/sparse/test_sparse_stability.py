@@ -13,7 +13,7 @@ from cgstore.btfstore.sparse.reconstruct import (
     stored_measurement,
 )
 from cgstore.btfstore.sparse.sampling_plans import Plan, optimise_plan, plan_for_model
-from cgstore.formats.errors import NumericalError, SchemaError
+from cgstore.formats.errors import NumericalError, ParameterError
 from sparse_helpers import orthonormal
 
 
@@ -44,9 +44,9 @@ def test_too_few_samples_gives_the_minimum(tiny_models):
     model = tiny_models[3]  # 8 eigen-ABTFs, p = 3: at least ceil(8 / 9) = 1 sample
     k = model.ranks[0]
     assert k == 8
-    with pytest.raises(SchemaError, match=r"minimum is ceil\(40 / 1\^2\) = 40 samples"):
+    with pytest.raises(ParameterError, match=r"minimum is ceil\(40 / 1\^2\) = 40 samples"):
         make_reconstructor(tiny_models[1], Plan(np.arange(10) % 10, np.arange(10) // 10))
-    with pytest.raises(SchemaError, match="plan indices exceed"):
+    with pytest.raises(ParameterError, match="plan indices exceed"):
         make_reconstructor(model, Plan([10], [0]))
 
 
