@@ -1,11 +1,73 @@
-"""Progress bars for long library calls: tqdm on stderr, silent unless asked and on a TTY."""
+"""Progress of long library calls: the one callback type, and tqdm bars for the CLI.
+
+Every long library call takes ``progress``: a :class:`Progress`, called with one
+:class:`ProgressEvent` at a time. An event *is* its message (a ``str``), so a
+callback that prints or collects messages (``print``, ``list.append``) works
+unchanged; counting callbacks read ``event.advance`` (units finished since the
+last event: rows, steps, materials), ``event.total`` and ``event.value`` (the
+figure of merit so far, e.g. kappa). Bars (:func:`progress_bar`) are drawn on
+stderr, only when asked and on a terminal.
+"""
 
 from __future__ import annotations
 
 import contextlib
 import sys
 from collections.abc import Iterator
-from typing import Any
+from typing import Any, Protocol
+
+
+class ProgressEvent(str):
+    """One progress report: its message, with the counts a bar needs.
+
+    Parameters
+    ----------
+    message
+        What happened, e.g. ``"step 450: kappa 12.3"``.
+    advance
+        Units finished since the previous event (0: none).
+    total
+        Units of the whole call, where known.
+    value
+        A figure of merit so far (kappa, relative error), where there is one.
+
+    Examples
+    --------
+    >>> ev = ProgressEvent("rows 0:16", advance=16, total=64)
+    >>> ev, ev.advance, ev.total
+    ('rows 0:16', 16, 64)
+    """
+
+    advance: int
+    total: int | None
+    value: float | None
+
+    def __new__(
+        cls,
+        message: str,
+        *,
+        advance: int = 0,
+        total: int | None = None,
+        value: float | None = None,
+    ) -> ProgressEvent:
+        event = super().__new__(cls, message)
+        event.advance = int(advance)
+        event.total = None if total is None else int(total)
+        event.value = None if value is None else float(value)
+        return event
+
+
+class Progress(Protocol):
+    """The signature of every ``progress`` callback: ``progress(event) -> None``."""
+
+    def __call__(self, event: ProgressEvent, /) -> None:
+        """Receive one :class:`ProgressEvent`."""
+
+
+def report(progress: Progress | None, message: str, **counts: Any) -> None:
+    """Call ``progress`` (if any) with a :class:`ProgressEvent` of ``message`` and ``counts``."""
+    if progress is not None:
+        progress(ProgressEvent(message, **counts))
 
 
 class _Silent:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 import click
-from cgstore.tools.options import force_option
+from cgstore.tools.options import force_option, json_option
 
 command = click.Group(
     "btf",
@@ -44,6 +44,7 @@ def _indices(text: str | None) -> list[int] | slice | None:
 )
 @click.option("--group", default=None, help="Group name (default btf/<CLASS><SEED>).")
 @force_option
+@json_option
 def generate(
     material_class: str,
     out: str,
@@ -52,6 +53,7 @@ def generate(
     sampling_name: str,
     group: str | None,
     force: bool,
+    as_json: bool,
 ) -> None:
     """Render a procedural material CLASS (wood, fabric/carpet, stone, leather, metal) as a
     BTF into the new store OUT, block by block."""
@@ -75,6 +77,11 @@ def generate(
         )
     except ValueError as exc:
         raise CgstoreError(str(exc)) from None
+    if as_json:
+        info = {"output": out, "group": "/" + group.strip("/"), "class": material_class}
+        info.update(lights=len(dirs), views=len(dirs), size=[size, size], seed=seed)
+        click.echo(json.dumps(info))
+        return
     click.echo(f"wrote {out}:{group} ({len(dirs)} x {len(dirs)} directions, {size} x {size})")
 
 
@@ -197,7 +204,7 @@ def compress(
 @click.option("--region", default=None, help="Texels x0,y0,w,h (default all).")
 @click.option("--components", default=None, type=int, help="Use the first K components.")
 @force_option
-@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
+@json_option
 def decode(
     inp: str,
     out: str,
@@ -238,6 +245,7 @@ def decode(
 @click.option("--texel", default="0,0", show_default=True, help="Texel Y,X of the ABRDF image.")
 @click.option("--exposure", default=1.0, show_default=True)
 @force_option
+@json_option
 def preview(
     inp: str,
     png: str,
@@ -246,6 +254,7 @@ def preview(
     texel: str,
     exposure: float,
     force: bool,
+    as_json: bool,
 ) -> None:
     """Write PNG: images for chosen (light, view) pairs and one texel's ABRDF (light x view)."""
     from cgstore.btfstore.preview import write_preview
@@ -261,6 +270,9 @@ def preview(
     write_preview(
         inp, group, png, pairs=pair_list, texel=(ty, tx), exposure=exposure, overwrite=force
     )
+    if as_json:
+        click.echo(json.dumps({"output": png, "pairs": pair_list, "texel": [ty, tx]}))
+        return
     click.echo(f"wrote {png}")
 
 

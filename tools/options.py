@@ -12,3 +12,8 @@ FORCE_HELP = (
 
 #: ``--force`` for every command that writes (see :data:`FORCE_HELP`).
 force_option = click.option("--force", is_flag=True, help=FORCE_HELP)
+
+#: ``--json`` for every command that reports something: one JSON document on stdout.
+json_option = click.option(
+    "--json", "as_json", is_flag=True, help="Print the result as JSON (for scripts)."
+)
