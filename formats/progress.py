@@ -64,7 +64,7 @@ class Progress(Protocol):
         """Receive one :class:`ProgressEvent`."""
 
 
-def report(progress: Progress | None, message: str, **counts: Any) -> None:
+def notify(progress: Progress | None, message: str, **counts: Any) -> None:
     """Call ``progress`` (if any) with a :class:`ProgressEvent` of ``message`` and ``counts``."""
     if progress is not None:
         progress(ProgressEvent(message, **counts))

@@ -89,7 +89,7 @@ def fit_basis(
                 cluster=cluster,
                 rows_per_block=rows_per_block,
                 scheduler=runner,
-                progress=lambda _msg: bar.update(1),
+                progress=lambda event: bar.update(event.advance),
             )
     groups = write_model(out, model, overwrite=force)
     info = {
@@ -152,13 +152,14 @@ def plan(
             raise CgstoreError("--rank truncates the basis: give --out for the planned copy")
         model = model.truncated(rank)
     with progress_bar(steps, "plan", enabled=device != "pmap7", unit="step") as bar:
-        last = [0]
-
-        def tick(step: int, _kappa: float) -> None:
-            bar.update(step - last[0])
-            last[0] = step
-
-        made = plan_for_model(model, samples, device=device, steps=steps, seed=seed, progress=tick)
+        made = plan_for_model(
+            model,
+            samples,
+            device=device,
+            steps=steps,
+            seed=seed,
+            progress=lambda event: bar.update(event.advance),
+        )
     model.plan = made
     target = out or basis
     prefix = group or None
@@ -275,7 +276,7 @@ def reconstruct(
                 rows_per_block=rows_per_block,
                 scheduler=runner,
                 overwrite=force,
-                progress=bar.update,
+                progress=lambda event: bar.update(event.advance),
             )
     if as_json:
         _echo_json(report.to_dict())

@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from cgstore.formats.errors import NumericalError, ParameterError
+from cgstore.formats.progress import Progress, notify
 
 
 @dataclass
@@ -168,7 +169,7 @@ def alternate_synthesis_and_qp(
     beta: float = 1.0,
     tol: float = 1e-2,
     max_iter: int = 5,
-    progress: Callable[[str], None] | None = None,
+    progress: Progress | None = None,
 ) -> AlternationResult:
     """Algorithm 1's loop: ``R' <- synthesise(R)``, ``R <- QP(R, R')`` until ``R`` settles.
 
@@ -213,11 +214,11 @@ def alternate_synthesis_and_qp(
         result.synthesis_seconds.append(t1 - t0)
         result.qp_seconds.append(t2 - t1)
         result.residuals.append(residual)
-        if progress is not None:
-            progress(
-                f"synthesis + QP iteration {it + 1}: relative change {change:.3e}, "
-                f"max constraint residual {residual:.2e}"
-            )
+        notify(
+            progress,
+            f"synthesis + QP iteration {it + 1}: relative change {change:.3e}, "
+            f"max constraint residual {residual:.2e}",
+        )
         R = new
         if change < tol:
             result.converged = True

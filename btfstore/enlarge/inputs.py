@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 from cgstore.formats.errors import ParameterError, SchemaError, where
+from cgstore.formats.progress import Progress, notify
 
 from .constraints import (  # noqa: F401 (re-exported)
     CONSTRAINT_KINDS,
@@ -246,7 +247,7 @@ def prepare_inputs(
     seed: int = 0,
     svd_method: str = "auto",
     sample: SampleSVD | None = None,
-    progress: Any = None,
+    progress: Progress | None = None,
 ) -> EnlargementInputs:
     """Build the inputs of Algorithm 1 from a stored, spatially complete ``btf``.
 
@@ -293,7 +294,10 @@ def prepare_inputs(
     finally:
         ds.close()
     pairs = constraint_pairs(constraints, lt, vt, n_random=n_random, seed=seed)
-    say = progress or (lambda message: None)
+
+    def say(message: str) -> None:
+        notify(progress, message)
+
     if sample is None:
         crop_path = os.path.join(os.fspath(work_dir), "sample.h5")
         say(f"cropping the sample region {sample_region.as_text()}")

@@ -29,13 +29,14 @@ import json
 import os
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from cgstore.formats import store
 from cgstore.formats.errors import ParameterError
+from cgstore.formats.progress import Progress, notify
 
 from .constrained_qp import AlternationResult, alternate_synthesis_and_qp
 from .inputs import EnlargementInputs, Region, SampleSVD, prepare_inputs
@@ -190,7 +191,7 @@ def enlarge_btf(
     work_dir: str | os.PathLike | None = None,
     overwrite: bool = False,
     sample: SampleSVD | None = None,
-    progress: Callable[[str], None] | None = None,
+    progress: Progress | None = None,
 ) -> EnlargementResult:
     """Enlarge the sample region of a stored BTF to the target region (Algorithm 1).
 
@@ -243,7 +244,10 @@ def enlarge_btf(
     -------
     EnlargementResult
     """
-    say = progress or (lambda message: None)
+
+    def say(message: str) -> None:
+        notify(progress, message)
+
     seconds: dict[str, float] = {}
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(dir=work_dir) as tmp:

@@ -34,11 +34,12 @@ no match changes (or after ``max_iter`` iterations).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 from cgstore.formats.errors import NumericalError, ParameterError
+from cgstore.formats.progress import Progress, notify
 
 from .patch_search import PatchIndex, patch_corners
 
@@ -159,7 +160,7 @@ def _em_level(
     n_components: int | None,
     step: int | None,
     seed: int,
-    progress: Callable[[str], None] | None,
+    progress: Progress | None,
     level_index: int,
 ) -> np.ndarray:
     w = np.sqrt(lam)
@@ -192,12 +193,12 @@ def _em_level(
             raise NumericalError(
                 f"texture optimisation: level {level_index} iteration {it} produced NaN/Inf"
             )
-        if progress is not None:
-            progress(
-                f"texture optimisation level {level_index + 1} (x{report.factor:g}, "
-                f"{X.shape[1]}x{X.shape[2]}) iteration {it + 1}: energy {energy:.4e}, "
-                f"{100 * changed:.1f}% matches changed"
-            )
+        notify(
+            progress,
+            f"texture optimisation level {level_index + 1} (x{report.factor:g}, "
+            f"{X.shape[1]}x{X.shape[2]}) iteration {it + 1}: energy {energy:.4e}, "
+            f"{100 * changed:.1f}% matches changed",
+        )
         if prev is not None and changed == 0.0:
             report.converged = True
             break
@@ -217,7 +218,7 @@ def texture_optimisation(
     n_components: int | None = 32,
     step: int | None = None,
     seed: int = 0,
-    progress: Callable[[str], None] | None = None,
+    progress: Progress | None = None,
 ) -> TextureOptimisationResult:
     """Multi-level, EM-like controlled texture optimisation.
 

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 from cgstore.formats.errors import ParameterError, where
+from cgstore.formats.progress import Progress, notify
 
 from .empca import SVDResult, empca
 from .matrix import BTFMatrix
@@ -165,7 +166,7 @@ def compress_btf(
     rows_per_block: int | None = None,
     overwrite: bool = False,
     factor_dtype: str = "float32",
-    progress: Any = None,
+    progress: Progress | None = None,
     on_pass: Any = None,
     **options: Any,
 ) -> CompressionReport:
@@ -201,7 +202,7 @@ def compress_btf(
     factor_dtype
         dtype of the stored U and V.
     progress
-        Optional callable ``progress(message)``, called after each group.
+        Optional :class:`~formats.progress.Progress`: an event after each group.
     on_pass
         Optional callable ``on_pass(group_label, pass_index, relative_error)``
         called after every EM-PCA pass (for progress bars).
@@ -279,8 +280,8 @@ def compress_btf(
                 seconds,
             )
         )
-        if progress is not None:
-            progress(f"{'+'.join(label)}: rank {res.S.size}, rel. error {res.relative_error:.3e}")
+        message = f"{'+'.join(label)}: rank {res.S.size}, rel. error {res.relative_error:.3e}"
+        notify(progress, message, advance=1, total=len(results), value=res.relative_error)
     nl, nv, _, ny, nx = matrix.shape5
     kmax = max(r.S.size for r in results)
     n_row = results[0].U.shape[0]

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -33,6 +33,7 @@ from cgstore.btfstore.factorize.matrix import BTFMatrix
 from cgstore.btfstore.factorize.merge import EigenModel, fit_model, merge, merge_tree
 from cgstore.btfstore.synthesis.database import MaterialEntry
 from cgstore.formats.errors import ParameterError, SchemaError, where
+from cgstore.formats.progress import Progress, notify
 
 from .patches import PatchGrid, extract_patches
 
@@ -267,7 +268,7 @@ def fit_cluster(
     cluster: str | None = None,
     rows_per_block: int | None = None,
     scheduler: Any = None,
-    progress: Callable[[str], None] | None = None,
+    progress: Progress | None = None,
 ) -> LinearModel:
     """Fit a cluster's bases: per-material models per channel, merged per cluster.
 
@@ -291,7 +292,8 @@ def fit_cluster(
     cluster
         Name (default: the label of the first entry).
     progress
-        Optional callable receiving one message per fitted material.
+        Optional :class:`~formats.progress.Progress`: an event per fitted
+        material and channel (``advance`` 1).
 
     Returns
     -------
@@ -348,8 +350,8 @@ def fit_cluster(
                     scheduler=scheduler,
                 )
             )
-            if progress is not None:
-                progress(f"{names[c]}: {e.name} rank {models[-1].S.size}")
+            message = f"{names[c]}: {e.name} rank {models[-1].S.size}"
+            notify(progress, message, advance=1, total=nc * len(entries))
         merged = merge_tree(models, int(rank))
         bases.append(merged)
     return LinearModel(

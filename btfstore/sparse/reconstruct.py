@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 from cgstore.formats.color_models import color_model_from_config
 from cgstore.formats.errors import NumericalError, ParameterError
+from cgstore.formats.progress import Progress, notify
 
 from .measurements import ArrayMeasurement, StoredMeasurement, _space_of, stored_measurement
 from .patches import PatchGrid, extract_patches, halo_rows
@@ -398,7 +399,7 @@ def reconstruct(
     max_bytes: int = 64 * 2**20,
     scheduler: Any = None,
     overwrite: bool = False,
-    progress: Callable[[int], None] | None = None,
+    progress: Progress | None = None,
 ) -> ReconstructionReport:
     """Reconstruct a full BTF from a sparse measurement and write it.
 
@@ -425,7 +426,8 @@ def reconstruct(
         ``None`` (in-process), a ``distributed.Client`` or a runner: blocks
         become tasks on the cluster and are written here as they arrive.
     progress
-        Optional ``progress(rows_done)``.
+        Optional :class:`~formats.progress.Progress`: an event per block of texel
+        rows (``advance`` its rows, ``total`` the measured rows).
 
     Returns
     -------
@@ -553,16 +555,17 @@ def _lazy_rows(
     ranges: list[tuple[int, int]],
     shape_of: Callable[[int, int], tuple[int, ...]],
     extra: tuple,
-    progress: Callable[[int], None] | None,
+    progress: Progress | None,
 ) -> Any:
     """A dask array of the row blocks, concatenated along the texel-row axis (axis -2)."""
     import dask
     import dask.array as da
     from cgstore.btfstore.factorize.distributed import DaskRunner
 
+    total = int(ranges[-1][1]) if ranges else 0
+
     def tick(block: np.ndarray, rows: int) -> np.ndarray:
-        if progress is not None:
-            progress(rows)
+        notify(progress, f"reconstructed {rows} texel rows", advance=rows, total=total)
         return block
 
     parts = []

@@ -32,12 +32,13 @@ from __future__ import annotations
 import math
 import os
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from cgstore.formats.errors import NumericalError, ParameterError
+from cgstore.formats.progress import Progress, notify
 
 from .kappa_tracking import make_tracker
 
@@ -295,7 +296,7 @@ def optimise_plan(
     kappa_method: str = "auto",
     dense_max: int = 64,
     init: Plan | None = None,
-    progress: Callable[[int, float], None] | None = None,
+    progress: Progress | None = None,
 ) -> Plan:
     """Algorithm 1: random single-sample swaps kept when kappa(M U) does not increase.
 
@@ -336,7 +337,8 @@ def optimise_plan(
         Start from this plan instead of a random one (``free`` device; e.g.
         the pmap7 baseline); its sample count replaces ``n_samples``.
     progress
-        Optional ``progress(step, kappa)`` called every 50 steps.
+        Optional :class:`~formats.progress.Progress`: an event every 50 steps
+        (``advance`` 50, ``total`` the step budget, ``value`` kappa).
 
     Returns
     -------
@@ -443,8 +445,9 @@ def optimise_plan(
                 since += 1
         else:
             since += 1
-        if progress is not None and step % 50 == 0:
-            progress(step, score[1])
+        if step % 50 == 0:
+            message = f"step {step}: kappa {score[1]:.4g}"
+            notify(progress, message, advance=50, total=steps, value=score[1])
         if since >= patience:
             report.converged = True
             break

@@ -150,3 +150,17 @@ def test_algorithm1_can_start_from_the_pmap7_baseline(tiny_models):
     assert opt.kappa[0] <= pm.kappa[0]
     with pytest.raises(ParameterError, match="only supported for the free device"):
         plan_for_model(model, pm.n_samples, device="dome", init=pm)
+
+
+def test_plan_progress_events_follow_the_progress_protocol():
+    """One Progress type: events are their message, with advance/total/value for bars."""
+    from cgstore.formats.progress import ProgressEvent
+
+    events: list[ProgressEvent] = []
+    U = orthonormal(36, 6, seed=3)
+    plan = optimise_plan(U, 8, n_light=6, n_view=6, steps=200, seed=1, progress=events.append)
+    assert [e.advance for e in events] == [50, 50, 50, 50]
+    assert all(isinstance(e, str) and e.startswith("step ") and e.total == 200 for e in events)
+    kappas = [e.value for e in events]
+    assert kappas == sorted(kappas, reverse=True)  # kappa never rises along accepted swaps
+    assert kappas[-1] == pytest.approx(plan.report.history[-1][1])
