@@ -40,10 +40,18 @@ def open_group(
     drop_variables: str | Iterable[str] | None = None,
     validate: bool = True,
     decode: bool = True,
+    allow_external: bool = False,
 ) -> Any:
-    """Open ``group`` of ``path`` lazily, validated and decoded (see module docs)."""
+    """Open ``group`` of ``path`` lazily, validated and decoded (see module docs).
+
+    Data outside the file (external links, external storage, virtual datasets)
+    is refused unless ``allow_external`` (see :mod:`formats.h5_safety`).
+    """
     import xarray as xr
 
+    from .h5_safety import check_self_contained
+
+    check_self_contained(path, group or "/", allow_external=allow_external)
     from .schemas import schema_of
     from .schemas import validate as validate_schema
 
@@ -77,7 +85,14 @@ class CgstoreBackendEntrypoint(BackendEntrypoint):
 
     description = "Open cgstore stores: validated BTF, particle, gaze and descriptor datasets"
     url = "https://github.com/cgstore/cgstore"
-    open_dataset_parameters = ("filename_or_obj", "drop_variables", "group", "validate", "decode")
+    open_dataset_parameters = (
+        "filename_or_obj",
+        "drop_variables",
+        "group",
+        "validate",
+        "decode",
+        "allow_external",
+    )
     supports_groups = True
 
     def guess_can_open(self, filename_or_obj: Any) -> bool:
@@ -105,6 +120,7 @@ class CgstoreBackendEntrypoint(BackendEntrypoint):
         group: str | None = None,
         validate: bool = True,
         decode: bool = True,
+        allow_external: bool = False,
     ) -> Any:
         from .store import resolve_group
 
@@ -115,6 +131,7 @@ class CgstoreBackendEntrypoint(BackendEntrypoint):
             drop_variables=drop_variables,
             validate=validate,
             decode=decode,
+            allow_external=allow_external,
         )
 
     def open_groups_as_dict(  # type: ignore[override]
@@ -124,6 +141,7 @@ class CgstoreBackendEntrypoint(BackendEntrypoint):
         drop_variables: str | Iterable[str] | None = None,
         validate: bool = True,
         decode: bool = True,
+        allow_external: bool = False,
     ) -> dict[str, Any]:
         import h5py
         import xarray as xr
@@ -139,7 +157,12 @@ class CgstoreBackendEntrypoint(BackendEntrypoint):
         groups: dict[str, Any] = {"/": xr.Dataset(attrs=root_attrs)}
         for info in list_datasets(path):
             groups[info.group] = open_group(
-                path, info.group, drop_variables=drop_variables, validate=validate, decode=decode
+                path,
+                info.group,
+                drop_variables=drop_variables,
+                validate=validate,
+                decode=decode,
+                allow_external=allow_external,
             )
         return groups
 

@@ -228,6 +228,8 @@ def decode_factors(
     >>> decode_factors(path, "btf/f", lights=[1], region=(0, 1, 0, 2)).shape
     (1, 1, 3, 1, 2)
     """
+    from .schemas._validate import bound_problems
+    from .schemas.btf_factors import SCHEMA
     from .store import open_h5, resolve_group
 
     group = resolve_group(path, group)
@@ -244,7 +246,11 @@ def decode_factors(
         n_l, n_v = g_obj["light_theta"].shape[0], g_obj["view_theta"].shape[0]
         cpg = int(np.ravel(attrs["channels_per_group"])[0])
         height, width = V.shape[2], V.shape[3]
-        ranks = np.asarray(g_obj["rank"][...], np.int64)
+        ranks = np.asarray(g_obj["rank"][...])
+        problems = bound_problems(ranks, SCHEMA.var("rank"), V.shape[1], where(path, group, "rank"))
+        if problems:
+            raise SchemaError(problems[0])
+        ranks = ranks.astype(np.int64)
         li = _indices(lights, n_l, "lights")
         vi = _indices(views, n_v, "views")
         ys, xs = _region(region, height, width)

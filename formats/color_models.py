@@ -127,6 +127,14 @@ class ColorModel:
         """
         return self._apply(rgb, axis, self._encode)
 
+    def negative_inputs(self, values: np.ndarray) -> int:
+        """How many of ``values`` (linear, before :meth:`encode`) this model cannot keep.
+
+        Zero for the linear models; the log models store ``log(max(v, 0) + eps)``,
+        so every negative value loses its sign and size: they are counted.
+        """
+        return 0
+
     def decode(self, coded: Any, axis: int = -1) -> Any:
         """Exact inverse of :meth:`encode` (see the module notes on ``Y <= 0``).
 
@@ -329,6 +337,9 @@ class _LogModel(ColorModel):
 
     def _params(self) -> dict[str, Any]:
         return {"eps": self.eps}
+
+    def negative_inputs(self, values: np.ndarray) -> int:  # noqa: D102 (see ColorModel)
+        return int(np.count_nonzero(np.asarray(values) < 0))
 
 
 @dataclass(frozen=True)

@@ -58,3 +58,19 @@ def where(file: object = None, group: str | None = None, variable: str | None = 
     if variable is not None:
         parts.append(f"variable {variable!r}")
     return ": ".join(parts)
+
+
+class DamagedFileError(FormatError):
+    """A file is truncated or corrupt: a checksum, a filter, a length or a structure is wrong."""
+
+
+class UnsupportedFeatureError(FormatError):
+    """A file is valid but uses a feature of its format that cgstore does not read."""
+
+
+class RefusedContentError(FormatError):
+    """A file is refused on purpose: it points outside itself or asks for too much memory.
+
+    The message names the option that allows it (e.g. ``allow_external=true``)
+    when the content is legitimate for the user's own files.
+    """

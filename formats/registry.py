@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .boundary import reading
 from .errors import FormatError
 
 Reader = Callable[..., dict[str, Any]]
@@ -165,7 +166,8 @@ def read(path: str | os.PathLike, fmt: str | None = None, **options: Any) -> dic
         raise FormatError(f"format {spec.name!r} cannot be read, only written")
     if not Path(path).exists():
         raise FormatError(f"{path}: no such file or directory")
-    return spec.read(Path(path), **options)
+    with reading(path, f"reading it as {spec.name!r}"):
+        return spec.read(Path(path), **options)
 
 
 def write(

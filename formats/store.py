@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from .boundary import reading
 from .compression import DEFAULT_COMPRESSION, Compression, chunk_shape
 from .errors import SchemaError, StoreError, where
 from .schemas import KIND_ATTR, VERSION_ATTR, schema_of, validate
@@ -166,6 +167,73 @@ def _check_target(path: Path, *, overwrite: bool) -> None:
         raise StoreError(f"{path}: already exists; pass --force (overwrite=True) to replace it")
 
 
+#: Age [s] after which a temporary file without a writer pid in its name counts as stale.
+LEGACY_TEMP_MAX_AGE_S = 3600.0
+
+
+def _pid_alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # alive, owned by someone else
+        return True
+    return True
+
+
+def remove_stale_temp_files(path: str | os.PathLike) -> list[Path]:
+    """Delete temporary files that killed writers of ``path`` left behind; the deleted paths.
+
+    A writer's temporary file is ``.NAME.PID-XXXXXXXX.tmp`` beside ``NAME``;
+    it is stale when no process ``PID`` runs any more. Files of the older
+    pattern ``.NAME.XXXXXXXX.tmp`` (no pid) count as stale once untouched for
+    :data:`LEGACY_TEMP_MAX_AGE_S`. Nothing else is touched.
+    """
+    import re
+    import time
+
+    path = Path(path)
+    parent = path.parent if str(path.parent) else Path(".")
+    pattern = re.compile(rf"^\.{re.escape(path.name)}\.(?:(?P<pid>\d+)-)?[0-9a-f]{{8}}\.tmp$")
+    removed = []
+    try:
+        entries = list(os.scandir(parent))
+    except OSError:
+        return removed
+    for entry in entries:
+        m = pattern.match(entry.name)
+        if m is None or not entry.is_file(follow_symlinks=False):
+            continue
+        if m["pid"] is not None:
+            stale = not _pid_alive(int(m["pid"]))
+        else:
+            try:
+                stale = time.time() - entry.stat().st_mtime > LEGACY_TEMP_MAX_AGE_S
+            except OSError:
+                continue
+        if stale:
+            with contextlib.suppress(OSError):
+                os.unlink(entry.path)
+                removed.append(Path(entry.path))
+    return removed
+
+
+def _fsync_directory(directory: Path) -> None:
+    """Make a rename inside ``directory`` durable (a power loss keeps the new name)."""
+    try:
+        fd = os.open(directory if str(directory) else ".", os.O_RDONLY | os.O_DIRECTORY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
 @contextlib.contextmanager
 def atomic_file(
     path: str | os.PathLike, *, overwrite: bool = False, copy_existing: bool = False
@@ -183,7 +251,8 @@ def atomic_file(
     """
     path = Path(path)
     _check_target(path, overwrite=overwrite or copy_existing)
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
+    remove_stale_temp_files(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}-{uuid.uuid4().hex[:8]}.tmp")
     try:
         if copy_existing and path.exists():
             shutil.copy2(path, tmp)
@@ -192,6 +261,7 @@ def atomic_file(
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
+        _fsync_directory(path.parent)
     except BaseException:
         with contextlib.suppress(OSError):
             tmp.unlink()
@@ -219,8 +289,18 @@ def _coordinates_attrs(ds: Any) -> tuple[dict[str, str], str]:
     return per_var, " ".join(c for c in aux if c not in used)
 
 
-def _write_array(target: Any, data: Any, chunks: tuple[int, ...], progress: Any) -> None:
-    """Write ``data`` (numpy, dask or lazy xarray data) into ``target`` in bounded memory."""
+def _write_array(
+    target: Any,
+    data: Any,
+    chunks: tuple[int, ...],
+    progress: Any,
+    source: tuple[object, str] = ("<in memory>", "?"),
+) -> None:
+    """Write ``data`` (numpy, dask or lazy xarray data) into ``target`` in bounded memory.
+
+    ``source`` is ``(file, variable)`` the lazy data is read from: a block that
+    cannot be read (a damaged chunk) is reported with both and the block's index.
+    """
     from dask.array import Array as DaskArray
 
     if isinstance(data, np.ndarray):
@@ -241,7 +321,12 @@ def _write_array(target: Any, data: Any, chunks: tuple[int, ...], progress: Any)
 
     starts = [np.cumsum((0,) + c[:-1]) for c in data.chunks]
     for idx in itertools.product(*(range(n) for n in data.numblocks)):
-        block = np.asarray(data.blocks[idx].compute())
+        at = ", ".join(
+            f"{int(s[i])}:{int(s[i]) + c[i]}"
+            for s, i, c in zip(starts, idx, data.chunks, strict=True)
+        )
+        with reading(source[0], f"reading variable {source[1]!r} block [{at}]"):
+            block = np.asarray(data.blocks[idx].compute())
         sl = tuple(
             slice(int(s[i]), int(s[i]) + block.shape[a])
             for a, (s, i) in enumerate(zip(starts, idx, strict=True))
@@ -342,6 +427,7 @@ class StoreWriter:
         defaults = {str(d): schema.chunk_length(str(d)) for d in ds.dims}
         per_var_coords, group_coords = _coordinates_attrs(ds)
         total = sum(int(v.nbytes) for v in ds.variables.values())
+        source = ds.encoding.get("source") or ds.attrs.get("source_file") or "<in memory>"
         with progress_bar(total, f"write {group}", enabled=progress, unit="B") as bar:
             names = [str(n) for n in ds.coords] + [str(n) for n in ds.data_vars]
             for name in names:
@@ -375,7 +461,7 @@ class StoreWriter:
                 if var.ndim == 0:
                     h5var[...] = np.asarray(data)
                 else:
-                    _write_array(h5var, data, cshape, bar)
+                    _write_array(h5var, data, cshape, bar, (source, name))
             for key, value in ds.attrs.items():
                 g.attrs[key] = value
             if group_coords:

@@ -31,7 +31,15 @@ def scenes_cmd() -> None:
     is_flag=True,
     help="HDF5 SWMR: readers open OUT any time (latest HDF5 format, needs HDF5 >= 1.10).",
 )
-def run_cmd(scene, out, steps, frame_every, spacing, group, force, no_progress, swmr) -> None:
+@click.option(
+    "--memory-budget",
+    type=float,
+    default=None,
+    help="Refuse scenes estimated to need more than GIB gibibytes (default 8).",
+)
+def run_cmd(
+    scene, out, steps, frame_every, spacing, group, force, no_progress, swmr, memory_budget
+) -> None:
     """Run SCENE (a built-in name or a .json/.toml file) into the store OUT."""
     from cgstore.sims.sph.run import run_scene
     from cgstore.sims.sph.scenes import load_scene
@@ -44,7 +52,16 @@ def run_cmd(scene, out, steps, frame_every, spacing, group, force, no_progress, 
         sc["output"]["frame_every"] = frame_every
     if spacing is not None:
         sc["spacing"] = spacing
-    r = run_scene(sc, out, group=group, overwrite=force, progress=not no_progress, swmr=swmr)
+    budget = None if memory_budget is None else memory_budget * 2**30
+    r = run_scene(
+        sc,
+        out,
+        group=group,
+        overwrite=force,
+        progress=not no_progress,
+        swmr=swmr,
+        memory_budget_bytes=budget,
+    )
     click.echo(f"{r.path}:{r.group}: {r.frames} frames, {r.steps} steps, t = {r.time_s:.6g} s")
 
 

@@ -175,9 +175,9 @@ class BTFMatrix:
         if self.color_model is not None:
             from cgstore.formats.color_models import color_model_from_config
 
-            data = color_model_from_config(self.color_model).encode(
-                data.astype(np.float64, copy=False), axis=2
-            )
+            model = color_model_from_config(self.color_model)
+            self._say_negatives(model, data, y0, y1)
+            data = model.encode(data.astype(np.float64, copy=False), axis=2)
         if self.channels is not None:
             data = data[:, :, list(self.channels)]
         nl, nv, nc, by, nx = data.shape
@@ -197,6 +197,27 @@ class BTFMatrix:
             block = block - self.row_mean[:, None]
         return block
 
+    def _say_negatives(self, model: Any, data: np.ndarray, y0: int, y1: int) -> None:
+        """Warn (once per variable and process) when a log model will lose negative values."""
+        count = model.negative_inputs(data)
+        key = (str(self.path), self.group, self.variable)
+        if not count or key in _NEGATIVES_SAID:
+            return
+        import warnings
+
+        _NEGATIVES_SAID.add(key)
+        warnings.warn(
+            f"{where(self.path, self.group, self.variable)}: {count} of {data.size} values in "
+            f"texel rows y {y0}:{y1} are negative; the log colour model {model.name!r} stores "
+            "them as log(eps) (sign and size lost; later blocks may hold more); clip them or "
+            "choose a linear colour model (rgb, yuv)",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+
+
+#: (file, group, variable) whose negative values were already reported, per process.
+_NEGATIVES_SAID: set[tuple[str, str | None, str]] = set()
 
 def block_sums(matrix: BTFMatrix, y0: int, y1: int) -> tuple[np.ndarray, float, int]:
     """Row sums (n,), squared Frobenius norm and column count of one block (float64)."""

@@ -7,7 +7,8 @@ uncompressed); width x height u8 mask, texel (y, x) at byte ``y * width + x``
 (0 = ABRDF missing); u32 rotation count and that many 3 x 3 f32 matrices;
 then the chunks. Stored ABRDFs are those with mask != 0 (all of them for
 compression 0) in texel order (x fastest); each chunk holds ``width x scan
-lines`` of them (the last may hold fewer) and is a u32 byte count followed by
+lines`` of them (the last may hold fewer, or be padded with zero ABRDFs up to
+full scan lines, as the Bonn btflib writer does) and is a u32 byte count followed by
 the ABRDFs, each ``nViews x nLights x nChannels`` halfs in C order (channel
 fastest, then light, then view).
 
@@ -78,10 +79,14 @@ def _layout(r: BinaryReader) -> dict[str, Any]:
         count = min(per_chunk, stored - c * per_chunk)
         r.fh.seek(pos)
         size = r.u32(f"chunk {c} size")
-        if size != count * abrdf * HALF.itemsize:
+        exact = count * abrdf * HALF.itemsize
+        # the Bonn btflib writer pads the last chunk with zero ABRDFs to full scan lines
+        padded = per_chunk * abrdf * HALF.itemsize if c == n_chunks - 1 else exact
+        if size not in (exact, padded):
+            also = f" or {padded} (padded to {per_chunk})" if padded != exact else ""
             raise FormatError(
                 f"{r.path}: field 'chunk {c} size' at byte {pos}: is {size}, expected "
-                f"{count * abrdf * HALF.itemsize} ({count} ABRDFs of {abrdf} halfs)"
+                f"{exact} ({count} ABRDFs of {abrdf} halfs){also}"
             )
         offsets[c] = pos + 4
         pos += 4 + size

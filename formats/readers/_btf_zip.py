@@ -7,12 +7,13 @@ and decodes the images of one view.
 from __future__ import annotations
 
 import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..errors import FormatError
+from ..errors import DamagedFileError, FormatError, RefusedContentError
 from ._btf_images import (
     Linearize,
     build_grid,
@@ -35,17 +36,67 @@ def _open(path: Path) -> zipfile.ZipFile:
         raise FormatError(f"{path}: not a readable zip archive ({exc})") from None
 
 
+#: Largest first member inflated before the image size is known [bytes].
+FIRST_MEMBER_MAX_BYTES = 256 << 20
+
+
+def member_limit(image_shape: tuple[int, ...]) -> int:
+    """Most bytes an encoded image of ``image_shape`` (channels, y, x) may inflate to.
+
+    An 8-bit JPEG or an RGBE Radiance file is never larger than twice its
+    float32 pixels, plus headers.
+    """
+    return 2 * 4 * int(np.prod(image_shape)) + (64 << 10)
+
+
+def _member(z: zipfile.ZipFile, name: str, path: object, limit: int) -> bytes:
+    """The bytes of member ``name``, inflating at most ``limit`` bytes.
+
+    A member that declares (or turns out to expand to) more than ``limit``
+    bytes is refused before (or while) it is decompressed: a zip bomb cannot
+    drive memory beyond the limit.
+    """
+    try:
+        info = z.getinfo(name)
+        if info.file_size > limit:
+            raise RefusedContentError(
+                f"{path}: member {name!r} declares {info.file_size} bytes uncompressed, more than "
+                f"the {limit} bytes an image of this BTF can take; refusing to inflate it "
+                "(a zip bomb or a damaged archive)"
+            )
+        with z.open(info) as fh:
+            data = fh.read(limit + 1)
+    except (zipfile.BadZipFile, OSError, KeyError, EOFError, zlib.error) as exc:
+        raise DamagedFileError(f"{path}: member {name!r} cannot be read ({exc})") from None
+    if len(data) > limit:
+        raise RefusedContentError(
+            f"{path}: member {name!r} expands beyond {limit} bytes (it declares "
+            f"{info.file_size}); refusing to inflate it (a zip bomb or a damaged archive)"
+        )
+    return data
+
+
+def _check_declared_sizes(z: zipfile.ZipFile, members: Any, path: object, limit: int) -> None:
+    """Refuse the archive if any image member declares more than ``limit`` bytes."""
+    for view in members:
+        for name in view:
+            size = z.getinfo(name).file_size
+            if size > limit:
+                raise RefusedContentError(
+                    f"{path}: member {name!r} declares {size} bytes uncompressed, more than the "
+                    f"{limit} bytes an image of this BTF can take; refusing to inflate it "
+                    "(a zip bomb or a damaged archive)"
+                )
+
+
 def _load_view(
     path: str, members: tuple[str, ...], linearize: Linearize, shape: tuple[int, ...]
 ) -> np.ndarray:
     out = np.empty((len(members), *shape), np.float32)
+    limit = member_limit(shape)
     with _open(Path(path)) as z:
         for i, name in enumerate(members):
-            try:
-                data = z.read(name)
-            except (zipfile.BadZipFile, OSError, KeyError) as exc:
-                raise FormatError(f"{path}: member {name!r} cannot be read ({exc})") from None
-            img = decode_image(data, name, path, linearize)
+            img = decode_image(_member(z, name, path, limit), name, path, linearize)
             check_shape(img, shape, name, path)
             out[i] = img
     return out
@@ -68,7 +119,9 @@ def read_zip(
     with _open(path) as z:
         grid = build_grid(z.namelist(), path, extensions)
         first_name = grid.members[0][0]
-        first = decode_image(z.read(first_name), first_name, path, linearize)
+        data = _member(z, first_name, path, FIRST_MEMBER_MAX_BYTES)
+        first = decode_image(data, first_name, path, linearize)
+        _check_declared_sizes(z, grid.members, path, member_limit(first.shape))
 
     def load(members: tuple[str, ...]) -> np.ndarray:
         return _load_view(str(path), members, linearize, first.shape)

@@ -17,18 +17,29 @@ def _sniff(path: Path, head: bytes) -> bool:
         return "cgstore_version" in f.attrs
 
 
-def read_store(path: Path, *, groups: list[str] | None = None, **_: Any) -> dict[str, Any]:
+def read_store(
+    path: Path,
+    *,
+    groups: list[str] | None = None,
+    allow_external: bool | str = False,
+    **_: Any,
+) -> dict[str, Any]:
     """Every dataset (or the listed ``groups``) of a store, lazily, as dask arrays.
 
     Datasets are read as stored (``decode=False``): converting a ``btf_factors``
-    store keeps the factors instead of expanding them into a full BTF.
+    store keeps the factors instead of expanding them into a full BTF. Data
+    outside the file is refused unless ``allow_external`` (see
+    :mod:`formats.h5_safety`).
     """
+    from ..h5_safety import as_bool
+
+    allow = as_bool(allow_external)
     wanted = [i.group for i in list_datasets(path)]
     if groups:
         from ..store import resolve_group
 
         wanted = [resolve_group(path, g) for g in groups]
-    return {g: open_dataset(path, g, chunks={}, decode=False) for g in wanted}
+    return {g: open_dataset(path, g, chunks={}, decode=False, allow_external=allow) for g in wanted}
 
 
 def write_store(
@@ -51,6 +62,6 @@ FORMAT = register(
         write=write_store,
         sniff=_sniff,
         priority=10,
-        options=("chunks", "compression", "progress"),
+        options=("chunks", "compression", "progress", "allow_external"),
     )
 )

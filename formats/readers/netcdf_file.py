@@ -35,17 +35,30 @@ def _groups(path: Path) -> list[str]:
         return ["/"]
     import h5py
 
+    from ..boundary import reading
+    from ..store import open_h5
+
     found = ["/"]
-    with h5py.File(path, "r") as f:
+    with open_h5(path) as f, reading(path, "reading the HDF5 group tree"):
         f.visititems(lambda n, o: found.append("/" + n) if isinstance(o, h5py.Group) else None)
     return found
 
 
-def read_netcdf(path: Path, *, kind: str | None = None, **_: Any) -> dict[str, Any]:
-    """Datasets of a generic netCDF-3/4 or HDF5 file that map onto a schema."""
+def read_netcdf(
+    path: Path, *, kind: str | None = None, allow_external: bool | str = False, **_: Any
+) -> dict[str, Any]:
+    """Datasets of a generic netCDF-3/4 or HDF5 file that map onto a schema.
+
+    HDF5 data outside the file is refused unless ``allow_external``
+    (see :mod:`formats.h5_safety`).
+    """
     import xarray as xr
 
+    from ..h5_safety import check_self_contained
+
     is_hdf5 = open(path, "rb").read(8).startswith(HDF5_MAGIC)
+    if is_hdf5:
+        check_self_contained(path, allow_external=allow_external)
     engine = "h5netcdf" if is_hdf5 else "scipy"
     out: dict[str, Any] = {}
     reasons = []
@@ -93,6 +106,6 @@ FORMAT = register(
         magic=(HDF5_MAGIC, *NETCDF3_MAGIC),
         read=read_netcdf,
         priority=0,
-        options=("kind",),
+        options=("kind", "allow_external"),
     )
 )

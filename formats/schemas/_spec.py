@@ -71,6 +71,11 @@ class Var:
         Whether every dataset of the kind must have it.
     coord
         Stored as a coordinate (shown by xarray under ``coords``).
+    counts_of
+        The values count elements of this dimension: each must lie in
+        ``1 .. size(dim)`` (e.g. ``rank`` counts ``component``s).
+    indexes
+        The values index this dimension: each must lie in ``0 .. size(dim) - 1``.
     """
 
     name: str
@@ -80,6 +85,8 @@ class Var:
     description: str = ""
     required: bool = True
     coord: bool = False
+    counts_of: str | None = None
+    indexes: str | None = None
 
 
 @dataclass(frozen=True)

@@ -1,8 +1,10 @@
 """Check an ``xarray.Dataset`` against the schema of its kind.
 
 The same checks run when a dataset is opened, before it is written and in
-``cgstore validate``; they need only metadata, never the data itself, so they
-are cheap on lazily opened terabyte datasets.
+``cgstore validate``; they need only metadata and the values of the small
+variables that store sizes or indices (``rank``, ``sample_row``: each bounded
+by the dimension it counts or indexes), so they are cheap on lazily opened
+terabyte datasets.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import SchemaError, where
-from ._spec import STRING, Schema
+from ._spec import STRING, Schema, Var
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -61,6 +63,38 @@ def dataset_version(ds: xr.Dataset, *, file: object = None, group: str | None = 
         raise SchemaError(
             f"{where(file, group)}: attribute {VERSION_ATTR!r} must be an integer, found {raw!r}"
         ) from None
+
+
+#: Stored sizes and indices are checked by value up to this many elements (they are small).
+BOUNDED_VALUES_MAX = 1 << 20
+
+
+def bound_problems(values: np.ndarray, var: Var, size: int, vloc: str) -> list[str]:
+    """Values of size/index variable ``var`` outside the dimension (of ``size``) they bound.
+
+    ``var.counts_of``: each value in ``1 .. size``; ``var.indexes``: in ``0 .. size - 1``.
+    """
+    dim = var.counts_of or var.indexes
+    values = np.asarray(values)
+    if dim is None or values.size == 0 or values.dtype.kind not in "iu":
+        return []  # a wrong dtype is reported by the dtype check
+    low, high = (1, size) if var.counts_of else (0, size - 1)
+    bad = (values < low) | (values > high)
+    if not bad.any():
+        return []
+    first = int(values[bad].flat[0])
+    what = "count" if var.counts_of else "index"
+    return [
+        f"{vloc}: {int(bad.sum())} values are outside {low}..{high} (each is a {what} of "
+        f"dimension {dim!r} of size {size}), e.g. {first}"
+    ]
+
+
+def _bound_problems(ds: xr.Dataset, obj: xr.DataArray, var: Var, vloc: str) -> list[str]:
+    dim = var.counts_of or var.indexes
+    if dim is None or obj.size > BOUNDED_VALUES_MAX:
+        return []
+    return bound_problems(obj.values, var, int(ds.sizes.get(dim, 0)), vloc)
 
 
 def check(
@@ -148,6 +182,7 @@ def check(
         units = obj.attrs.get("units")
         if var.units is not None and units is not None and str(units) != var.units:
             problems.append(f"{vloc}: expected units {var.units!r}, found {units!r}")
+        problems.extend(_bound_problems(ds, obj, var, vloc))
 
     declared = {v.name for v in schema.variables}
     extras = sorted(present - declared - {str(d) for d in ds.dims})

@@ -60,6 +60,7 @@ SCHEMA = Schema(
             dtypes=("int64", "int32"),
             required=False,
             description="rows measured by the sampling plan",
+            indexes="row",
         ),
     ),
     attrs=(

@@ -51,7 +51,13 @@ SCHEMA = Schema(
             dtypes=_FLOATS,
             description="right factors (unit rows), one image per component",
         ),
-        Var("rank", ("group",), dtypes=("int32", "int64"), description="components in use"),
+        Var(
+            "rank",
+            ("group",),
+            dtypes=("int32", "int64"),
+            description="components in use",
+            counts_of="component",
+        ),
         Var(
             "mean",
             ("group", "row"),

@@ -241,6 +241,7 @@ def run_scene(
     max_frames: int | None = None,
     on_frame: Callable[[int, Solver], None] | None = None,
     swmr: bool = False,
+    memory_budget_bytes: float | None = None,
 ) -> RunResult:
     """Simulate ``scene`` and stream its frames into a new store ``path``.
 
@@ -263,6 +264,8 @@ def run_scene(
         Called with (frames stored, solver) after each appended frame.
     swmr
         Write in HDF5 SWMR mode (latest file format; :mod:`sims.sph.swmr`).
+    memory_budget_bytes
+        Refuse a scene estimated to need more memory [bytes] (default 8 GiB).
 
     Examples
     --------
@@ -275,7 +278,7 @@ def run_scene(
     (3, 4)
     """
     scene = validate_scene(scene)
-    built = build_scene(scene)
+    built = build_scene(scene, memory_budget_bytes=memory_budget_bytes)
     solver = Solver(built.state, built.materials, built.settings)
     path = Path(path)
     group = "/" + (group or f"particles/{scene['name']}").strip("/")

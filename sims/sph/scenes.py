@@ -42,6 +42,7 @@ from cgstore.formats.schemas.particles import PHASES
 
 from .boundary import box_walls
 from .phase import enthalpy_from_temperature
+from .scene_checks import check_fields, check_memory
 from .solver import SolverSettings
 from .sources import Ambient, HairDryer
 from .state import AIR, SOLID, Materials, ParticleState
@@ -209,7 +210,7 @@ def validate_scene(scene: dict[str, Any]) -> dict[str, Any]:
     out = _merge("", scene, DEFAULTS)
     if out["dim"] not in (1, 2, 3):
         raise FormatError(f"scene: dim must be 1, 2 or 3, found {out['dim']!r}")
-    if out["spacing"] <= 0:
+    if not out["spacing"] > 0:  # also refuses NaN
         raise FormatError(f"scene: spacing must be > 0 m, found {out['spacing']}")
     lo, hi = np.array(out["domain"]["lo"]), np.array(out["domain"]["hi"])
     axes = {1: [0], 2: [0, 2], 3: [0, 1, 2]}[out["dim"]]
@@ -237,6 +238,7 @@ def validate_scene(scene: dict[str, Any]) -> dict[str, Any]:
     for i, s in enumerate(out["sources"]):
         if s["type"] != "hair_dryer":
             raise FormatError(f"scene: sources[{i}].type must be hair_dryer, found {s['type']!r}")
+    check_fields(out)
     return out
 
 
@@ -394,16 +396,28 @@ def _inside(body: dict[str, Any], x: np.ndarray, dim: int) -> np.ndarray:
     return inside_mesh(x, verts, tris)
 
 
-def build_scene(scene: dict[str, Any]) -> BuiltScene:
+def build_scene(scene: dict[str, Any], *, memory_budget_bytes: float | None = None) -> BuiltScene:
     """Particles, materials and settings of a (validated) scene.
+
+    Parameters
+    ----------
+    scene
+        A scene mapping (validated again here).
+    memory_budget_bytes
+        Refuse scenes whose estimated memory exceeds this [bytes]; default
+        :data:`~sims.sph.scene_checks.DEFAULT_MEMORY_BUDGET_BYTES` (8 GiB).
 
     Raises
     ------
     NumericalError
         When two bodies claim the same particle sites (initial overlap) or a
         body holds no particle at this spacing.
+    RefusedContentError
+        When the scene needs more memory than the budget (estimated before
+        anything is allocated).
     """
     scene = validate_scene(scene)
+    check_memory(scene, memory_budget_bytes)
     mat = materials_of(scene)
     cfg = settings_of(scene)
     dim = scene["dim"]

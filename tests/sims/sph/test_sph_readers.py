@@ -35,16 +35,28 @@ def _digest(time_s, position) -> str:
     ).hexdigest()
 
 
+# The writer and the reader meet through files, never through deadlines: the writer
+# starts when the reader is ready and, after each frame, waits until the reader has
+# read that frame (``.ack-K``), so every frame count is seen whatever the machine's
+# load. The reader keeps reading while the writer writes (reads race the appends),
+# and its last read comes after the writer has exited (the ``done`` file).
 _WRITER = """
 import json, sys, time
 from pathlib import Path
 from cgstore.sims.sph.run import run_scene
-ready = Path(sys.argv[2] + ".reader-ready")
-deadline = time.monotonic() + 60
-while len(sys.argv) > 4 and not ready.exists() and time.monotonic() < deadline:
-    time.sleep(0.01)
-run_scene(json.load(open(sys.argv[1])), sys.argv[2], swmr=sys.argv[3] == "1",
-          on_frame=lambda k, s: time.sleep(0.05))
+out = sys.argv[2]
+lockstep = len(sys.argv) > 4
+def wait_for(path):
+    while not path.exists():
+        time.sleep(0.005)
+if lockstep:
+    wait_for(Path(out + ".reader-ready"))
+def on_frame(k, solver):
+    if lockstep:
+        wait_for(Path(f"{out}.ack-{k}"))
+    else:
+        time.sleep(0.05)
+run_scene(json.load(open(sys.argv[1])), out, swmr=sys.argv[3] == "1", on_frame=on_frame)
 """
 
 _READER = """
@@ -56,23 +68,24 @@ from cgstore.sims.sph.swmr import open_swmr
 import h5netcdf, xarray  # imported before the run starts, so the first read is quick
 out, log, use_swmr = Path(sys.argv[1]), open(sys.argv[2], "w"), sys.argv[3] == "1"
 Path(str(out) + ".reader-ready").touch()
-deadline = time.monotonic() + 120
-while time.monotonic() < deadline:
+while True:
     done = Path(sys.argv[4]).exists()
+    ds = None
     if out.exists():
         try:
             ds = open_swmr(out, timeout_s=5) if use_swmr else open_when_free(out, timeout_s=5)
-        except Exception as exc:  # the file is being created (temp + rename)
+        except Exception as exc:  # the file is being created (temp + rename), or locked
             ds = None
-        if ds is not None:
-            t, x = ds["time"].values, ds["position"].values
-            digests = [hashlib.sha1(np.float64(t[k]).tobytes()
-                       + np.ascontiguousarray(x[k]).tobytes()).hexdigest() for k in range(len(t))]
-            log.write(json.dumps(digests) + "\\n")
-            log.flush()
-    if done:
+    if ds is not None:
+        t, x = ds["time"].values, ds["position"].values
+        digests = [hashlib.sha1(np.float64(t[k]).tobytes()
+                   + np.ascontiguousarray(x[k]).tobytes()).hexdigest() for k in range(len(t))]
+        log.write(json.dumps(digests) + "\\n")
+        log.flush()
+        Path(f"{out}.ack-{len(t)}").touch()
+    if done and ds is not None:
         break
-    time.sleep(0.01)
+    time.sleep(0.005)
 """
 
 
@@ -105,10 +118,11 @@ def test_every_read_during_a_run_is_a_prefix_of_the_run(tmp_path, use_swmr):
         )
     finally:
         done.touch()
-        reader.wait(60)
+        reader.wait(300)
     reads = [json.loads(line) for line in log.read_text().splitlines()]
     counts = [len(r) for r in reads]
-    assert len(set(counts)) >= 3, counts  # the reader really saw the run in progress
+    # the writer waited for a read of every frame count: the reader saw the run in progress
+    assert set(range(2, len(ref) + 1)) <= set(counts), counts
     assert counts == sorted(counts)  # frames only ever appear
     for r in reads:  # every read: whole frames, exactly the run's first ones
         assert r == ref[: len(r)]
