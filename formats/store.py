@@ -325,8 +325,11 @@ def _write_array(
             f"{int(s[i])}:{int(s[i]) + c[i]}"
             for s, i, c in zip(starts, idx, data.chunks, strict=True)
         )
-        with reading(source[0], f"reading variable {source[1]!r} block [{at}]"):
+        if source[0] == "<in memory>":  # computed data: its errors are the caller's own
             block = np.asarray(data.blocks[idx].compute())
+        else:
+            with reading(source[0], f"reading variable {source[1]!r} block [{at}]"):
+                block = np.asarray(data.blocks[idx].compute())
         sl = tuple(
             slice(int(s[i]), int(s[i]) + block.shape[a])
             for a, (s, i) in enumerate(zip(starts, idx, strict=True))
@@ -336,6 +339,19 @@ def _write_array(
         target[sl] = block
         if progress is not None:
             progress.update(block.nbytes)
+
+
+def _check_utf8(strings: np.ndarray, loc: str, source: object) -> None:
+    """Refuse text that HDF5 cannot store as UTF-8 (e.g. surrogates from undecodable bytes)."""
+    for value in strings.ravel():
+        if isinstance(value, str):
+            try:
+                value.encode("utf-8")
+            except UnicodeEncodeError:
+                raise SchemaError(
+                    f"{loc}: text {value!r} is not valid Unicode (read from {source}, "
+                    "whose bytes there do not decode); the source file is damaged"
+                ) from None
 
 
 class StoreWriter:
@@ -458,6 +474,7 @@ class StoreWriter:
                 data = var.data
                 if is_string and isinstance(data, np.ndarray):
                     data = data.astype(object)
+                    _check_utf8(data, where(self.path, group, name), source)
                 if var.ndim == 0:
                     h5var[...] = np.asarray(data)
                 else:

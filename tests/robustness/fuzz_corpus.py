@@ -49,10 +49,20 @@ class Case:
 
 def _sample_seeds(root: Path) -> list[Seed]:
     from cgstore.formats import registry, store
-    from cgstore.formats.samples import sample_btf, sample_btf_factors, sample_store_datasets
+    from cgstore.formats import samples as sm
+    from cgstore.formats.samples import sample_btf, sample_btf_factors
 
     seeds = []
-    datasets = sample_store_datasets(seed=0)
+    b = sm.sample_btf(n_dirs=6, size=16)
+    f = sm.sample_btf_factors(b, rank=4)
+    datasets = {  # one small dataset of every kind (small files: fast cases)
+        "btf/sample": b,
+        "btf_factors/sample": f,
+        "btf_basis/sample": sm.sample_btf_basis(f),
+        "particles/falling_cube": sm.sample_particles(n_side=5, n_frames=4),
+        "gaze/synthetic_walk": sm.sample_gaze(duration_s=2.0),
+        "descriptors/sample": sm.sample_descriptors(n_images=8),
+    }
     all_path = root / "all_kinds.h5"
     store.write_datasets(all_path, datasets)
     seeds.append(Seed("all_kinds.h5", all_path, "cgstore"))

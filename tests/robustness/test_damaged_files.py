@@ -206,3 +206,11 @@ def test_bdi_last_chunk_too_short_is_still_refused(tmp_path):
 def test_cgstore_error_is_the_base_of_the_new_classes():
     for cls in (DamagedFileError, RefusedContentError):
         assert issubclass(cls, FormatError) and issubclass(cls, CgstoreError)
+
+
+def test_text_that_cannot_be_utf8_is_refused_naming_the_variable(tmp_path):
+    # a reader that decodes damaged bytes with surrogateescape hands such text on
+    ds = sample_btf(n_dirs=2, size=4).assign_coords(channel=["R", "G\udce9", "B"])
+    with pytest.raises(SchemaError, match=r"variable 'channel': text .* is not valid Unicode"):
+        store.write_datasets(tmp_path / "o.h5", {"btf/s": ds})
+    assert not (tmp_path / "o.h5").exists()

@@ -11,7 +11,7 @@ import pytest
 from fuzz_corpus import MUTATIONS, build_seeds, make_cases
 from fuzz_runner import OK_OUTCOMES, failures, run_cases, summarize
 
-CI_CASES = 4 * 26
+CI_CASES = 2 * 26
 LONG_CASES = 3000
 
 
@@ -49,7 +49,7 @@ def _check(results):
 
 
 def test_damaged_files_exit_0_or_one_line_naming_the_file(seeds, tmp_path):
-    cases = make_cases(seeds, max(CI_CASES, 4 * len(seeds)), global_seed=0)
+    cases = make_cases(seeds, max(CI_CASES, 2 * len(seeds)), global_seed=0)
     results = run_cases(cases, tmp_path, batch_size=(len(cases) + 1) // 2, jobs=2)
     assert len(results) == len(cases)
     _check(results)

@@ -40,8 +40,12 @@ def _wait_for(path, proc):
 
 
 def test_kill_9_mid_convert_keeps_the_old_file_and_the_next_write_cleans_up(
-    tmp_path, sample_store, sample_datasets
+    tmp_path, sample_datasets
 ):
+    from cgstore.formats.samples import sample_btf
+
+    sample_store = tmp_path / "source.h5"
+    store.write_datasets(sample_store, {"btf/s": sample_btf(n_dirs=4, size=16)})
     target = tmp_path / "target.h5"
     store.write_datasets(target, {"btf/old": sample_datasets["btf/sample"]})
     before = target.read_bytes()
