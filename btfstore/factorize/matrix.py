@@ -219,6 +219,7 @@ class BTFMatrix:
 #: (file, group, variable) whose negative values were already reported, per process.
 _NEGATIVES_SAID: set[tuple[str, str | None, str]] = set()
 
+
 def block_sums(matrix: BTFMatrix, y0: int, y1: int) -> tuple[np.ndarray, float, int]:
     """Row sums (n,), squared Frobenius norm and column count of one block (float64)."""
     b = matrix.with_(center=False).read(y0, y1)
