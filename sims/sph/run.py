@@ -23,10 +23,13 @@ writer process):
   frames; :func:`open_when_free` retries while the writer holds the HDF5
   file lock, and the writer retries while a reader holds it. The file keeps
   HDF5's earliest format, so every netCDF-4 reader (HDF5 1.8 included) reads it;
-- ``swmr=True``: real HDF5 SWMR (:mod:`sims.sph.swmr`): the store is created
-  with ``libver="latest"``, the writer stays open in SWMR mode and readers
-  use :func:`sims.sph.swmr.open_swmr` at any time. Readers need HDF5 >= 1.10
-  (current netCDF4-python, h5netcdf and h5py wheels all qualify).
+- ``swmr=True``: real HDF5 SWMR (:mod:`cgstore.formats.swmr`, with the run's
+  checkpoint record in :mod:`cgstore.sims.sph.swmr`): the store is created
+  with the HDF5 1.10 format bounds SWMR needs (``libver=("v110", "v110")``),
+  the writer stays open in SWMR mode and readers use
+  :func:`cgstore.sims.sph.swmr.open_swmr` at any time. Readers need HDF5 >=
+  1.10 (``h5dump``/``ncdump`` of HDF5 1.10, current netCDF4-python, h5netcdf
+  and h5py wheels all qualify).
 """
 
 from __future__ import annotations
