@@ -5,17 +5,26 @@ lazily (pass ``chunks={}`` for dask arrays aligned with the HDF5 chunks, which
 the underlying h5netcdf store reports as ``preferred_chunks``), validates it
 against the schema of its kind and applies the kind's decoder.
 ``xarray.open_datatree(path, engine="cgstore")`` opens every dataset of a store
-as one tree.
+as one tree (without the netCDF library's reserved root attributes such as
+``_NCProperties``, so ``tree.to_netcdf(out)`` writes it back).
+
+``path`` may be a file path, an fsspec URL (``http://...``, ``s3://...``;
+needs ``fsspec`` and, for HTTP, ``aiohttp``) or a file-like object
+(``io.BytesIO``, an open binary file): h5netcdf reads all of them lazily.
+float16 stored as uint16 bits (``half="bits"`` of the store writer) is
+decoded back to float16.
 """
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from xarray.backends import BackendEntrypoint
 
 from .errors import StoreError
@@ -24,29 +33,114 @@ from .errors import StoreError
 DECODERS: dict[str, str] = {"btf_factors": "cgstore.formats.btf_decode:decode_dataset"}
 
 
-def _path_of(filename_or_obj: Any) -> Path:
+#: Root attributes that netCDF/HDF5 libraries reserve (xarray refuses to write them back).
+RESERVED_ATTRS = frozenset(
+    {"_NCProperties", "_Netcdf4Dimid", "_Netcdf4Coordinates", "_nc3_strict", "_SuperblockVersion"}
+    | {"_IsNetcdf4", "DIMENSION_LIST", "REFERENCE_LIST", "CLASS", "NAME"}
+)
+
+
+def _is_url(obj: Any) -> bool:
+    return isinstance(obj, str) and "://" in obj and not obj.startswith("file://")
+
+
+def _source(filename_or_obj: Any) -> tuple[Any, str]:
+    """What h5py/h5netcdf open (a path or a file-like object) and its name for messages.
+
+    Paths open as files; fsspec URLs (``http://``, ``s3://``, ...) open as
+    fsspec file objects, read lazily by byte ranges; file-like objects (with
+    ``read`` and ``seek``, e.g. :class:`io.BytesIO`) are read as they are.
+    """
+    if _is_url(filename_or_obj):
+        try:
+            import fsspec
+        except ImportError:
+            raise StoreError(
+                f"{filename_or_obj}: opening URLs needs fsspec (pip install fsspec aiohttp)"
+            ) from None
+        try:
+            return fsspec.open(filename_or_obj, mode="rb").open(), filename_or_obj
+        except (OSError, ValueError, ImportError) as exc:
+            raise StoreError(f"{filename_or_obj}: cannot be opened ({exc})") from None
     if isinstance(filename_or_obj, str | os.PathLike):
-        return Path(filename_or_obj)
+        text = os.fspath(filename_or_obj)
+        path = Path(text.removeprefix("file://"))
+        return path, str(path)
+    if hasattr(filename_or_obj, "read") and hasattr(filename_or_obj, "seek"):
+        return filename_or_obj, str(
+            getattr(filename_or_obj, "name", type(filename_or_obj).__name__)
+        )
     raise StoreError(
-        f"engine='cgstore' opens files by path (workers reopen them by path); got "
+        "engine='cgstore' opens a path, an fsspec URL or a file-like object; got "
         f"{type(filename_or_obj).__name__}"
     )
 
 
+@contextlib.contextmanager
+def _h5(source: Any, label: str) -> Iterator[Any]:
+    """``source`` (see :func:`_source`) open in h5py, failures as :class:`StoreError`."""
+    from .store import open_h5
+
+    if isinstance(source, Path):
+        with open_h5(source) as f:
+            yield f
+        return
+    import h5py
+
+    try:
+        f = h5py.File(source, "r")
+    except OSError as exc:
+        raise StoreError(f"{label}: cannot be opened as HDF5 ({exc})") from None
+    with f:
+        yield f
+
+
+def _float16_of_bits(bits: Any) -> np.ndarray:
+    """float16 values of their uint16 bits (the same memory, reinterpreted)."""
+    return np.asarray(bits).view(np.float16)
+
+
+def decode_half(ds: Any) -> Any:
+    """``ds`` with its float16-bits variables (uint16, ``cgstore_dtype``) as float16, lazily."""
+    import xarray as xr
+
+    try:
+        from xarray.coding.common import lazy_elemwise_func
+    except ImportError:  # xarray < 2025
+        from xarray.coding.variables import lazy_elemwise_func
+
+    from .store import HALF_ATTR, is_half_bits
+
+    for name in [n for n, v in ds.variables.items() if is_half_bits(v.dtype, v.attrs)]:
+        var = ds.variables[name]
+        attrs = {k: v for k, v in var.attrs.items() if k != HALF_ATTR}
+        data = lazy_elemwise_func(var._data, _float16_of_bits, np.float16)
+        encoding = {k: v for k, v in var.encoding.items() if k != "dtype"}
+        ds[name] = xr.Variable(var.dims, data, attrs, encoding)
+    return ds
+
+
 def open_group(
-    path: Path,
+    path: Any,
     group: str,
     *,
     drop_variables: str | Iterable[str] | None = None,
     validate: bool = True,
     decode: bool = True,
+    label: str | None = None,
 ) -> Any:
-    """Open ``group`` of ``path`` lazily, validated and decoded (see module docs)."""
+    """Open ``group`` of ``path`` (a path or file-like object) lazily, validated and decoded."""
     import xarray as xr
 
     from .schemas import schema_of
     from .schemas import validate as validate_schema
 
+    label = label or str(path)
+    kind = None
+    if decode:
+        with _h5(path, label) as f:
+            kind = f[group].attrs.get("cgstore_kind")
+            kind = kind.decode() if isinstance(kind, bytes) else kind
     try:
         ds = xr.open_dataset(
             path,
@@ -55,20 +149,44 @@ def open_group(
             drop_variables=drop_variables,
             decode_times=False,
             decode_timedelta=False,
+            # a decoder builds dask graphs on the stored chunks (never one giant block)
+            **({"chunks": {}} if kind in DECODERS else {}),
         )
     except OSError as exc:
-        raise StoreError(f"{path}:{group}: cannot be read ({exc})") from None
+        raise StoreError(f"{label}:{group}: cannot be read ({exc})") from None
+    ds = decode_half(ds)
     if validate:
-        schema = schema_of(ds, file=path, group=group)
+        schema = schema_of(ds, file=label, group=group)
         try:
-            validate_schema(ds, schema, file=path, group=group)
+            validate_schema(ds, schema, file=label, group=group)
         except Exception:
             ds.close()
             raise
     kind = str(ds.attrs.get("cgstore_kind"))
     if decode and kind in DECODERS:
         module, _, func = DECODERS[kind].partition(":")
-        ds = getattr(importlib.import_module(module), func)(ds)
+        ds = _keep_dask_chunks(getattr(importlib.import_module(module), func)(ds))
+    return ds
+
+
+def _keep_dask_chunks(ds: Any) -> Any:
+    """Record the decoded block shape as ``preferred_chunks`` of every variable.
+
+    ``chunks={}`` then keeps the decoder's blocks (which follow the stored
+    chunks) instead of merging each variable into one chunk, and coordinates
+    get the same chunks along each dimension as the data.
+    """
+    preferred: dict[str, int] = {}
+    for var in ds.data_vars.values():
+        chunks = getattr(var.data, "chunks", None)
+        if chunks is not None and hasattr(var.data, "dask"):
+            for dim, c in zip(var.dims, chunks, strict=True):
+                if c:
+                    preferred.setdefault(str(dim), int(c[0]))
+    for var in ds.variables.values():
+        var.encoding["preferred_chunks"] = {
+            str(d): preferred[str(d)] for d in var.dims if str(d) in preferred
+        }
     return ds
 
 
@@ -82,7 +200,7 @@ class CgstoreBackendEntrypoint(BackendEntrypoint):
 
     def guess_can_open(self, filename_or_obj: Any) -> bool:
         """True for HDF5 files (by magic bytes) whose root carries ``cgstore_version``."""
-        if not isinstance(filename_or_obj, str | os.PathLike):
+        if not isinstance(filename_or_obj, str | os.PathLike) or _is_url(filename_or_obj):
             return False
         from .store import is_hdf5
 
@@ -108,13 +226,16 @@ class CgstoreBackendEntrypoint(BackendEntrypoint):
     ) -> Any:
         from .store import resolve_group
 
-        path = _path_of(filename_or_obj)
+        source, label = _source(filename_or_obj)
+        with _h5(source, label) as f:
+            group = resolve_group(f if not isinstance(source, Path) else source, group)
         return open_group(
-            path,
-            resolve_group(path, group),
+            source,
+            group,
             drop_variables=drop_variables,
             validate=validate,
             decode=decode,
+            label=label,
         )
 
     def open_groups_as_dict(  # type: ignore[override]
@@ -125,21 +246,27 @@ class CgstoreBackendEntrypoint(BackendEntrypoint):
         validate: bool = True,
         decode: bool = True,
     ) -> dict[str, Any]:
-        import h5py
         import xarray as xr
 
-        from .store import list_datasets, open_h5
+        from .store import list_datasets
 
-        path = _path_of(filename_or_obj)
-        with open_h5(path) as f:
+        source, label = _source(filename_or_obj)
+        with _h5(source, label) as f:
             root_attrs = {
-                k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()
+                k: (v.decode() if isinstance(v, bytes) else v)
+                for k, v in f.attrs.items()
+                if k not in RESERVED_ATTRS
             }
-            del h5py
+            infos = list_datasets(f)
         groups: dict[str, Any] = {"/": xr.Dataset(attrs=root_attrs)}
-        for info in list_datasets(path):
+        for info in infos:
             groups[info.group] = open_group(
-                path, info.group, drop_variables=drop_variables, validate=validate, decode=decode
+                source,
+                info.group,
+                drop_variables=drop_variables,
+                validate=validate,
+                decode=decode,
+                label=label,
             )
         return groups
 

@@ -80,6 +80,9 @@ def iter_blocks(
 ) -> Iterator[Block]:
     """Yield consecutive blocks of ``group/variable`` along ``dim``.
 
+    float16 stored as uint16 bits (``half="bits"`` of the store writer) is
+    returned as float16.
+
     Parameters
     ----------
     path
@@ -116,7 +119,7 @@ def iter_blocks(
     >>> [(b.start, b.stop) for b in iter_blocks(p, "btf/a", "reflectance", "y", length=3)]
     [(0, 3), (3, 6), (6, 8)]
     """
-    from .store import open_h5
+    from .store import is_half_bits, open_h5
 
     group = "/" + group.strip("/")
     with open_h5(path) as f:
@@ -136,6 +139,7 @@ def iter_blocks(
         step = block_length(
             dset.shape, axis, dset.dtype.itemsize, chunk, max_bytes=max_bytes, length=length
         )
+        half = is_half_bits(dset.dtype, dset.attrs)  # float16 stored as bits: decoded
         fixed: list[Any] = [slice(None)] * dset.ndim
         for name, sel in (selection or {}).items():
             if name not in dims:
@@ -155,7 +159,8 @@ def iter_blocks(
             end = min(stop, (pos // step + 1) * step) if length is None else min(stop, pos + step)
             key = list(fixed)
             key[axis] = slice(pos, end)
-            yield Block(pos, end, dset[tuple(key)])
+            data = dset[tuple(key)]
+            yield Block(pos, end, data.view(np.float16) if half else data)
             pos = end
 
 
@@ -171,8 +176,8 @@ def _dim_names(dset: Any) -> list[str]:
 
 
 def variable_info(path: str | os.PathLike, group: str, variable: str) -> dict[str, Any]:
-    """Dims, shape, dtype and chunks of a stored variable (no data read)."""
-    from .store import open_h5
+    """Dims, shape, dtype (float16 for float16 bits) and chunks of a stored variable."""
+    from .store import is_half_bits, open_h5
 
     group = "/" + group.strip("/")
     with open_h5(path) as f:
@@ -183,6 +188,6 @@ def variable_info(path: str | os.PathLike, group: str, variable: str) -> dict[st
         return {
             "dims": tuple(_dim_names(dset)),
             "shape": tuple(dset.shape),
-            "dtype": dset.dtype,
+            "dtype": np.dtype(np.float16) if is_half_bits(dset.dtype, dset.attrs) else dset.dtype,
             "chunks": dset.chunks,
         }

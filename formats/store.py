@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from .compression import DEFAULT_COMPRESSION, Compression, chunk_shape
-from .errors import SchemaError, StoreError, where
+from .errors import ParameterError, SchemaError, StoreError, where
 from .schemas import KIND_ATTR, VERSION_ATTR, schema_of, validate
 
 #: Version of the store layout itself (root attribute ``cgstore_version``).
@@ -34,6 +34,21 @@ STORE_VERSION = 1
 HDF5_MAGIC = b"\x89HDF\r\n\x1a\n"
 #: Variables up to this size (and not along an unlimited dim) are stored as one chunk.
 SMALL_VARIABLE_BYTES = 2**20
+#: How float16 variables are stored (``half=`` of :meth:`StoreWriter.write_dataset`).
+HALF_ENCODINGS = ("float32", "bits")
+#: Attribute marking a uint16 variable that holds float16 bits (``half="bits"``).
+HALF_ATTR = "cgstore_dtype"
+
+
+class HalfPrecisionWarning(UserWarning):
+    """A store holds float16 as uint16 bits: only cgstore's readers decode them."""
+
+
+def is_half_bits(dtype: Any, attrs: Mapping[str, Any]) -> bool:
+    """Whether a stored variable (its dtype and attributes) holds float16 bits."""
+    tag = attrs.get(HALF_ATTR)
+    tag = tag.decode() if isinstance(tag, bytes) else tag
+    return tag == "float16" and np.dtype(dtype) == np.uint16
 
 
 # --------------------------------------------------------------------------- opening
@@ -94,10 +109,14 @@ class DatasetInfo:
     version: int
 
 
-def list_datasets(path: str | os.PathLike) -> list[DatasetInfo]:
-    """Every group of ``path`` that carries a ``cgstore_kind`` attribute, in file order."""
+def list_datasets(path: str | os.PathLike | Any) -> list[DatasetInfo]:
+    """Every group of ``path`` that carries a ``cgstore_kind`` attribute, in file order.
+
+    ``path`` may also be an open :class:`h5py.File` (e.g. on a file-like object).
+    """
     found: list[DatasetInfo] = []
-    with open_h5(path) as f:
+    opened = contextlib.nullcontext(path) if hasattr(path, "visititems") else open_h5(path)
+    with opened as f:
 
         def visit(name: str, obj: Any) -> None:
             if hasattr(obj, "keys") and KIND_ATTR in obj.attrs:
@@ -118,17 +137,22 @@ def list_datasets(path: str | os.PathLike) -> list[DatasetInfo]:
     return found
 
 
-def resolve_group(path: str | os.PathLike, group: str | None) -> str:
-    """Normalise ``group``; with ``None``, the store's only dataset or an error listing them."""
+def resolve_group(path: str | os.PathLike | Any, group: str | None) -> str:
+    """Normalise ``group``; with ``None``, the store's only dataset or an error listing them.
+
+    ``path`` may also be an open :class:`h5py.File`.
+    """
     infos = list_datasets(path)
     names = [i.group for i in infos]
+    path = getattr(path, "filename", path)
     if group is None:
         if len(infos) == 1:
             return infos[0].group
         if not infos:
             raise StoreError(f"{path}: holds no cgstore dataset (no group with {KIND_ATTR})")
         raise StoreError(
-            f"{path}: holds {len(infos)} datasets; choose one with group=... ({', '.join(names)})"
+            f"{path}: holds {len(infos)} datasets; choose one with --group (group=...): "
+            f"{', '.join(names)}"
         )
     group = "/" + group.strip("/")
     if group not in names:
@@ -253,6 +277,32 @@ def _write_array(target: Any, data: Any, chunks: tuple[int, ...], progress: Any)
             progress.update(block.nbytes)
 
 
+def _encode_half(ds: Any, half: str, location: str) -> Any:
+    """``ds`` with its float16 variables widened to float32 or turned into uint16 bits."""
+    names = [n for n, v in ds.variables.items() if np.dtype(v.dtype) == np.float16]
+    if not names:
+        return ds
+    ds = ds.copy()
+    for name in names:
+        var = ds.variables[name]
+        if half == "float32":
+            ds[name] = var.astype(np.float32)
+        else:
+            data = var.data
+            bits = data.view(np.uint16)
+            ds[name] = (var.dims, bits, {**var.attrs, HALF_ATTR: "float16"})
+    if half == "bits":
+        import warnings
+
+        warnings.warn(
+            f"{location}: {', '.join(map(str, names))} stored as float16 bits (uint16): "
+            "netCDF-C, h5py and ParaView see integers; only engine='cgstore' decodes them",
+            HalfPrecisionWarning,
+            stacklevel=3,
+        )
+    return ds
+
+
 class StoreWriter:
     """Writes validated datasets into an open store file (see :func:`create`)."""
 
@@ -302,6 +352,7 @@ class StoreWriter:
         compression: Compression | str | None = None,
         replace: bool = False,
         progress: bool = False,
+        half: str = "float32",
     ) -> None:
         """Validate ``ds`` against its schema and write it as ``group``.
 
@@ -320,12 +371,27 @@ class StoreWriter:
             Replace an existing group of that name.
         progress
             Show a progress bar (stderr, only on a terminal).
+        half
+            How float16 variables are stored. netCDF has no half type and
+            netCDF-C (``ncdump``, netCDF4-python, xarray's default engine)
+            crashes on HDF5 float16, so by default (``"float32"``) they are
+            widened to float32, exactly. ``"bits"`` (opt-in, half the size)
+            stores their IEEE binary16 bits as uint16 with the attribute
+            ``cgstore_dtype = "float16"``: every reader opens the file, but only
+            ``engine="cgstore"`` and :mod:`cgstore.formats.blocks` decode the
+            values (others see integers); a :class:`HalfPrecisionWarning` says so.
         """
         from .progress import progress_bar
 
         group = "/" + group.strip("/")
         schema = schema_of(ds, file=self.path, group=group)
         validate(ds, schema, file=self.path, group=group)
+        if half not in HALF_ENCODINGS:
+            raise ParameterError(
+                f"{where(self.path, group)}: half={half!r}; expected one of "
+                f"{', '.join(HALF_ENCODINGS)}"
+            )
+        ds = _encode_half(ds, half, where(self.path, group))
         if isinstance(compression, str):
             compression = Compression.parse(compression)
         compression = compression or DEFAULT_COMPRESSION
@@ -460,7 +526,10 @@ class StoreWriter:
         return n_new
 
 
-def _open_h5netcdf(path: Path, mode: str, libver: str | None = None) -> Any:
+Libver = str | tuple[str, str] | None
+
+
+def _open_h5netcdf(path: Path, mode: str, libver: Libver = None) -> Any:
     import h5netcdf
 
     f = h5netcdf.File(path, mode, **({"libver": libver} if libver else {}))
@@ -472,9 +541,7 @@ def _open_h5netcdf(path: Path, mode: str, libver: str | None = None) -> Any:
 
 
 @contextlib.contextmanager
-def _writer(
-    work_path: Path, path: Path, mode: str, libver: str | None = None
-) -> Iterator[StoreWriter]:
+def _writer(work_path: Path, path: Path, mode: str, libver: Libver = None) -> Iterator[StoreWriter]:
     """A :class:`StoreWriter` on ``work_path`` (``path`` in messages), closed on exit."""
     writer = StoreWriter(_open_h5netcdf(work_path, mode, libver), path, work_path)
     try:
@@ -485,13 +552,15 @@ def _writer(
 
 @contextlib.contextmanager
 def create(
-    path: str | os.PathLike, *, overwrite: bool = False, libver: str | None = None
+    path: str | os.PathLike, *, overwrite: bool = False, libver: Libver = None
 ) -> Iterator[StoreWriter]:
     """Create a new store atomically.
 
-    ``libver="latest"`` writes HDF5's newest file format (superblock 3), which
-    SWMR needs; HDF5 1.8-era readers cannot open it, so the default keeps the
-    earliest format every netCDF-4 library reads.
+    ``libver`` goes to :class:`h5py.File` (format bounds). The default keeps
+    the earliest format every netCDF-4 library reads (HDF5 1.8 included);
+    SWMR stores use :data:`cgstore.formats.swmr.SWMR_LIBVER` (HDF5 1.10, see
+    :func:`cgstore.formats.swmr.create`). Avoid ``"latest"``: under an h5py
+    built on HDF5 2.0 it writes objects HDF5 1.10 tools cannot read.
 
     Examples
     --------
@@ -543,6 +612,7 @@ def write_datasets(
     chunks: Mapping[str, int] | None = None,
     compression: Compression | str | None = None,
     progress: bool = False,
+    half: str = "float32",
 ) -> list[str]:
     """Write ``{group: dataset}`` into a new or existing store, atomically.
 
@@ -570,6 +640,9 @@ def write_datasets(
         A :class:`Compression` or its text form; default gzip:4 + shuffle.
     progress
         Progress bars (stderr, terminals only).
+    half
+        How float16 variables are stored: ``"float32"`` (default, exact, every
+        netCDF reader) or ``"bits"`` (opt-in; see :meth:`StoreWriter.write_dataset`).
 
     Returns
     -------
@@ -611,6 +684,7 @@ def write_datasets(
                 compression=compression,
                 replace=if_exists == "replace_group",
                 progress=progress,
+                half=half,
             )
             written.append("/" + group.strip("/"))
     return written
@@ -625,6 +699,7 @@ def write_dataset(
     chunks: Mapping[str, int] | None = None,
     compression: Compression | str | None = None,
     progress: bool = False,
+    half: str = "float32",
 ) -> str:
     """Write one dataset as ``group`` of a new or existing store (see :func:`write_datasets`).
 
@@ -640,4 +715,5 @@ def write_dataset(
         chunks=chunks,
         compression=compression,
         progress=progress,
+        half=half,
     )[0]

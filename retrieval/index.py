@@ -285,8 +285,14 @@ def write_index(
         image_size=params.image_size,
         **desc,
     )
+    # float16 (opt-in) is stored as uint16 bits, the portable encoding cgstore decodes
     store.write_dataset(
-        path, group, ds, if_exists="replace_group" if overwrite else "fail", compression=compression
+        path,
+        group,
+        ds,
+        if_exists="replace_group" if overwrite else "fail",
+        compression=compression,
+        half="bits" if dt == np.float16 else "float32",
     )
 
 

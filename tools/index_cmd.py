@@ -37,7 +37,12 @@ _JSON_HELP = "Print one JSON document (for scripts) instead of text."
 @click.option("--labels", "labels_csv", type=click.Path(), help="CSV with path,label[,domain].")
 @click.option("--distractors", multiple=True, type=click.Path(), help="Folder of distractors.")
 @click.option("--workers", type=int, default=None, help="Worker processes (default: CPUs).")
-@click.option("--float16", is_flag=True, help="Store descriptors as float16.")
+@click.option(
+    "--float16",
+    is_flag=True,
+    help="Store descriptors as float16 (as uint16 bits: half the size; netCDF-C and h5py "
+    "see integers, only cgstore decodes them).",
+)
 @click.option("--compression", default="gzip:4", show_default=True, help="gzip[:N], lzf, none.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Vocabulary seed.")
 @force_option
