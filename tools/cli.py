@@ -78,6 +78,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         click.echo(f"cgstore: error: {exc}", err=True)
         return 1
+    except ModuleNotFoundError as exc:
+        from cgstore.formats.extras import install_hint
+
+        hint = install_hint(exc.name or "")
+        if debug or hint is None:
+            raise
+        command = " ".join(a for a in args[:2] if not a.startswith("-"))
+        click.echo(f"cgstore: error: cgstore {command} {hint}", err=True)
+        return 1
     except KeyboardInterrupt:
         click.echo("cgstore: interrupted", err=True)
         return 130

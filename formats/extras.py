@@ -1,0 +1,82 @@
+"""Optional dependencies: which ``pip install 'cgstore[EXTRA]'`` provides a module.
+
+The core install (``pip install cgstore``) holds the store, the xarray
+engine, the schemas and the command line. The science stacks are extras:
+
+=============  =============================================================
+``[btf]``      BTF image readers (OpenCV, OpenEXR), previews, texture synthesis
+``[sph]``      SPH ice melting: voxelized meshes (meshio), plots
+``[gaze]``     motion capture and eye readers (ezc3d, c3d, bvhio), plots
+``[retrieval]``  saliency and descriptors (OpenCV), plots
+``[paraview]``   ParaView/VTK export (vtk)
+``[remote]``     stores on HTTP servers and object stores (fsspec, aiohttp)
+``[all]``        everything above
+=============  =============================================================
+
+:func:`require` imports a module or raises :class:`MissingExtraError` naming
+the extra; the CLI turns any missing optional module into that one line.
+"""
+
+from __future__ import annotations
+
+import importlib
+from types import ModuleType
+
+from .errors import CgstoreError
+
+#: Top-level import name -> (distribution, extras that install it).
+PROVIDERS: dict[str, tuple[str, tuple[str, ...]]] = {
+    "cv2": ("opencv-python-headless", ("btf", "retrieval")),
+    "OpenEXR": ("openexr", ("btf",)),
+    "pyrtools": ("pyrtools", ("btf",)),
+    "matplotlib": ("matplotlib", ("btf", "sph", "gaze", "retrieval")),
+    "distributed": ("distributed", ("btf", "sph", "retrieval")),
+    "meshio": ("meshio", ("sph",)),
+    "ezc3d": ("ezc3d", ("gaze",)),
+    "c3d": ("c3d", ("gaze",)),
+    "bvhio": ("bvhio", ("gaze",)),
+    "vtk": ("vtk", ("paraview",)),
+    "vtkmodules": ("vtk", ("paraview",)),
+    "fsspec": ("fsspec", ("remote",)),
+    "aiohttp": ("aiohttp", ("remote",)),
+}
+
+
+class MissingExtraError(CgstoreError, ImportError):
+    """An optional dependency is not installed; the message names the extra to install."""
+
+
+def install_hint(module: str) -> str | None:
+    """``"needs vtk: pip install 'cgstore[paraview]'"`` for an optional module, else None.
+
+    Examples
+    --------
+    >>> install_hint("vtkmodules.vtkIOXML")
+    "needs vtk (not installed): pip install 'cgstore[paraview]' (or 'cgstore[all]')"
+    >>> install_hint("numpy") is None
+    True
+    """
+    top = module.split(".", 1)[0]
+    if top not in PROVIDERS:
+        return None
+    dist, extras = PROVIDERS[top]
+    return f"needs {dist} (not installed): pip install 'cgstore[{extras[0]}]' (or 'cgstore[all]')"
+
+
+def require(module: str, purpose: str) -> ModuleType:
+    """Import ``module`` or raise :class:`MissingExtraError` saying which extra provides it.
+
+    Parameters
+    ----------
+    module
+        Import name, e.g. ``"vtkmodules.vtkIOXML"``.
+    purpose
+        What needs it, for the message (e.g. ``"ParaView export"``).
+    """
+    try:
+        return importlib.import_module(module)
+    except ModuleNotFoundError as exc:
+        hint = install_hint(exc.name or module)
+        if hint is None:
+            raise
+        raise MissingExtraError(f"{purpose} {hint}") from None
