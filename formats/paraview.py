@@ -1,51 +1,54 @@
-"""ParaView/VTK export of stored datasets: ``.pvd`` + ``.vtp`` series, VTKHDF, XDMF sidecar.
+"""ParaView/VTK export of stored datasets: ``.pvd`` + ``.vtp`` series, VTKHDF, XDMF 3.
 
 All VTK code of cgstore lives in this module, imported inside the functions
 that need it (``import formats`` never loads VTK), and nothing public returns
 a raw VTK object (the pyvista rule).
 
-Formats (``cgstore export paraview STORE OUT --format ...``):
+Every exportable kind registers a *frame source* (:func:`register_kind`): a
+generator of :class:`Frame` items (points, point data, times) read from the
+store; the three writers take any frame source, so every kind exports to every
+format:
 
 ``pvd``
     One XML PolyData file (``.vtp``, binary, zlib) per frame in ``OUT.stem``/ and
     a ``.pvd`` collection with the times; opens in every ParaView since 3.x
-    (including 5.11).
+    (including 5.11) and in pyvista's ``PVDReader``. Text point data (marker
+    labels) only here.
 ``vtkhdf``
-    One VTKHDF 2.0 file with the frames as temporal PolyData (``Steps`` group;
-    ParaView >= 5.12 / VTK >= 9.3). Vertex topology is written once and
-    replayed for every step through the offsets.
+    One VTKHDF file written by VTK's own ``vtkHDFWriter``: temporal PolyData,
+    gzip-compressed (ParaView >= 5.12 / VTK >= 9.3 see every step).
 ``xdmf``
-    An XDMF 2 sidecar (``.xmf``) whose DataItems are hyperslabs of the store's
-    own HDF5 datasets (``store.h5:/particles/<name>/position`` ...): nothing is
-    copied, the store is the data.
+    XDMF 3 (``OUT.xdmf``) with the frames in a compressed HDF5 companion
+    ``OUT.h5`` (:mod:`cgstore.formats.xdmf_export`): plain datasets, no
+    hyperslabs, so ParaView's Xdmf3 and legacy XDMF readers, pyvista and meshio's
+    ``TimeSeriesReader`` all read it.
 
 ``surfaces=True`` adds, for the exported frames only, a Blinn "blobby"
-metaball field (a sum of Gaussians of the liquid/ice particles, by binning
-and Gaussian filtering) contoured by VTK (marching cubes, ``vtkContourFilter``)
-as a second ``.pvd`` series ``OUT.stem_surface.pvd``.
-
-Exporters are registered per dataset kind and format
-(:func:`register_exporter`); another kind (e.g. gaze trials) adds its own
-without touching the particle code, and :func:`export_paraview` dispatches on
-the group's ``cgstore_kind``.
+metaball field contoured by VTK (marching cubes) as a second ``.pvd`` series
+``OUT.stem_surface.pvd``. What the surface is built from comes from the
+schema: the ``phase`` flag table (``flag_values``/``flag_meanings``) and
+:data:`cgstore.formats.schemas.particles.SURFACE_PHASES`, at the scale of the
+``particle_spacing_m`` attribute.
 """
 
 from __future__ import annotations
 
 import os
 import xml.etree.ElementTree as ET
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .errors import FormatError, StoreError, where
+from .errors import FormatError, ParameterError, StoreError, where
 from .store import atomic_file, open_h5, resolve_group
 
 #: Formats of ``cgstore export paraview``.
 EXPORT_FORMATS = ("pvd", "vtkhdf", "xdmf")
+#: Output suffix of each format.
+SUFFIXES = {"pvd": ".pvd", "vtkhdf": ".vtkhdf", "xdmf": ".xdmf"}
 
 #: Per-frame particle variables exported as point data (if present).
 PARTICLE_FRAME_VARS = ("velocity", "temperature", "density", "phase", "melt_fraction")
@@ -62,34 +65,66 @@ class ExportResult:
     times: list[float] = field(default_factory=list)
 
 
-Exporter = Callable[..., ExportResult]
-FrameCounter = Callable[[Any, Path, str], int]
-_EXPORTERS: dict[tuple[str, str], Exporter] = {}
-_FRAME_COUNTERS: dict[str, FrameCounter] = {}
+@dataclass
+class Frame:
+    """One exported frame: points [m] (n, 3), point data (n, ...), text point data."""
+
+    index: int
+    time: float
+    points: np.ndarray
+    data: dict[str, np.ndarray]
+    labels: dict[str, list[str]] = field(default_factory=dict)
+
+
+FrameSource = Callable[[Path, str, list[int]], Iterator[Frame]]
+
+
+@dataclass(frozen=True)
+class KindExport:
+    """How a kind exports: its frame source, its clock and the variables it needs."""
+
+    frames: FrameSource
+    clock: str
+    requires: tuple[str, ...]
+
+
+_KINDS: dict[str, KindExport] = {}
 _PLUGINS_LOADED = False
 
 
-def register_exporter(
-    kind: str, fmt: str, fn: Exporter, *, frame_count: FrameCounter | None = None
+def register_kind(
+    kind: str, frames: FrameSource, *, clock: str = "time", requires: Sequence[str] = ()
 ) -> None:
-    """Register ``fn(store, group, out, frames, *, surfaces, overwrite)`` for a kind and format.
+    """Make ``kind`` exportable in every format.
 
-    ``frame_count(h5_group, path, group) -> int`` tells how many frames a
-    dataset of that kind has (default: the length of its ``time`` variable, or
-    of its first ``time_*`` clock).
-    Exporters of other kinds live in modules ``formats/paraview_<name>.py``,
+    Parameters
+    ----------
+    kind
+        Dataset kind (``cgstore_kind``).
+    frames
+        ``frames(store, group, indices)`` yielding one :class:`Frame` per index.
+    clock
+        The kind's frame clock variable (its length is the number of frames).
+    requires
+        Variables a dataset must hold to be exported (checked before writing).
+
+    Kinds other than particles live in modules ``formats/paraview_<name>.py``,
     imported on the first export. Raises ``ValueError`` on a collision (as
     pyvista's reader registry does).
     """
-    if (kind, fmt) in _EXPORTERS:
-        raise ValueError(f"an exporter for kind {kind!r} and format {fmt!r} is registered already")
-    _EXPORTERS[(kind, fmt)] = fn
-    if frame_count is not None:
-        _FRAME_COUNTERS[kind] = frame_count
+    if kind in _KINDS:
+        raise ValueError(f"an exporter for kind {kind!r} is registered already")
+    _KINDS[kind] = KindExport(frames, clock, tuple(requires) or (clock,))
+
+
+def exportable_kinds() -> list[str]:
+    """Kinds :func:`export_paraview` can export (each to every format)."""
+    _load_plugins()
+    return sorted(_KINDS)
 
 
 def _load_plugins() -> None:
-    """Import every ``formats.paraview_*`` module once (they register their exporters)."""
+    """Import every ``formats.paraview_*`` module once (they register their kinds)."""
     global _PLUGINS_LOADED
     if _PLUGINS_LOADED:
         return
@@ -158,7 +193,7 @@ def export_paraview(
     store_path
         cgstore file.
     out
-        Output file (``.pvd``, ``.vtkhdf``/``.hdf``, ``.xmf``); series files go beside it.
+        Output file (``.pvd``, ``.vtkhdf``, ``.xdmf``); series and companion files go beside it.
     fmt
         One of :data:`EXPORT_FORMATS`.
     group
@@ -166,7 +201,7 @@ def export_paraview(
     frames
         Frames to export (see :func:`parse_frames`), default all.
     surfaces
-        Also build metaball surfaces of the exported frames.
+        Also build metaball surfaces of the exported frames (particle runs).
     overwrite
         Replace existing output files.
 
@@ -185,49 +220,62 @@ def export_paraview(
         raise FormatError(
             f"unknown ParaView format {fmt!r}; choose one of {', '.join(EXPORT_FORMATS)}"
         )
+    from .extras import require
+
+    require("vtkmodules.vtkCommonCore", "ParaView export")
     store_path = Path(store_path)
     group = resolve_group(store_path, group)
     _load_plugins()
     with open_h5(store_path) as f:
-        kind = f[group].attrs.get("cgstore_kind")
+        g = f[group]
+        kind = g.attrs.get("cgstore_kind")
         kind = kind.decode() if isinstance(kind, bytes) else str(kind)
-    fn = _EXPORTERS.get((kind, fmt))
-    if fn is None:
-        known = sorted({k for k, _ in _EXPORTERS})
-        raise FormatError(
-            f"{where(store_path, group)}: no ParaView {fmt} exporter for kind {kind!r} "
-            f"(exporters exist for: {', '.join(known)})"
-        )
-    with open_h5(store_path) as f:
-        n_frames = _FRAME_COUNTERS.get(kind, _n_frames)(f[group], store_path, group)
+        spec = _KINDS.get(kind)
+        if spec is None:
+            raise FormatError(
+                f"{where(store_path, group)}: a {kind!r} dataset cannot be exported for "
+                f"ParaView; the kinds that can are {', '.join(sorted(_KINDS))} "
+                f"(each to {', '.join(EXPORT_FORMATS)})"
+            )
+        missing = [v for v in spec.requires if v not in g]
+        if missing:
+            raise StoreError(
+                f"{where(store_path, group)}: a {kind} dataset needs "
+                f"{' and '.join(spec.requires)} to be exported for ParaView "
+                f"(missing: {', '.join(missing)})"
+            )
+        n_frames = int(g[spec.clock].shape[0])
+    if surfaces and kind != "particles":
+        raise ParameterError(f"{where(store_path, group)}: --surfaces exists for particle runs")
     idx = parse_frames(frames, n_frames)
     if not idx:
         raise FormatError(f"{where(store_path, group)}: no frames selected to export")
-    return fn(store_path, group, Path(out), idx, surfaces=surfaces, overwrite=overwrite)
+    out = Path(out)
+    stream = spec.frames(store_path, group, idx)
+    if fmt == "pvd":
+        files = _frames_to_pvd(stream, out, overwrite)
+    elif fmt == "vtkhdf":
+        files = [_frames_to_vtkhdf(stream, out, overwrite, _times(store_path, group, spec, idx))]
+    else:
+        from .xdmf_export import frames_to_xdmf
+
+        files = frames_to_xdmf(stream, out, overwrite=overwrite)
+    if surfaces:
+        files += _write_surfaces(store_path, group, out, idx, overwrite)
+    return ExportResult(files, idx, _times(store_path, group, spec, idx))
 
 
-# --------------------------------------------------------------------------- reading frames
+def _times(path: Path, group: str, spec: KindExport, frames: list[int]) -> list[float]:
+    with open_h5(path) as f:
+        clock = f[group][spec.clock][...]
+    return [float(clock[i]) for i in frames]
 
 
-def _n_frames(g: Any, path: Path, group: str) -> int:
-    """Frames of a dataset: the length of ``time``, else of its first ``time_*`` clock."""
-    if "time" in g:
-        return int(g["time"].shape[0])
-    clocks = sorted(n for n in g if n.startswith("time_") and len(g[n].shape) == 1)
-    if clocks:
-        return int(g[clocks[0]].shape[0])
-    raise StoreError(f"{where(path, group, 'time')}: missing, cannot export frames")
+# --------------------------------------------------------------------------- particles
 
 
-@dataclass
-class _Frame:
-    time: float
-    points: np.ndarray
-    data: dict[str, np.ndarray]
-
-
-def _read_frames(path: Path, group: str, frames: list[int]) -> Any:
-    """Yield one :class:`_Frame` at a time (bounded memory)."""
+def particle_frames(path: Path, group: str, frames: list[int]) -> Iterator[Frame]:
+    """Frames of a particle run, one at a time (bounded memory)."""
     with open_h5(path) as f:
         g = f[group]
         static = {n: g[n][...] for n in PARTICLE_STATIC_VARS if n in g}
@@ -235,15 +283,19 @@ def _read_frames(path: Path, group: str, frames: list[int]) -> Any:
         for i in frames:
             data = {n: g[n][i] for n in PARTICLE_FRAME_VARS if n in g}
             data.update(static)
-            yield _Frame(float(times[i]), np.asarray(g["position"][i], np.float32), data)
+            points = np.asarray(g["position"][i], np.float32)
+            yield Frame(i, float(times[i]), points, data)
 
 
 # --------------------------------------------------------------------------- VTK objects
 
 
-def _polydata(points: np.ndarray, data: dict[str, np.ndarray]) -> Any:
+def _polydata(
+    points: np.ndarray, data: dict[str, np.ndarray], labels: dict[str, list[str]] | None = None
+) -> Any:
+    """Vertex PolyData of ``points`` (n, 3) with point data (and text point data ``labels``)."""
     from vtkmodules.util.numpy_support import numpy_to_vtk, numpy_to_vtkIdTypeArray
-    from vtkmodules.vtkCommonCore import vtkPoints
+    from vtkmodules.vtkCommonCore import vtkPoints, vtkStringArray
     from vtkmodules.vtkCommonDataModel import vtkCellArray, vtkPolyData
 
     n = len(points)
@@ -263,6 +315,12 @@ def _polydata(points: np.ndarray, data: dict[str, np.ndarray]) -> Any:
         va = numpy_to_vtk(a, deep=True)
         va.SetName(name)
         poly.GetPointData().AddArray(va)
+    for name, values in (labels or {}).items():
+        text = vtkStringArray()
+        text.SetName(name)
+        for value in values:
+            text.InsertNextValue(value)
+        poly.GetPointData().AddArray(text)
     return poly
 
 
@@ -337,43 +395,39 @@ def metaball_surface(
     return cf.GetOutput()
 
 
-def _surface_points(frame: _Frame) -> np.ndarray:
-    ph = frame.data.get("phase")
-    if ph is None:
-        return frame.points
-    return frame.points[(ph == 0) | (ph == 1)]
-
-
-def _spacing_of(path: Path, group: str) -> float:
-    import json
+def _surface_of(path: Path, group: str) -> tuple[float, np.ndarray]:
+    """Spacing [m] and phase codes of the surface, from schema-declared attributes."""
+    from .schemas.particles import SURFACE_PHASES
 
     with open_h5(path) as f:
-        raw = f[group].attrs.get("scene", "{}")
-    raw = raw.decode() if isinstance(raw, bytes) else raw
-    try:
-        sp = json.loads(raw).get("spacing")
-    except ValueError:
-        sp = None
-    if sp:
-        return float(sp)
-    with open_h5(path) as f:
-        h = float(f[group].attrs.get("smoothing_radius_force_m", 0.02))
-    return h / 2.0
+        g = f[group]
+        spacing = g.attrs.get("particle_spacing_m")
+        if spacing is None:
+            spacing = float(g.attrs.get("smoothing_radius_force_m", 0.02)) / 2.0
+        codes = np.zeros(0, np.int64)
+        if "phase" in g:
+            meanings = g["phase"].attrs.get("flag_meanings", "")
+            meanings = meanings.decode() if isinstance(meanings, bytes) else str(meanings)
+            values = np.ravel(g["phase"].attrs.get("flag_values", []))
+            table = dict(zip(meanings.split(), values.tolist(), strict=False))
+            codes = np.array([table[p] for p in SURFACE_PHASES if p in table], np.int64)
+    return float(np.ravel(spacing)[0]), codes
 
 
 def _write_surfaces(
     path: Path, group: str, out: Path, frames: list[int], overwrite: bool
 ) -> list[Path]:
-    spacing = _spacing_of(path, group)
+    spacing, codes = _surface_of(path, group)
     series = out.with_name(out.stem + "_surface")
     series.mkdir(exist_ok=True)
     entries, files = [], []
-    for frame, i in zip(_read_frames(path, group, frames), frames, strict=True):
-        pts = _surface_points(frame)
+    for frame in particle_frames(path, group, frames):
+        phase = frame.data.get("phase")
+        pts = frame.points if phase is None else frame.points[np.isin(phase, codes)]
         if len(pts) == 0:
             continue
         surf = metaball_surface(pts, spacing)
-        name = f"{series.name}/{series.name}_{i:06d}.vtp"
+        name = f"{series.name}/{series.name}_{frame.index:06d}.vtp"
         _write_vtp(surf, out.parent / name, overwrite)
         entries.append((frame.time, name))
         files.append(out.parent / name)
@@ -407,206 +461,66 @@ def write_pvd_series(
     return out, files, times
 
 
-# --------------------------------------------------------------------------- particles: pvd
+# --------------------------------------------------------------------------- the writers
 
 
-def particles_to_pvd(
-    path: Path,
-    group: str,
-    out: Path,
-    frames: list[int],
-    *,
-    surfaces: bool = False,
-    overwrite: bool = False,
-) -> ExportResult:
-    """``.pvd`` collection + one ``.vtp`` per frame (in the folder ``out.stem``)."""
-    polys = (
-        (i, frame.time, _polydata(frame.points, frame.data))
-        for frame, i in zip(_read_frames(path, group, frames), frames, strict=True)
-    )
-    out, files, times = write_pvd_series(out, polys, overwrite)
-    files.insert(0, out)
-    if surfaces:
-        files += _write_surfaces(path, group, out, frames, overwrite)
-    return ExportResult(files, frames, times)
+def _frames_to_pvd(frames: Iterable[Frame], out: Path, overwrite: bool) -> list[Path]:
+    polys = ((fr.index, fr.time, _polydata(fr.points, fr.data, fr.labels)) for fr in frames)
+    pvd, files, _ = write_pvd_series(out, polys, overwrite)
+    return [pvd, *files]
 
 
-# --------------------------------------------------------------------------- particles: vtkhdf
+def _frames_to_vtkhdf(
+    frames: Iterable[Frame], out: Path, overwrite: bool, times: list[float]
+) -> Path:
+    """Temporal PolyData written by VTK's ``vtkHDFWriter`` (gzip level 4)."""
+    from vtkmodules.util.vtkAlgorithm import VTKPythonAlgorithmBase
+    from vtkmodules.vtkCommonDataModel import vtkPolyData
+    from vtkmodules.vtkCommonExecutionModel import vtkStreamingDemandDrivenPipeline as sddp
+    from vtkmodules.vtkIOHDF import vtkHDFWriter
 
+    stream = iter(frames)
 
-def particles_to_vtkhdf(
-    path: Path,
-    group: str,
-    out: Path,
-    frames: list[int],
-    *,
-    surfaces: bool = False,
-    overwrite: bool = False,
-) -> ExportResult:
-    """One VTKHDF 2.0 file of temporal PolyData (vertices written once, replayed)."""
-    import h5py
+    class _Steps(VTKPythonAlgorithmBase):  # a temporal source: one frame per time step
+        def __init__(self) -> None:
+            super().__init__(nInputPorts=0, nOutputPorts=1, outputType="vtkPolyData")
+            self.current: tuple[int, Any] = (-1, None)
 
-    times = []
-    with atomic_file(out, overwrite=overwrite) as tmp, h5py.File(tmp, "w") as h:
-        root = h.create_group("VTKHDF")
-        root.attrs["Version"] = np.array([2, 0], np.int64)
-        typ = "PolyData".encode("ascii")
-        root.attrs.create("Type", typ, dtype=h5py.string_dtype("ascii", len(typ)))
-        steps = root.create_group("Steps")
-        pd = root.create_group("PointData")
-        pdo = steps.create_group("PointDataOffsets")
-        nsteps = len(frames)
-        n = None
-        for s, frame in enumerate(_read_frames(path, group, frames)):
-            if n is None:
-                n = len(frame.points)
-                root.create_dataset("Points", (nsteps * n, 3), np.float32, chunks=(n, 3))
-                root.create_dataset("NumberOfPoints", data=np.full(nsteps, n, np.int64))
-                for topo in ("Vertices", "Lines", "Polygons", "Strips"):
-                    t = root.create_group(topo)
-                    cells = n if topo == "Vertices" else 0
-                    t.create_dataset("NumberOfCells", data=np.full(nsteps, cells, np.int64))
-                    t.create_dataset(
-                        "NumberOfConnectivityIds", data=np.full(nsteps, cells, np.int64)
-                    )
-                    t.create_dataset("Offsets", data=np.arange(cells + 1, dtype=np.int64))
-                    t.create_dataset("Connectivity", data=np.arange(cells, dtype=np.int64))
-                for name, arr in frame.data.items():
-                    a = np.asarray(arr)
-                    dt = np.int32 if a.dtype == np.int8 else a.dtype
-                    shape = (nsteps * n,) + a.shape[1:]
-                    pd.create_dataset(name, shape, dt, chunks=(n,) + a.shape[1:])
-                    pdo.create_dataset(name, data=np.arange(nsteps, dtype=np.int64) * n)
-            root["Points"][s * n : (s + 1) * n] = frame.points
-            for name, arr in frame.data.items():
-                pd[name][s * n : (s + 1) * n] = arr
-            times.append(frame.time)
-        steps.attrs["NSteps"] = np.int64(nsteps)
-        steps.create_dataset("Values", data=np.asarray(times, np.float64))
-        steps.create_dataset("PartOffsets", data=np.zeros(nsteps, np.int64))
-        steps.create_dataset("NumberOfParts", data=np.ones(nsteps, np.int64))
-        steps.create_dataset("PointOffsets", data=np.arange(nsteps, dtype=np.int64) * n)
-        steps.create_dataset("CellOffsets", data=np.zeros((nsteps, 4), np.int64))
-        steps.create_dataset("ConnectivityIdOffsets", data=np.zeros((nsteps, 4), np.int64))
-    files = [out]
-    if surfaces:
-        files += _write_surfaces(path, group, out, frames, overwrite)
-    return ExportResult(files, frames, times)
+        def RequestInformation(self, request: Any, in_info: Any, out_info: Any) -> int:
+            info = out_info.GetInformationObject(0)
+            info.Set(sddp.TIME_STEPS(), times, len(times))
+            info.Set(sddp.TIME_RANGE(), [times[0], times[-1]], 2)
+            return 1
 
+        def RequestData(self, request: Any, in_info: Any, out_info: Any) -> int:
+            info = out_info.GetInformationObject(0)
+            t = info.Get(sddp.UPDATE_TIME_STEP()) if info.Has(sddp.UPDATE_TIME_STEP()) else 0.0
+            k = int(np.argmin(np.abs(np.asarray(times) - t)))
+            if k == self.current[0] + 1:  # the writer asks for the steps in order
+                fr = next(stream)
+                # text arrays stay in the pvd export (vtkHDFWriter cannot store them)
+                self.current = (k, _polydata(fr.points, fr.data))
+            elif k != self.current[0]:
+                raise StoreError(f"{out}: VTK asked for step {k} out of order")
+            vtkPolyData.GetData(out_info).ShallowCopy(self.current[1])
+            return 1
 
-# --------------------------------------------------------------------------- particles: xdmf
-
-_XDMF_TYPES = {
-    "float32": ("Float", "4"),
-    "float64": ("Float", "8"),
-    "int8": ("Char", "1"),
-    "int32": ("Int", "4"),
-    "int64": ("Int", "8"),
-}
-
-
-def _hdf_item(parent: Any, ref: str, shape: tuple[int, ...], dtype: np.dtype) -> Any:
-    nt, prec = _XDMF_TYPES[np.dtype(dtype).name]
-    item = ET.SubElement(
-        parent,
-        "DataItem",
-        Format="HDF",
-        NumberType=nt,
-        Precision=prec,
-        Dimensions=" ".join(map(str, shape)),
-    )
-    item.text = ref
-    return item
-
-
-def _slab(parent: Any, ref: str, shape: tuple[int, ...], dtype: np.dtype, frame: int) -> Any:
-    """A hyperslab selecting one frame (first axis) of a stored dataset."""
-    sub = (1,) + shape[1:]
-    out_dims = shape[1:]
-    slab = ET.SubElement(
-        parent,
-        "DataItem",
-        ItemType="HyperSlab",
-        Dimensions=" ".join(map(str, out_dims)),
-        Type="HyperSlab",
-    )
-    sel = ET.SubElement(
-        slab, "DataItem", Dimensions=f"3 {len(shape)}", Format="XML", NumberType="Int"
-    )
-    start = [frame] + [0] * (len(shape) - 1)
-    stride = [1] * len(shape)
-    sel.text = " ".join(map(str, start + stride + list(sub)))
-    _hdf_item(slab, ref, shape, dtype)
-    return slab
-
-
-def particles_to_xdmf(
-    path: Path,
-    group: str,
-    out: Path,
-    frames: list[int],
-    *,
-    surfaces: bool = False,
-    overwrite: bool = False,
-) -> ExportResult:
-    """An XDMF 2 sidecar pointing into the store's datasets (no data copied)."""
-    out = Path(out)
-    try:
-        store_ref = os.path.relpath(path.resolve(), out.resolve().parent)
-    except ValueError:
-        store_ref = str(path.resolve())
-    with open_h5(path) as f:
-        g = f[group]
-        n = int(g["position"].shape[1])
-        times = g["time"][...]
-        infos = {
-            name: (tuple(g[name].shape), g[name].dtype)
-            for name in ("position",) + PARTICLE_FRAME_VARS + PARTICLE_STATIC_VARS
-            if name in g
-        }
-    gpath = group.rstrip("/")
-    root = ET.Element("Xdmf", Version="2.0")
-    domain = ET.SubElement(root, "Domain")
-    coll = ET.SubElement(
-        domain, "Grid", Name="particles", GridType="Collection", CollectionType="Temporal"
-    )
-    for i in frames:
-        grid = ET.SubElement(coll, "Grid", Name=f"frame_{i:06d}", GridType="Uniform")
-        ET.SubElement(grid, "Time", Value=repr(float(times[i])))
-        ET.SubElement(
-            grid,
-            "Topology",
-            TopologyType="Polyvertex",
-            NumberOfElements=str(n),
-            NodesPerElement="1",
-        )
-        geo = ET.SubElement(grid, "Geometry", GeometryType="XYZ")
-        shape, dt = infos["position"]
-        _slab(geo, f"{store_ref}:{gpath}/position", shape, dt, i)
-        for name, (shape, dt) in infos.items():
-            if name == "position":
-                continue
-            center = "Node"
-            if name in PARTICLE_STATIC_VARS:
-                attr = ET.SubElement(
-                    grid, "Attribute", Name=name, AttributeType="Scalar", Center=center
-                )
-                _hdf_item(attr, f"{store_ref}:{gpath}/{name}", shape, dt)
-                continue
-            atype = "Vector" if len(shape) == 3 else "Scalar"
-            attr = ET.SubElement(grid, "Attribute", Name=name, AttributeType=atype, Center=center)
-            _slab(attr, f"{store_ref}:{gpath}/{name}", shape, dt, i)
-    ET.indent(root)
     with atomic_file(out, overwrite=overwrite) as tmp:
-        with open(tmp, "wb") as fh:
-            fh.write(b'<?xml version="1.0" ?>\n<!DOCTYPE Xdmf SYSTEM "Xdmf.dtd" []>\n')
-            ET.ElementTree(root).write(fh, encoding="utf-8", xml_declaration=False)
-    files = [out]
-    if surfaces:
-        files += _write_surfaces(path, group, out, frames, overwrite)
-    return ExportResult(files, frames, [float(times[i]) for i in frames])
+        source = _Steps()
+        w = vtkHDFWriter()
+        w.SetInputConnection(source.GetOutputPort())
+        w.SetFileName(str(tmp))
+        w.SetCompressionLevel(4)
+        w.SetWriteAllTimeSteps(True)
+        if w.Write() != 1 or not tmp.exists():
+            raise StoreError(f"{out}: VTK could not write the file")
+        import h5py
+
+        with h5py.File(tmp, "a") as h5:  # vtkHDFWriter stores the times as float32
+            steps = h5["VTKHDF/Steps"]
+            del steps["Values"]
+            steps.create_dataset("Values", data=np.asarray(times, np.float64))
+    return out
 
 
-register_exporter("particles", "pvd", particles_to_pvd)
-register_exporter("particles", "vtkhdf", particles_to_vtkhdf)
-register_exporter("particles", "xdmf", particles_to_xdmf)
+register_kind("particles", particle_frames, clock="time", requires=("time", "position"))

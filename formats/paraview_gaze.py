@@ -1,10 +1,11 @@
 """ParaView export of gaze trials: markers, head and gaze directions and obstacles over time.
 
-One ``.vtp`` per exported motion-capture frame (``time_mocap``) and a ``.pvd``
-collection with the times. Each frame holds
+One frame per exported motion-capture sample (``time_mocap``), in every
+format of :mod:`cgstore.formats.paraview` (no VTK code here: this module only
+says what a frame holds). Each frame holds
 
 - the markers seen in that frame (occluded ones, NaN in the store, are left
-  out), with their ``label`` (string array) and ``marker_index``;
+  out), with their ``marker_index`` and ``label`` (text; in ``.pvd`` only);
 - a ``head`` point at the centroid of the Plug-in Gait head markers
   (LFHD, RFHD, LBHD, RBHD) with the vectors ``head_direction`` (back-to-front
   axis of the head) and ``gaze_direction`` (the head axis turned by the
@@ -20,28 +21,18 @@ Positions are in metres, in the store's frame (z up for C3D).
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .errors import StoreError, where
-from .paraview import ExportResult, _polydata, register_exporter, write_pvd_series
+from .paraview import Frame, register_kind
 from .store import open_h5
 
 HEAD_FRONT = ("LFHD", "RFHD")
 HEAD_BACK = ("LBHD", "RBHD")
 ROLE_MARKER, ROLE_HEAD, ROLE_OBSTACLE = 0, 1, 2
-
-
-def gaze_frame_count(g: Any, path: Path, group: str) -> int:
-    """Number of exportable frames of a gaze trial (samples of ``time_mocap``)."""
-    if "time_mocap" not in g or "marker_position" not in g:
-        raise StoreError(
-            f"{where(path, group)}: a gaze trial needs time_mocap and marker_position to be "
-            "exported for ParaView"
-        )
-    return int(g["time_mocap"].shape[0])
 
 
 def _strings(values: Any) -> list[str]:
@@ -123,18 +114,8 @@ def head_and_gaze(
     return centre, forward, _unit(gaze)
 
 
-def gaze_to_pvd(
-    path: Path,
-    group: str,
-    out: Path,
-    frames: list[int],
-    *,
-    surfaces: bool = False,
-    overwrite: bool = False,
-) -> ExportResult:
-    """``.pvd`` + one ``.vtp`` per exported mocap frame of a gaze trial (see module docs)."""
-    from vtkmodules.vtkCommonCore import vtkStringArray
-
+def gaze_frames(path: Path, group: str, frames: list[int]) -> Iterator[Frame]:
+    """Frames of a gaze trial (see module docs), one per exported mocap sample."""
     with open_h5(path) as f:
         g = f[group]
         labels = _strings(g["marker"][...])
@@ -152,12 +133,7 @@ def gaze_to_pvd(
     centre, head_dir, gaze_dir = head_and_gaze(
         positions, labels, t[frames], eye.get("time_eye"), eye.get("eye_pitch"), eye.get("eye_yaw")
     )
-
-    def polys() -> Any:
-        for k_frame, i in enumerate(frames):
-            yield i, float(t[i]), _frame_polydata(k_frame)
-
-    def _frame_polydata(k_frame: int) -> Any:
+    for k_frame, i in enumerate(frames):
         frame_pos = positions[k_frame]
         seen = np.flatnonzero(np.isfinite(frame_pos).all(axis=1))
         pts = [frame_pos[seen].astype(np.float64)]
@@ -184,25 +160,15 @@ def gaze_to_pvd(
             hd.append(np.zeros((1, 3)))
             gd.append(np.zeros((1, 3)))
             gv.append(np.zeros(1, np.int32))
-        poly = _polydata(
-            np.concatenate(pts).astype(np.float32),
-            {
-                "role": np.concatenate(role),
-                "marker_index": np.concatenate(index),
-                "head_direction": np.concatenate(hd).astype(np.float32),
-                "gaze_direction": np.concatenate(gd).astype(np.float32),
-                "gaze_valid": np.concatenate(gv),
-            },
-        )
-        text = vtkStringArray()
-        text.SetName("label")
-        for name in names:
-            text.InsertNextValue(name)
-        poly.GetPointData().AddArray(text)
-        return poly
-
-    out, files, times = write_pvd_series(out, polys(), overwrite)
-    return ExportResult([out, *files], frames, times)
+        data = {
+            "role": np.concatenate(role),
+            "marker_index": np.concatenate(index),
+            "head_direction": np.concatenate(hd).astype(np.float32),
+            "gaze_direction": np.concatenate(gd).astype(np.float32),
+            "gaze_valid": np.concatenate(gv),
+        }
+        points = np.concatenate(pts).astype(np.float32)
+        yield Frame(i, float(t[i]), points, data, {"label": names})
 
 
-register_exporter("gaze", "pvd", gaze_to_pvd, frame_count=gaze_frame_count)
+register_kind("gaze", gaze_frames, clock="time_mocap", requires=("time_mocap", "marker_position"))

@@ -17,6 +17,8 @@ from ._spec import Attr, Dim, Schema, Var
 
 #: Flag table of the ``phase`` variable (CF ``flag_values``/``flag_meanings``).
 PHASES = {"ice": 0, "water": 1, "air": 2, "solid": 3}
+#: Phases whose particles make up the free surface an export builds (``--surfaces``).
+SURFACE_PHASES = ("ice", "water")
 
 SCHEMA = Schema(
     kind="particles",
@@ -63,6 +65,14 @@ SCHEMA = Schema(
         Attr("time_step_s", "float", units="s", description="(initial) solver time step"),
         Attr("gravity_m_s2", "floats", units="m s-2", description="gravity vector"),
         Attr("scene", "json", description="full scene description to reproduce or resume"),
+        Attr(
+            "particle_spacing_m",
+            "float",
+            required=False,
+            units="m",
+            description="initial particle spacing; exported surfaces are built at this scale "
+            "(default: half smoothing_radius_force_m)",
+        ),
     ),
     chunks={"frame": 4, "particle": 16384},
     extra_variables=True,

@@ -143,6 +143,7 @@ def _initial_dataset(solver: Solver, scene: dict[str, Any]) -> Any:
         materials=json.dumps(mat.to_dict()),
         checkpoint=_checkpoint_attr(solver, "a", 0),
         frame_every_steps=int(scene["output"]["frame_every"]),
+        particle_spacing_m=float(scene["spacing"]),
     )
     ds["melt_fraction"] = (("frame", "particle"), f["melt_fraction"], {"units": "1"})
     slot = _slot_arrays(solver)

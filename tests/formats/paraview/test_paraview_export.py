@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from cgstore.formats import store
 from cgstore.formats.errors import FormatError, StoreError
-from cgstore.formats.paraview import export_paraview, parse_frames, register_exporter
+from cgstore.formats.paraview import export_paraview, parse_frames, register_kind
 from cgstore.sims.sph.run import run_scene
 
 ARRAYS = ("velocity", "temperature", "density", "phase", "melt_fraction", "mass", "body_id")
@@ -102,20 +102,15 @@ def test_vtkhdf_read_back_by_vtkhdfreader(run2d, tmp_path):
         _check_values(_np(o.GetPoints().GetData()), lambda n, pd=pd: _np(pd.GetArray(n)), ref, k)
 
 
-def test_xdmf_sidecar_points_into_the_store(run2d, tmp_path):
-    import shutil
-
+def test_xdmf_read_back_by_vtkxdmfreader(run2d, tmp_path):
     from vtkmodules.vtkCommonExecutionModel import vtkStreamingDemandDrivenPipeline as sddp
     from vtkmodules.vtkIOXdmf2 import vtkXdmfReader
 
     src, ref = run2d
-    path = tmp_path / "run.h5"
-    shutil.copy(src, path)
-    out = tmp_path / "run.xmf"
-    export_paraview(path, out, fmt="xdmf", frames="1:4:2")
-    text = out.read_text()
-    assert "run.h5:/particles/warm/position" in text
-    assert out.stat().st_size < 20_000  # references, not data
+    out = tmp_path / "run.xdmf"
+    res = export_paraview(src, out, fmt="xdmf", frames="1:4:2")
+    assert res.files == [out, tmp_path / "run_frames.h5"]
+    assert 'Version="3.0"' in out.read_text() and "HyperSlab" not in out.read_text()
 
     def read(frame_time):
         r = vtkXdmfReader()
@@ -132,13 +127,6 @@ def test_xdmf_sidecar_points_into_the_store(run2d, tmp_path):
         assert o.GetNumberOfPoints() == ref.sizes["particle"] == o.GetNumberOfCells()
         pd = o.GetPointData()
         _check_values(_np(o.GetPoints().GetData()), lambda n, pd=pd: _np(pd.GetArray(n)), ref, k)
-    # nothing was copied: changing the store changes what ParaView reads
-    import h5py
-
-    with h5py.File(path, "a") as f:
-        f["particles/warm/temperature"][3] = 123.0
-    _, o = read(float(ref["time"][3]))
-    assert np.all(_np(o.GetPointData().GetArray("temperature")) == 123.0)
 
 
 def test_surfaces_are_built_for_exported_frames_only(tmp_path):
@@ -153,7 +141,8 @@ def test_surfaces_are_built_for_exported_frames_only(tmp_path):
     assert len(reader.time_values) == 2
     with store.open_dataset(p) as ds:
         pos = ds["position"].values[-1]
-        liquid = np.isin(ds["phase"].values[-1], (0, 1))
+        liquid = np.isin(ds["phase"].values[-1], (0, 1))  # ice, water
+        assert ds.attrs["particle_spacing_m"] == 0.01
     reader.set_active_time_value(reader.time_values[-1])
     mesh = reader.read()[0]
     assert mesh.n_cells > 100 and mesh.n_points > 100
@@ -186,7 +175,11 @@ def test_export_errors(run2d, tmp_path):
     other = tmp_path / "btf.h5"
     ds = btf.from_numpy(np.ones((2, 2, 3, 4, 4), np.float32), [0, 1], [0, 0], [0, 1], [0, 0])
     store.write_datasets(other, {"btf/a": ds})
-    with pytest.raises(FormatError, match="no ParaView pvd exporter for kind 'btf'"):
+    with pytest.raises(
+        FormatError,
+        match=r"a 'btf' dataset cannot be exported for ParaView; the kinds that can are "
+        r"gaze, particles \(each to pvd, vtkhdf, xdmf\)",
+    ):
         export_paraview(other, tmp_path / "b.pvd")
     with pytest.raises(ValueError, match="registered already"):
-        register_exporter("particles", "pvd", lambda *a, **k: None)
+        register_kind("particles", lambda *a, **k: iter(()))

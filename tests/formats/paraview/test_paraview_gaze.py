@@ -64,11 +64,11 @@ def test_pvd_series_read_back_by_vtk(trial_store, tmp_path):
 
 def test_gaze_vector_is_head_axis_turned_by_eye_pitch(trial_store, tmp_path):
     import pyvista as pv
-    from cgstore.formats.paraview_gaze import gaze_to_pvd
+    from cgstore.formats.paraview import export_paraview
 
     path, group, ds = trial_store
     frames = list(range(0, 120, 4))
-    gaze_to_pvd(path, group, tmp_path / "g.pvd", frames)
+    export_paraview(path, tmp_path / "g.pvd", group=group, frames=frames)
     reader = pv.get_reader(str(tmp_path / "g.pvd"))
     t_eye = ds.time_eye.values
     pitch = ds.eye_pitch.values.astype(np.float64)
