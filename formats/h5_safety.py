@@ -11,7 +11,7 @@ them for the user's own files.
 
 from __future__ import annotations
 
-import os
+import contextlib
 from typing import Any
 
 from .errors import ParameterError, RefusedContentError
@@ -68,18 +68,21 @@ def external_references(group: Any) -> list[str]:
 
 
 def check_self_contained(
-    path: str | os.PathLike, group: str = "/", *, allow_external: object = False
+    source: Any, group: str = "/", *, allow_external: object = False, label: str | None = None
 ) -> None:
-    """Refuse ``group`` of HDF5 file ``path`` if it reads data from outside the file.
+    """Refuse ``group`` of an HDF5 file if it reads data from outside the file.
 
     Parameters
     ----------
-    path
-        An HDF5 file.
+    source
+        An HDF5 file: a path, or an open :class:`h5py.File` (for file-like and
+        remote stores, which have no path to reopen).
     group
         The group that is about to be read (its whole subtree is checked).
     allow_external
         Allow external links, external storage and virtual datasets.
+    label
+        The file's name in messages (default: ``source``).
 
     Raises
     ------
@@ -90,7 +93,9 @@ def check_self_contained(
         return
     from .store import open_h5
 
-    with open_h5(path) as f:
+    path = label or (source.filename if hasattr(source, "filename") else source)
+    opened = contextlib.nullcontext(source) if hasattr(source, "visititems") else open_h5(source)
+    with opened as f:
         if group.strip("/") and group not in f:
             return  # the caller reports the missing group
         found = external_references(f[group] if group.strip("/") else f)
