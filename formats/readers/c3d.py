@@ -86,6 +86,7 @@ def read_c3d_trial(
     eye: Any = None,
     eye_format: str | None = None,
     eye_offset: float = 0.0,
+    align_event: str | None = None,
     trial: str | None = None,
 ) -> Any:
     """Read a C3D trial (and optional eye-tracker files) into one ``gaze`` dataset.
@@ -102,6 +103,9 @@ def read_c3d_trial(
         Registered format name of the eye files (detected when ``None``).
     eye_offset
         Seconds added to the eye streams' clocks (their start on the mocap clock).
+    align_event
+        Event label present in the C3D file and the eye files: their clocks are
+        shifted so that it coincides (instead of ``eye_offset``).
     trial
         Trial name (default: file stem).
 
@@ -213,7 +217,14 @@ def read_c3d_trial(
     eye_paths = common.as_paths(eye)
     if not eye_paths:
         return ds
-    return merge_eye(ds, eye_paths, eye_format=eye_format, eye_offset=float(eye_offset), path=path)
+    return merge_eye(
+        ds,
+        eye_paths,
+        eye_format=eye_format,
+        eye_offset=float(eye_offset),
+        path=path,
+        align_event=align_event,
+    )
 
 
 def platform_variables(content: C3DContent) -> dict[str, Any]:
@@ -275,13 +286,54 @@ def unique_labels(labels: list[str]) -> tuple[list[str], list[tuple[str, str]]]:
     return out, renamed
 
 
+def _event_time(ds: Any, label: str) -> float | None:
+    """Time of the first event labelled ``label`` (case and spaces ignored), or None."""
+    if "event_label" not in ds:
+        return None
+    want = label.strip().lower()
+    for t, lab in zip(ds["event_time"].values, ds["event_label"].values, strict=True):
+        if str(lab).strip().lower() == want:
+            return float(t)
+    return None
+
+
+def _overlap_note(ds: Any, eds: Any, p: Path) -> str:
+    """A note when an eye stream covers only part of the mocap trial (after alignment)."""
+    if "time_mocap" not in ds.dims or ds.sizes["time_mocap"] < 2:
+        return ""
+    m0, m1 = float(ds["time_mocap"].values[0]), float(ds["time_mocap"].values[-1])
+    notes = []
+    for d in eds.dims:
+        if str(d).startswith("time_") and eds.sizes[d] > 1:
+            e0, e1 = float(eds[d].values[0]), float(eds[d].values[-1])
+            both = max(0.0, min(m1, e1) - max(m0, e0))
+            if both < 0.95 * (m1 - m0):
+                notes.append(
+                    f"{p.name} {d} overlaps the motion capture for {both:.2f} s of {m1 - m0:.2f} s"
+                )
+    return "; ".join(notes)
+
+
 def merge_eye(
-    ds: Any, eye_paths: list[Path], *, eye_format: str | None, eye_offset: float, path: Path
+    ds: Any,
+    eye_paths: list[Path],
+    *,
+    eye_format: str | None,
+    eye_offset: float,
+    path: Path,
+    align_event: str | None = None,
 ) -> Any:
-    """Merge the streams of eye-tracker files into the trial ``ds`` (clocks shifted by offset)."""
+    """Merge the streams of eye-tracker files into the trial ``ds`` (clocks shifted by offset).
+
+    ``align_event``: an event label both the C3D file and each eye file hold
+    (a trigger, ``TRIALID 1`` ...); the eye clocks are shifted so the two
+    coincide (replacing ``eye_offset``). A stream that then covers less than
+    95 % of the motion capture is noted and warned about.
+    """
     from .. import registry
 
     parts = [ds]
+    notes = []
     for p in eye_paths:
         if not p.exists():
             raise FormatError(f"{p}: no such eye-tracker file (given with eye=)")
@@ -291,6 +343,15 @@ def merge_eye(
                 raise FormatError(
                     f"{p}: is not an eye-tracker recording (kind {eds.attrs.get('cgstore_kind')!r})"
                 )
+            if align_event:
+                t_m, t_e = _event_time(ds, align_event), _event_time(eds, align_event)
+                if t_m is None or t_e is None:
+                    where = path if t_m is None else p
+                    raise FormatError(
+                        f"{where}: no event {align_event!r} to align the streams by "
+                        "(option align_event); events must be in both files"
+                    )
+                eye_offset = t_m - t_e
             if eye_offset:
                 eds = eds.copy()
                 for d in list(eds.dims):
@@ -301,8 +362,15 @@ def merge_eye(
                     eds["event_time"] = eds["event_time"].copy(
                         data=eds["event_time"].values + eye_offset
                     )
+            note = _overlap_note(ds, eds, p)
+            if note:
+                warnings.warn(f"{path}: {note}", UserWarning, stacklevel=3)
+                notes.append(note)
             parts.append(eds)
-    return common.merge_trials(parts, path=path, trial=ds.attrs.get("trial"))
+    merged = common.merge_trials(parts, path=path, trial=ds.attrs.get("trial"))
+    if notes:
+        merged.attrs["stream_overlap"] = "; ".join(notes)
+    return merged
 
 
 def read_c3d(path: Path, **options: Any) -> dict[str, Any]:
@@ -408,6 +476,6 @@ FORMAT = register(
         write=write_c3d,
         sniff=_sniff,
         priority=5,
-        options=("backend", "eye", "eye_format", "eye_offset", "trial", "group"),
+        options=("backend", "eye", "eye_format", "eye_offset", "align_event", "trial", "group"),
     )
 )

@@ -322,3 +322,25 @@ def test_force_platforms_are_stored_per_platform(tmp_path):
     np.testing.assert_allclose(back.platform_moment.values, ds.platform_moment.values)
     assert back.platform_moment.attrs["units"] == "N m"
     back.close()
+
+
+def test_eye_stream_aligned_by_a_shared_event_and_partial_overlap_warned(tmp_path):
+    lines = ["** CONVERTED FROM x.edf", "START\t5000 \tLEFT\tSAMPLES\tEVENTS"]
+    lines.append("SAMPLES\tGAZE\tLEFT\tRATE\t 500.00\tTRACKING\tCR")
+    for i in range(500):  # 1 s of samples
+        lines.append(f"{5000 + 2 * i}\t  512.0\t  384.0\t 1000.0\t...")
+        if i == 100:
+            lines.append("MSG\t5200 Foot Strike")
+    lines.append("END\t5998 \tSAMPLES\tEVENTS")
+    eye = tmp_path / "eye.asc"
+    eye.write_text("\n".join(lines) + "\n")
+    mocap = c3d_reader.read_c3d_trial(PIG)
+    first = float(mocap.event_time.values[list(mocap.event_label.values).index("Foot Strike")])
+    with pytest.warns(
+        UserWarning, match=r"eye.asc time_eye overlaps the motion capture for 1.00 s"
+    ):
+        ds = c3d_reader.read_c3d_trial(PIG, eye=str(eye), align_event="foot strike")
+    np.testing.assert_allclose(ds.time_eye.values[0], first - 0.2, atol=1e-9)
+    assert "overlaps the motion capture for 1.00 s of 3.14 s" in ds.attrs["stream_overlap"]
+    with pytest.raises(FormatError, match="no event 'TRIGGER' to align the streams by"):
+        c3d_reader.read_c3d_trial(PIG, eye=str(eye), align_event="TRIGGER")
