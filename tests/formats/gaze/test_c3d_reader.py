@@ -336,11 +336,12 @@ def test_eye_stream_aligned_by_a_shared_event_and_partial_overlap_warned(tmp_pat
     eye.write_text("\n".join(lines) + "\n")
     mocap = c3d_reader.read_c3d_trial(PIG)
     first = float(mocap.event_time.values[list(mocap.event_label.values).index("Foot Strike")])
-    with pytest.warns(
-        UserWarning, match=r"eye.asc time_eye overlaps the motion capture for 1.00 s"
-    ):
+    start = first - 0.2  # the eye's Foot Strike is 0.2 s after its first sample
+    both = min(mocap.time_mocap.values[-1], start + 0.998) - max(0.0, start)
+    message = f"eye.asc time_eye overlaps the motion capture for {both:.2f} s of 3.14 s"
+    with pytest.warns(UserWarning, match=message):
         ds = c3d_reader.read_c3d_trial(PIG, eye=str(eye), align_event="foot strike")
-    np.testing.assert_allclose(ds.time_eye.values[0], first - 0.2, atol=1e-9)
-    assert "overlaps the motion capture for 1.00 s of 3.14 s" in ds.attrs["stream_overlap"]
+    np.testing.assert_allclose(ds.time_eye.values[0], start, atol=1e-9)
+    assert message in ds.attrs["stream_overlap"]
     with pytest.raises(FormatError, match="no event 'TRIGGER' to align the streams by"):
         c3d_reader.read_c3d_trial(PIG, eye=str(eye), align_event="TRIGGER")
