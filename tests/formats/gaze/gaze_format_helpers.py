@@ -32,11 +32,13 @@ def write_mips_c3d(
     *,
     residual_bytes: np.ndarray | None = None,
     first_frame: int = 1,
+    units: str | None = "mm",
 ) -> None:
     """Write a minimal big-endian (MIPS/SGI, processor 86) float C3D file.
 
     ``points_mm`` is (frames, points, 3); NaN marks a missing sample
-    (written as residual word -1, coordinates 0, as the standard says).
+    (written as residual word -1, coordinates 0, as the standard says);
+    ``units=None`` leaves ``POINT:UNITS`` out.
     """
     frames, n, _ = points_mm.shape
     if residual_bytes is None:
@@ -50,7 +52,7 @@ def write_mips_c3d(
         _param("SCALE", 1, 4, [], struct.pack(">f", -1.0)),
         _param("RATE", 1, 4, [], struct.pack(">f", rate)),
         _param("DATA_START", 1, 2, [], struct.pack(">h", 0)),  # patched below
-        _param("UNITS", 1, -1, [2], b"mm"),
+        *([_param("UNITS", 1, -1, [len(units)], units.encode())] if units else []),
         _param("LABELS", 1, -1, [width, n], label_bytes),
         _group("ANALOG", 2),
         _param("USED", 2, 2, [], struct.pack(">h", 0)),

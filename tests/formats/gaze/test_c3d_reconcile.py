@@ -169,3 +169,16 @@ def test_duplicate_marker_labels_are_renamed_with_a_warning(tmp_path):
     assert ds.indexes["marker"].is_unique
     np.testing.assert_allclose(ds.marker_position.sel(marker="RFOO_2").values * 1000, pts[:, 2])
     assert "RFOO -> RFOO_2" in ds.attrs["c3d_notes"]
+
+
+def test_missing_point_units_are_said_to_be_assumed(tmp_path):
+    from cgstore.formats.readers import c3d as c3d_reader
+    from gaze_format_helpers import write_mips_c3d
+
+    pts = np.arange(2 * 2 * 3, dtype=float).reshape(2, 2, 3) * 100
+    path = tmp_path / "nounits.c3d"
+    write_mips_c3d(path, pts, ["A", "B"], 50.0, units=None)
+    with pytest.warns(UserWarning, match="no POINT:UNITS parameter: positions are assumed in mm"):
+        ds = c3d_reader.read_c3d_trial(path)
+    np.testing.assert_allclose(ds.marker_position.values, pts / 1000, rtol=1e-6)
+    assert "assumed in mm" in ds.attrs["c3d_notes"]

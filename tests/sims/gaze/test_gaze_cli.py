@@ -179,3 +179,25 @@ def test_bvh_head_pitch_matches_the_store_of_the_same_generated_motion(tmp_path,
     # world head pitch = body pitch theta_B + the stored head pitch (BVH text: 6 decimals)
     np.testing.assert_allclose(from_bvh, stored.head_pitch.values + math.radians(4), atol=2e-5)
     stored.close()
+
+
+def test_fit_on_every_shared_trial_fits_or_says_why_in_one_line(tmp_path, capsys):
+    """Every C3D/BVH in ../shared/data: fitted when it holds a head, else one clear line."""
+    from gaze_sim_helpers import DATA
+
+    files = sorted((DATA / "mocap").glob("*.c3d")) + sorted((DATA / "bvh").glob("*.bvh"))
+    fitted = []
+    for path in files:
+        store = tmp_path / f"{path.stem}.h5"
+        assert main(["convert", str(path), str(store)]) == 0, path
+        capsys.readouterr()
+        code = main(["gaze", "fit", str(store), path.stem, "--json"])
+        out, err = capsys.readouterr()
+        if code == 0:
+            report = json.loads(out)
+            assert all(c["rmse_head_deg"] < 1.0 for c in report["cycles"])
+            fitted.append(path.name)
+        else:
+            assert code == 1 and err.count("\n") == 1 and "Traceback" not in err
+            assert "no head pitch" in err
+    assert fitted == ["PiG_Motion-FlatFoot-Full.c3d", "walk01.bvh"]
