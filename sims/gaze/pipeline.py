@@ -60,17 +60,28 @@ def head_pitch(
 
 
 def obstacle_geometry(
-    ds: Any, cycles: Any, obstacle: Sequence[float], up: int | None = None
+    ds: Any,
+    cycles: Any,
+    obstacle: Sequence[float],
+    up: int | None = None,
+    *,
+    head_markers: str | Sequence[str] | None = None,
+    subject: str | None = None,
 ) -> dict[str, np.ndarray]:
-    """``theta_G`` and horizontal distance to ``obstacle`` (m, mocap frame) at each mid-cycle."""
+    """``theta_G`` and horizontal distance to ``obstacle`` (m, lab frame) at each mid-cycle.
+
+    The head centre is the mean of the head markers the head pitch uses (any
+    known set, or ``head_markers``) or the BVH ``Head`` joint.
+    """
+    from . import bodypoints
+
+    pts = bodypoints.points(ds, subject)
+    _, _, how = headpose.head_pitch(ds, head_markers=head_markers, subject=subject)
     if up is None:
-        up = signals.vertical_axis(ds)
-    labels = {str(m) for m in ds["marker"].values}
-    heads = [m for m in ("LFHD", "RFHD", "LBHD", "RBHD") if m in labels]
-    if not heads:
-        raise SchemaError("obstacle geometry needs head markers (LFHD, RFHD, LBHD, RBHD)")
-    centre = np.nanmean(np.stack([signals.marker_track(ds, m) for m in heads]), axis=0)
-    t = np.asarray(ds["time_mocap"].values)
+        up = "XYZ".index(how["up_axis"])
+    names = [n for part in how["markers"].split(",") for n in part.split("/") if n]
+    centre = np.nanmean(np.stack([pts.track(m) for m in names]), axis=0)
+    t = pts.times(ds)
     ob = np.asarray(obstacle, dtype=float)
     g, dist = [], []
     for t0, t1 in zip(cycles.start, cycles.end, strict=True):
@@ -116,7 +127,11 @@ def fit_dataset(
     strikes = strike_check(ds, used_cycles, foot_markers=foot_markers, subject=subject)
     t_eye = ds["time_eye"].values if "eye_pitch" in ds else None
     eye = ds["eye_pitch"].values.astype(float) if "eye_pitch" in ds else None
-    geometry = obstacle_geometry(ds, cycles, obstacle) if obstacle is not None else None
+    geometry = (
+        obstacle_geometry(ds, cycles, obstacle, head_markers=head_markers, subject=subject)
+        if obstacle is not None
+        else None
+    )
     result = fit.fit_trial(
         ds[dim].values,
         head,

@@ -191,3 +191,22 @@ def test_bvh_trial_fits_like_a_marker_trial():
     head = np.degrees(fitted["head_pitch_bvh"].values)
     assert -5 < np.nanmin(head) and np.nanmax(head) < 25  # walking, not -16..76 deg
     assert math.isfinite(float(fitted.attrs["fit_rmse_head_deg_mean"]))
+
+
+def test_obstacle_geometry_on_a_bvh_trial_matches_bvhio_head_positions():
+    from cgstore.sims.gaze.pipeline import obstacle_geometry
+
+    ds = read_bvh_trial(DATA / "bvh" / "walk01.bvh")
+    cycles, _ = gait.trial_cycles(ds)
+    obstacle = (0.0, 0.0, 8.0)  # on the floor, 8 m ahead along +Z (BVH: Y up)
+    geo = obstacle_geometry(ds, cycles, obstacle)
+    head = ds.joint_position.sel(joint="Head").values  # world positions from bvhio
+    t = ds.time_bvh.values
+    for k, (t0, t1) in enumerate(zip(cycles.start, cycles.end, strict=True)):
+        i = int(np.argmin(np.abs(t - (t0 + t1) / 2)))
+        d = np.asarray(obstacle) - head[i]
+        dist = math.hypot(d[0], d[2])
+        assert geo["distance"][k] == pytest.approx(dist, abs=1e-4)
+        assert geo["theta_g"][k] == pytest.approx(math.atan2(-d[1], dist), abs=1e-4)
+    fitted, result = fit_dataset(ds, obstacle=obstacle)
+    assert len(result.fits) == cycles.start.size
