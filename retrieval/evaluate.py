@@ -130,7 +130,18 @@ class Evaluation:
         out = [
             f"AP@k divided by {s['ap_normalisation']}; {s['confidence']:.0%} percentile bootstrap "
             f"intervals over queries ({s['n_resamples']} resamples, seed {s['seed']}); "
-            f"ranked: {s['ranked']}; near-duplicates: {s['duplicates']}.",
+            f"ranked: {s['ranked']}; near-duplicates: {s['duplicates']}"
+            + (
+                f" ({s['duplicate_groups']} groups of {s['images_in_duplicate_groups']} images)"
+                if "duplicate_groups" in s
+                else ""
+            )
+            + (
+                f"; {s['images_without_structure']} images without structure in the index"
+                if s.get("images_without_structure")
+                else ""
+            )
+            + ".",
             "",
             format_table(self.rows, ks),
         ]
@@ -322,6 +333,7 @@ def evaluate(
         "duplicates": duplicates,
         "ranked": _ranked_text(target_domains, exclude_query_domain),
         "images": int(labels.size),
+        "images_without_structure": int(np.count_nonzero(arrays.get("structure", np.array([])))),
     }
     groups = None
     if duplicates != "keep":

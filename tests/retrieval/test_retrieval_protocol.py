@@ -114,6 +114,7 @@ def test_near_duplicates_are_found_and_collapsed(tiny_index, tmp_path):
     domain = str(b["domain"][0])
     kept = evaluate(dup, query_domains=(domain,), ks=(3,), methods=("nhog",), duplicates="report")
     assert kept.settings["duplicate_groups"] >= 1
+    assert f"({kept.settings['duplicate_groups']} groups of" in kept.to_markdown()
     coll = evaluate(
         dup,
         query_domains=(domain,),
