@@ -154,8 +154,8 @@ def fit_dataset(
         fit_eye_note=eye_note(ds, result),
         fit_strike_check=json.dumps(strikes),
     )
-    if "marker_position" in ds:
-        out = add_foot_heights(out)
+    if "marker_position" in ds and ds.sizes.get("marker", 0):
+        out = add_foot_heights(out, foot_markers=foot_markers, subject=subject)
     return out, result
 
 
@@ -189,16 +189,29 @@ def eye_note(ds: Any, result: fit.FitResult) -> str:
     )
 
 
-def add_foot_heights(ds: Any) -> Any:
+def add_foot_heights(
+    ds: Any, *, foot_markers: Sequence[str] | None = None, subject: str | None = None
+) -> Any:
     """Add ``foot_height_left``/``foot_height_right`` (time_mocap, m): the lower of heel and toe.
 
-    Heights are above each marker's floor level (its 2nd percentile);
-    trials without heel/toe markers are returned unchanged.
+    Heel and toe markers of any marker set (:func:`.bodypoints.foot_landmarks`);
+    heights are above each marker's floor level (its 2nd percentile); trials
+    without heel markers are returned unchanged.
     """
-    heights = signals.foot_height(ds)
+    from . import bodypoints
+
+    pts = bodypoints.points(ds, subject)
+    try:
+        heels, toes, _ = bodypoints.foot_landmarks(pts, foot_markers)
+    except SchemaError:
+        return ds
+    up = bodypoints.vertical_axis(pts)
     new = {}
-    for side, (heel, toe) in {"left": ("LHEE", "LTOE"), "right": ("RHEE", "RTOE")}.items():
-        parts = [heights[m] for m in (heel, toe) if m in heights]
+    for side in ("left", "right"):
+        parts = []
+        for label in (heels.get(side), toes.get(side)):
+            if label is not None:
+                parts.append(signals.above_floor(pts.track(label)[:, up]))
         if parts:
             with np.errstate(all="ignore"):
                 low = np.nanmin(np.stack(parts), axis=0) if len(parts) > 1 else parts[0]

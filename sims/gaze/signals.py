@@ -132,13 +132,13 @@ def foot_height(
     if up is None:
         up = vertical_axis(ds)
     labels = {str(m) for m in ds["marker"].values}
-    out = {}
-    for m in markers:
-        if m in labels:
-            z = marker_track(ds, m)[:, up]
-            floor = np.nanpercentile(z, 2) if np.any(np.isfinite(z)) else 0.0
-            out[m] = z - floor
-    return out
+    return {m: above_floor(marker_track(ds, m)[:, up]) for m in markers if m in labels}
+
+
+def above_floor(z: np.ndarray) -> np.ndarray:
+    """Heights ``z`` above their floor level: the 2nd percentile over the trial (NaN kept)."""
+    floor = np.nanpercentile(z, 2) if np.any(np.isfinite(z)) else 0.0
+    return z - floor
 
 
 def resample(

@@ -210,3 +210,12 @@ def test_obstacle_geometry_on_a_bvh_trial_matches_bvhio_head_positions():
         assert geo["theta_g"][k] == pytest.approx(math.atan2(-d[1], dist), abs=1e-4)
     fitted, result = fit_dataset(ds, obstacle=obstacle)
     assert len(result.fits) == cycles.start.size
+
+
+def test_bts_style_walker_fits_with_named_head_markers_and_gets_foot_heights():
+    ds, t, pitch = walker(BTS)
+    fitted, result = fit_dataset(ds, head_markers="head top,head left,head right")
+    assert fitted.attrs["fit_cycle_source"] == "detected" and len(result.fits) == 7
+    for side in ("left", "right"):
+        h = fitted[f"foot_height_{side}"].values  # heel (at -1 m) and toe at the same height
+        np.testing.assert_allclose(h, 0.0, atol=1e-6)
