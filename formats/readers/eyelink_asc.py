@@ -31,7 +31,7 @@ Angles: with ``screen_distance_m`` and ``screen_size_m`` (w,h) options and
 the file's ``DISPLAY_COORDS`` message, gaze pixels become ``eye_pitch``
 (positive down) and ``eye_yaw``; without geometry only ``gaze_x``/``gaze_y``
 are stored. For binocular files the ``eye`` option (``left``/``right``)
-picks the eye used for the angles (default: left).
+picks the eye used for the angles (default: the first recorded, left).
 """
 
 from __future__ import annotations
@@ -229,7 +229,7 @@ def read_eyelink(
     *,
     screen_distance_m: float | None = None,
     screen_size_m: Any = None,
-    eye: str = "left",
+    eye: str | None = None,
     trial: str | None = None,
 ) -> Any:
     """Read an EyeLink ASC file into a ``gaze`` dataset (stream ``eye``)."""
@@ -245,14 +245,13 @@ def read_eyelink(
         name: (("time_eye",), values, {"units": _UNITS[re.sub(r"_(left|right)$", "", name)]})
         for name, values in parsed["columns"].items()
     }
-    if eye.lower() not in ("left", "right"):
-        raise FormatError(f"{path}: option eye={eye!r}: expected left or right")
-    if len(eyes) > 1:
-        suffix = "_" + eye.lower()
-    elif eye.lower() != eyes[0].lower() and eye != "left":
-        raise FormatError(f"{path}: option eye={eye!r}, but the file records {eyes[0].lower()}")
-    else:
-        suffix = ""
+    recorded = [e.lower() for e in eyes]
+    pick = (eye or recorded[0]).lower()
+    if pick not in recorded:
+        raise FormatError(
+            f"{path}: option eye={eye!r}: expected one of the recorded eyes ({', '.join(recorded)})"
+        )
+    suffix = "_" + pick if len(eyes) > 1 else ""
     gx, gy = parsed["columns"]["gaze_x" + suffix], parsed["columns"]["gaze_y" + suffix]
     display = parsed["display"]
     size = None

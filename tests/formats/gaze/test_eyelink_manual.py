@@ -165,3 +165,11 @@ def test_monocular_2khz_keeps_its_input_column():
     labels = list(ds.event_label.values)
     k = next(i for i, lab in enumerate(labels) if lab.startswith("!V DRAW_LIST"))
     assert ds.event_time.values[k] == pytest.approx((2154599.0 + 11 - 2154556.5) / 1000)
+
+
+def test_eye_option_must_name_a_recorded_eye(asc):
+    with pytest.raises(
+        FormatError, match=r"option eye='right': expected one of the recorded eyes \(left\)"
+    ):
+        eyelink_asc.read_eyelink(asc, eye="right")
+    assert eyelink_asc.read_eyelink(asc, eye="left").sizes["time_eye"] == 5
