@@ -365,17 +365,29 @@ def _write_array(
             progress.update(block.nbytes)
 
 
-def _check_utf8(strings: np.ndarray, loc: str, source: object) -> None:
-    """Refuse text that HDF5 cannot store as UTF-8 (e.g. surrogates from undecodable bytes)."""
-    for value in strings.ravel():
-        if isinstance(value, str):
-            try:
-                value.encode("utf-8")
-            except UnicodeEncodeError:
-                raise SchemaError(
-                    f"{loc}: text {value!r} is not valid Unicode (read from {source}, "
-                    "whose bytes there do not decode); the source file is damaged"
-                ) from None
+def _check_text(values: Any, loc: str, source: object) -> None:
+    """Refuse text HDF5 cannot store: not valid UTF-8 (surrogates from undecodable bytes) or NUL."""
+    if isinstance(values, str):
+        values = [values]
+    elif isinstance(values, np.ndarray) and values.dtype.kind in "USO":
+        values = values.ravel()
+    else:
+        return
+    for value in values:
+        if not isinstance(value, str):
+            continue
+        try:
+            value.encode("utf-8")
+        except UnicodeEncodeError:
+            problem = "is not valid Unicode"
+        else:
+            if "\0" not in value:
+                continue
+            problem = "holds a NUL character"
+        raise SchemaError(
+            f"{loc}: text {value[:60]!r} {problem} (read from {source}, whose bytes there do "
+            "not decode as text); the source file is damaged"
+        )
 
 
 def _encode_half(ds: Any, half: str, location: str) -> Any:
@@ -536,16 +548,20 @@ class StoreWriter:
                 if name in per_var_coords:
                     attrs["coordinates"] = per_var_coords[name]
                 for key, value in attrs.items():
+                    _check_text(
+                        value, f"{where(self.path, group, name)}: attribute {key!r}", source
+                    )
                     h5var.attrs[key] = value
                 data = var.data
                 if is_string and isinstance(data, np.ndarray):
                     data = data.astype(object)
-                    _check_utf8(data, where(self.path, group, name), source)
+                    _check_text(data, where(self.path, group, name), source)
                 if var.ndim == 0:
                     h5var[...] = np.asarray(data)
                 else:
                     _write_array(h5var, data, cshape, bar, (source, name))
             for key, value in ds.attrs.items():
+                _check_text(value, f"{where(self.path, group)}: attribute {key!r}", source)
                 g.attrs[key] = value
             if group_coords:
                 g.attrs["coordinates"] = group_coords

@@ -208,9 +208,15 @@ def test_cgstore_error_is_the_base_of_the_new_classes():
         assert issubclass(cls, FormatError) and issubclass(cls, CgstoreError)
 
 
-def test_text_that_cannot_be_utf8_is_refused_naming_the_variable(tmp_path):
-    # a reader that decodes damaged bytes with surrogateescape hands such text on
-    ds = sample_btf(n_dirs=2, size=4).assign_coords(channel=["R", "G\udce9", "B"])
-    with pytest.raises(SchemaError, match=r"variable 'channel': text .* is not valid Unicode"):
+@pytest.mark.parametrize(
+    ("label", "problem"), [("G\udce9", "is not valid Unicode"), ("G\0x", "holds a NUL")]
+)
+def test_text_that_hdf5_cannot_store_is_refused_naming_the_variable(tmp_path, label, problem):
+    # a reader that decodes damaged bytes (surrogateescape, NUL bytes) hands such text on
+    ds = sample_btf(n_dirs=2, size=4).assign_coords(channel=["R", label, "B"])
+    with pytest.raises(SchemaError, match=f"variable 'channel': text .* {problem}"):
+        store.write_datasets(tmp_path / "o.h5", {"btf/s": ds})
+    ds = sample_btf(n_dirs=2, size=4).assign_attrs(device=label)
+    with pytest.raises(SchemaError, match=f"attribute 'device': text .* {problem}"):
         store.write_datasets(tmp_path / "o.h5", {"btf/s": ds})
     assert not (tmp_path / "o.h5").exists()
