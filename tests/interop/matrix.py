@@ -330,7 +330,7 @@ def write_files(folder: Path) -> tuple[Path, dict[str, tuple[Path, str]]]:
 
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / "sample.h5"
-    store.write_datasets(path, sample_store_datasets(seed=0), overwrite=True)
+    store.write_datasets(path, sample_store_datasets(seed=0), if_exists="replace_file")
     exports: dict[str, tuple[Path, str]] = {}
     for fmt, suffix in (("pvd", ".pvd"), ("vtkhdf", ".vtkhdf"), ("xdmf", ".xdmf")):
         out = folder / f"particles{suffix}"
@@ -338,7 +338,7 @@ def write_files(folder: Path) -> tuple[Path, dict[str, tuple[Path, str]]]:
         exports[f"export {fmt} (particles)"] = (out, fmt)
     ((group, trial),) = registry.read(PIG).items()
     trial_store = folder / "trial.h5"
-    store.write_datasets(trial_store, {group: trial}, overwrite=True)
+    store.write_datasets(trial_store, {group: trial}, if_exists="replace_file")
     for fmt, suffix in (("pvd", ".pvd"), ("vtkhdf", ".vtkhdf"), ("xdmf", ".xdmf")):
         out = folder / f"gaze{suffix}"
         export_paraview(trial_store, out, fmt=fmt, frames="30:60:10", overwrite=True)

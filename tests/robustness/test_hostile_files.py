@@ -262,7 +262,7 @@ def test_sim_run_refuses_a_hostile_scene_with_one_line(tmp_path, capsys):
 
 
 def test_negative_values_into_a_log_colour_model_are_said(tmp_path):
-    from cgstore.btfstore.compress import compress_btf
+    from cgstore.btfstore.factorize.compress import compress_btf
 
     ds = sample_btf(n_dirs=4, size=8)
     refl = ds.reflectance.values.copy()

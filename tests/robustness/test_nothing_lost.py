@@ -66,7 +66,9 @@ def test_kill_9_mid_convert_keeps_the_old_file_and_the_next_write_cleans_up(
 
     unrelated = tmp_path / ".other.h5.12345-0123abcd.tmp"
     unrelated.write_bytes(b"x")
-    store.write_datasets(target, {"btf/new": sample_datasets["btf/sample"]}, overwrite=True)
+    store.write_datasets(
+        target, {"btf/new": sample_datasets["btf/sample"]}, if_exists="replace_file"
+    )
     assert _temps(tmp_path) == [unrelated]  # only the target's stale file went
     assert [d.group for d in store.list_datasets(target)] == ["/btf/new"]
 
