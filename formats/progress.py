@@ -30,6 +30,8 @@ class ProgressEvent(str):
         Units of the whole call, where known.
     value
         A figure of merit so far (kappa, relative error), where there is one.
+    part
+        Index of the part of the work the event is about (e.g. a channel group).
 
     Examples
     --------
@@ -41,6 +43,7 @@ class ProgressEvent(str):
     advance: int
     total: int | None
     value: float | None
+    part: int | None
 
     def __new__(
         cls,
@@ -49,8 +52,10 @@ class ProgressEvent(str):
         advance: int = 0,
         total: int | None = None,
         value: float | None = None,
+        part: int | None = None,
     ) -> ProgressEvent:
         event = super().__new__(cls, message)
+        event.part = None if part is None else int(part)
         event.advance = int(advance)
         event.total = None if total is None else int(total)
         event.value = None if value is None else float(value)

@@ -159,9 +159,9 @@ def compress(
     if use_float32 and method == "empca":
         options["compute_dtype"] = "float32"
 
-    def on_pass(name: str, index: int, err: float) -> None:
+    def on_pass(event: str) -> None:
         if sys.stderr.isatty():
-            click.echo(f"\r{name}: pass {index}, rel. error {err:.4e}   ", err=True, nl=False)
+            click.echo(f"\r{event}   ", err=True, nl=False)
 
     with connect(scheduler, timeout_s=connect_timeout) as runner:
         report = compress_btf(

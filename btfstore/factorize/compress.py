@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 from cgstore.formats.errors import ParameterError, where
-from cgstore.formats.progress import Progress, notify
+from cgstore.formats.progress import Progress, ProgressEvent, notify
 
 from .empca import SVDResult, empca
 from .matrix import BTFMatrix
@@ -99,6 +99,19 @@ def parse_ranks(text: str | int | tuple[int, ...] | list[int]) -> tuple[int, ...
     return tuple(values)
 
 
+class _Relabel:
+    """Forwards EM-PCA pass events with the channel group named (``group 0`` -> ``logY``)."""
+
+    def __init__(self, progress: Progress, labels: list[str]) -> None:
+        self.progress, self.labels = progress, labels
+
+    def __call__(self, event: ProgressEvent) -> None:
+        text = str(event)
+        if event.part is not None:
+            text = text.replace(f"group {event.part}", self.labels[event.part], 1)
+        notify(self.progress, text, advance=event.advance, value=event.value, part=event.part)
+
+
 def fit_groups(
     matrix: BTFMatrix,
     groups: Any,
@@ -106,7 +119,7 @@ def fit_groups(
     method: str,
     *,
     scheduler: Any = None,
-    on_pass: Any = None,
+    on_pass: Progress | None = None,
     **options: Any,
 ) -> list[SVDResult]:
     """Truncated SVDs (with V) of the channel groups of one matrix, sharing passes over the data.
@@ -167,7 +180,7 @@ def compress_btf(
     overwrite: bool = False,
     factor_dtype: str = "float32",
     progress: Progress | None = None,
-    on_pass: Any = None,
+    on_pass: Progress | None = None,
     **options: Any,
 ) -> CompressionReport:
     """Compress a stored ``btf`` into a ``btf_factors`` dataset.
@@ -204,8 +217,8 @@ def compress_btf(
     progress
         Optional :class:`~formats.progress.Progress`: an event after each group.
     on_pass
-        Optional callable ``on_pass(group_label, pass_index, relative_error)``
-        called after every EM-PCA pass (for progress bars).
+        Optional :class:`~formats.progress.Progress`: an event after every EM-PCA
+        pass, e.g. ``"logY: pass 3, rel. error 1.2e-02"`` (``value`` the error).
     **options
         Passed to the fitting method (``tol``, ``max_iter``, ``oversample``, ``seed``).
 
@@ -263,7 +276,7 @@ def compress_btf(
         ranks,
         method,
         scheduler=scheduler,
-        on_pass=None if on_pass is None else (lambda g, i, e: on_pass(labels[g], i, e)),
+        on_pass=None if on_pass is None else _Relabel(on_pass, labels),
         **options,
     )
     seconds = time.perf_counter() - t0

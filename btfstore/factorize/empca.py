@@ -47,6 +47,7 @@ from typing import Any
 
 import numpy as np
 from cgstore.formats.errors import NumericalError, where
+from cgstore.formats.progress import Progress, notify
 
 from .matrix import BTFMatrix
 
@@ -356,7 +357,7 @@ def empca(
     center: bool = False,
     scheduler: Any = None,
     compute_dtype: Any = np.float64,
-    progress: Any = None,
+    progress: Progress | None = None,
     cache_bytes: int = 512 * 2**20,
 ) -> SVDResult:
     """Rank-``k`` truncated SVD of a stored BTF matrix by streaming EM-PCA.
@@ -394,7 +395,8 @@ def empca(
         dtype of the block products (float64 default; float32 halves the cost,
         sums are still accumulated in float64).
     progress
-        Optional callable ``progress(pass_index, relative_error)``.
+        Optional :class:`~formats.progress.Progress`: an event per EM pass
+        (``advance`` 1, ``value`` the relative error).
     cache_bytes
         Memory budget for keeping the decoded matrix between passes (see
         :func:`empca_groups`); 0 streams every pass from the file.
@@ -447,7 +449,7 @@ def empca(
         compute_v=compute_v,
         scheduler=runner,
         compute_dtype=compute_dtype,
-        progress=None if progress is None else (lambda g, i, e: progress(i + passes, e)),
+        progress=progress,
         cache_bytes=cache_bytes,
     )
     result.mean = mean
@@ -469,7 +471,7 @@ def empca_groups(
     compute_v: bool = False,
     scheduler: Any = None,
     compute_dtype: Any = np.float64,
-    progress: Any = None,
+    progress: Progress | None = None,
     cache_bytes: int = 512 * 2**20,
 ) -> list[SVDResult]:
     """EM-PCA of several channel groups of one matrix, sharing every pass over the data.
@@ -477,8 +479,9 @@ def empca_groups(
     Each block is read (and range-reduced) once per pass and serves every
     group that has not converged yet; each group has its own rank, random
     start (``seed + g``) and stopping test. With ``groups=None`` there is one
-    group of all rows. Parameters as in :func:`empca`; ``progress`` is called
-    as ``progress(group_index, pass_index, relative_error)``. When the whole
+    group of all rows. Parameters as in :func:`empca`; ``progress`` gets an
+    event per group and pass (``part`` the group index, ``value`` its relative
+    error). When the whole
     decoded matrix fits in ``cache_bytes`` its blocks are kept in memory after
     the first pass (per process; on a cluster, per worker), so the file is
     read once; otherwise every pass streams it. ``cache_bytes=0`` always streams.
@@ -535,7 +538,7 @@ def _empca_groups(
     compute_v: bool,
     runner: Any,
     compute_dtype: Any,
-    progress: Any,
+    progress: Progress | None,
 ) -> list[SVDResult]:
     nl, nv = matrix.shape5[0], matrix.shape5[1]
     sizes = [matrix.shape[0]] if groups is None else [nl * nv * len(g) for g in groups]
@@ -597,8 +600,8 @@ def _empca_groups(
             res.history.append(float(np.sqrt(err2 / norm2)) if norm2 > 0 else 0.0)
             C = complete_basis(U, qs[g], rngs[g])
             res.U, res.S, res.squared_norm = C[:, : ks[g]], S, norm2
-            if progress is not None:
-                progress(g, res.passes, res.history[-1])
+            message = f"group {g}: pass {res.passes}, rel. error {res.history[-1]:.4e}"
+            notify(progress, message, advance=1, value=res.history[-1], part=g)
             if norm2 == 0.0 or prev[g] - err2 <= tol * err2:
                 res.converged = True
                 Cs[g] = None

@@ -98,3 +98,25 @@ def test_bad_requests(tmp_path, generated):
     compress_btf(path, None, tmp_path / "y.h5", ranks=2, rows_per_block=6)
     with pytest.raises(ParameterError, match="is a 'btf_factors' dataset, expected 'btf'"):
         compress_btf(tmp_path / "y.h5", None, tmp_path / "z.h5", ranks=2)
+
+
+def test_progress_events_name_the_channel_groups(tmp_path, generated):
+    """EM-PCA pass events (on_pass) and per-group events (progress): one Progress type."""
+    path, _ = generated
+    passes, groups = [], []
+    report = compress_btf(
+        path,
+        None,
+        tmp_path / "p.h5",
+        ranks="4,2,2",
+        max_iter=3,
+        rows_per_block=2,
+        progress=groups.append,
+        on_pass=passes.append,
+    )
+    assert [str(e).split(":")[0] for e in groups] == ["logY", "U/Y", "V/Y"]
+    assert [e.value for e in groups] == pytest.approx([g.relative_error for g in report.groups])
+    assert {e.part for e in passes} == {0, 1, 2} and all(e.advance == 1 for e in passes)
+    first = [e for e in passes if e.part == 0]
+    assert first[0].startswith("logY: pass ") and len(first) == report.groups[0].iterations
+    assert first[-1].value == pytest.approx(report.groups[0].relative_error, rel=1e-6)
