@@ -306,6 +306,9 @@ def evaluate(
     Returns
     -------
     Evaluation
+        Queries with no relevant image among the rankable ones (R = 0, e.g. a
+        class that only the query's domain holds, with ``exclude_query_domain``)
+        are left out of the means and counted in ``settings["unscored_queries"]``.
     """
     if ap_normalisation not in AP_NORMALISATIONS:
         raise ParameterError(
@@ -334,6 +337,7 @@ def evaluate(
         "ranked": _ranked_text(target_domains, exclude_query_domain),
         "images": int(labels.size),
         "images_without_structure": int(np.count_nonzero(arrays.get("structure", np.array([])))),
+        "unscored_queries": {},
     }
     groups = None
     if duplicates != "keep":
@@ -366,7 +370,22 @@ def evaluate(
             judged = [_judge(top[j], q, labels, rankable, groups, kmax) for j, q in enumerate(qidx)]
             rel = np.array([f for f, _ in judged]).reshape(qidx.size, kmax)
             n_rel = np.array([n for _, n in judged])
-            rows.append(_row(method, dom, qidx, arrays, rel, n_rel, ks, settings, ap_normalisation))
+            scored = n_rel > 0  # a query with nothing relevant to rank cannot be scored
+            settings["unscored_queries"][dom] = int((~scored).sum())
+            if scored.any():
+                rows.append(
+                    _row(
+                        method,
+                        dom,
+                        qidx[scored],
+                        arrays,
+                        rel[scored],
+                        n_rel[scored],
+                        ks,
+                        settings,
+                        ap_normalisation,
+                    )
+                )
     return Evaluation(rows, compare_va(rows, settings), settings)
 
 

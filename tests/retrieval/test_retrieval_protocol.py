@@ -15,7 +15,7 @@ from cgstore.retrieval.similarity import weighted_canberra, weighted_sq_euclidea
 from cgstore.tools.cli import main
 
 
-def _brute(a, params, desc, va, domain, k, allowed=None, groups=None):
+def _brute(a, params, desc, va, domain, k, allowed=None, groups=None, skip_unscored=False):
     """Independent ranking: reference distances, masks applied by hand; (P@k, AP@k / R) means.
 
     With ``groups``, the query's own group is never ranked and every other group counts
@@ -41,6 +41,8 @@ def _brute(a, params, desc, va, domain, k, allowed=None, groups=None):
         order = order[:k]
         rel = labels[order] == labels[i]
         r = len(set(g[(labels == labels[i]) & ok].tolist()))
+        if skip_unscored and r == 0:
+            continue
         ps.append(rel.sum() / k)
         aps.append(sum(rel[: n + 1].sum() / (n + 1) for n in range(len(rel)) if rel[n]) / r)
     return float(np.mean(ps)), float(np.mean(aps))
@@ -167,3 +169,29 @@ def test_evaluate_cli_json_and_markdown(tiny_index, capsys):
     assert "AP@k divided by min(k,R)" in md and "own domain excluded" in md
     assert "| VA-NHOG | " in md and "p rand." in md
     assert main([*args[:3], "--ap-normalisation", "mean"]) == 2  # usage error
+
+
+def test_a_query_with_nothing_relevant_to_rank_is_left_out(tiny_index, tmp_path):
+    _, out = tiny_index
+    params, a = read_index(out)
+    rows = {k: v.copy() for k, v in a.items()}
+    first_sketch = int(np.flatnonzero(a["domain"] == "sketch")[0])
+    rows["label"] = rows["label"].astype(object)
+    rows["label"][first_sketch] = "cat"  # a class no photo holds
+    path = tmp_path / "cat.h5"
+    write_index(path, params, rows)
+    ev = evaluate(
+        path, query_domains=("sketch",), ks=(3,), methods=("nhog",), exclude_query_domain=True
+    )
+    assert ev.rows[0].n_queries == 5 and ev.settings["unscored_queries"] == {"sketch": 1}
+    p, _ = _brute(
+        read_index(path)[1],
+        params,
+        "nhog",
+        False,
+        "sketch",
+        3,
+        allowed=lambda d, q: d != q,
+        skip_unscored=True,
+    )
+    assert ev.rows[0].precision[3] == pytest.approx(p)
