@@ -17,7 +17,12 @@ ROOT = Path(__file__).resolve().parents[1]
 SOURCES = ("cgstore", "formats", "btfstore", "sims", "retrieval", "tools")
 PROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["project"]
 #: Import names whose distribution is spelt differently (the rest: the same, lower case).
-DISTRIBUTION_OF = {"cv2": "opencv-python-headless", "OpenEXR": "openexr", "vtkmodules": "vtk"}
+DISTRIBUTION_OF = {
+    "cv2": "opencv-python-headless",
+    "OpenEXR": "openexr",
+    "vtkmodules": "vtk",
+    "PIL": "pillow",
+}
 #: Modules that arrive with a declared distribution (dask[array] brings toolz, ...).
 INDIRECT = {"toolz", "tlz", "llvmlite"}
 #: What the core install leaves out (must not be needed by the store, the engine or demo).
