@@ -110,8 +110,8 @@ def iter_blocks(
     Examples
     --------
     >>> import numpy as np, tempfile, os
-    >>> from formats import store
-    >>> from formats.schemas import btf
+    >>> from cgstore.formats import store
+    >>> from cgstore.formats.schemas import btf
     >>> ds = btf.from_numpy(np.ones((2, 2, 3, 8, 4), np.float32), [0, 1], [0, 0], [0, 1], [0, 0])
     >>> p = os.path.join(tempfile.mkdtemp(), "s.h5")
     >>> with store.create(p) as st:

@@ -73,7 +73,7 @@ def decode_dataset(ds: Any, *, dtype: Any = np.float32, light_chunk: int = 1) ->
     Examples
     --------
     >>> import numpy as np
-    >>> from formats.schemas import btf_factors
+    >>> from cgstore.formats.schemas import btf_factors
     >>> f = btf_factors.from_numpy(np.ones((3, 2, 1)), np.ones((3, 1)), np.ones((3, 1, 2, 2)),
     ...                            [0.0, 0.5], [0, 0], [0.0], [0.0])
     >>> out = decode_dataset(f)
@@ -209,12 +209,12 @@ def decode_factors(
     Examples
     --------
     >>> import numpy as np, tempfile, os
-    >>> from formats.schemas import btf_factors
-    >>> from formats.store import write_datasets
+    >>> from cgstore.formats.schemas import btf_factors
+    >>> from cgstore.formats.store import write_datasets
     >>> f = btf_factors.from_numpy(np.ones((3, 2, 1)), np.ones((3, 1)), np.ones((3, 1, 2, 2)),
     ...                            [0.0, 0.5], [0, 0], [0.0], [0.0])
     >>> path = os.path.join(tempfile.mkdtemp(), "f.h5")
-    >>> write_datasets(path, {"btf/f": f})
+    >>> _ = write_datasets(path, {"btf/f": f})
     >>> decode_factors(path, "btf/f", lights=[1], region=(0, 0, 2, 1)).shape
     (1, 1, 3, 1, 2)
     """

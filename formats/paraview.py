@@ -208,8 +208,8 @@ def export_paraview(
     Examples
     --------
     >>> import tempfile, os
-    >>> from sims.sph.scenes import dam_break
-    >>> from sims.sph.run import run_scene
+    >>> from cgstore.sims.sph.scenes import dam_break
+    >>> from cgstore.sims.sph.run import run_scene
     >>> d = tempfile.mkdtemp()
     >>> sc = dam_break(resolution=4); sc["output"] = {"steps": 2, "frame_every": 1}
     >>> _ = run_scene(sc, os.path.join(d, "db.h5"))

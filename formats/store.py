@@ -684,7 +684,7 @@ def create(
     Examples
     --------
     >>> import numpy as np, tempfile, os
-    >>> from formats.schemas import btf
+    >>> from cgstore.formats.schemas import btf
     >>> ds = btf.from_numpy(np.ones((2, 2, 3, 4, 4), np.float32), [0, 1], [0, 0], [0, 1], [0, 0])
     >>> path = os.path.join(tempfile.mkdtemp(), "s.h5")
     >>> with create(path) as st:

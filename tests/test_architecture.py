@@ -7,6 +7,7 @@ an upward or sideways import fails here before a reviewer has to find it.
 from __future__ import annotations
 
 import ast
+import re
 import tomllib
 from pathlib import Path
 
@@ -102,3 +103,15 @@ def test_the_layer_checker_catches_an_upward_import():
     assert _imported(init, "retrieval", "from ..tools import cli\nfrom . import search\n") == {
         "tools"
     }
+
+
+def test_docstring_examples_import_the_installed_namespace():
+    """A doctest that imports a bare ``formats`` runs a second copy of the module (other classes)."""
+    bare = re.compile(rf"^\s*(>>>|\.\.\.)\s+(from|import)\s+({'|'.join(PACKAGES)})\b")
+    found = [
+        f"{path.relative_to(ROOT)}:{n}"
+        for _, path in _sources()
+        for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1)
+        if bare.match(line)
+    ]
+    assert not found, f"examples import bare package names (write cgstore.<package>): {found}"

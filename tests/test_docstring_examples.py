@@ -15,9 +15,16 @@ ROOT = Path(__file__).resolve().parents[1]
 def _modules() -> list[str]:
     import cgstore
 
-    names = ["cgstore"]
-    for info in pkgutil.walk_packages(cgstore.__path__, prefix="cgstore."):
-        names.append(info.name)
+    # The sub-packages are mapped from the repository's top-level folders (package-dir),
+    # so they are not below cgstore.__path__: walk each one from its own __path__.
+    names = ["cgstore", "cgstore.__main__"]
+    for package in ("formats", "btfstore", "sims", "retrieval", "tools"):
+        name = f"cgstore.{package}"
+        names.append(name)
+        pkg = importlib.import_module(name)
+        names += [i.name for i in pkgutil.walk_packages(pkg.__path__, prefix=f"{name}.")]
+    assert len(names) > 100, names  # a walk that finds nothing would pass vacuously
+    del cgstore
     return sorted(names)
 
 

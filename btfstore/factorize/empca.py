@@ -413,8 +413,8 @@ def empca(
     Examples
     --------
     >>> import numpy as np, tempfile, os
-    >>> from formats import store
-    >>> from formats.schemas import btf
+    >>> from cgstore.formats import store
+    >>> from cgstore.formats.schemas import btf
     >>> rng = np.random.default_rng(0)
     >>> refl = rng.random((3, 3, 1, 6, 5)).astype(np.float32)
     >>> p = os.path.join(tempfile.mkdtemp(), "b.h5")

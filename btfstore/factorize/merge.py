@@ -238,8 +238,8 @@ def merged_svd(
     Examples
     --------
     >>> import numpy as np, tempfile, os
-    >>> from formats import store
-    >>> from formats.schemas import btf
+    >>> from cgstore.formats import store
+    >>> from cgstore.formats.schemas import btf
     >>> refl = np.random.default_rng(1).random((2, 2, 1, 8, 3)).astype(np.float32)
     >>> p = os.path.join(tempfile.mkdtemp(), "b.h5")
     >>> with store.create(p) as st:

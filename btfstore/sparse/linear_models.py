@@ -302,8 +302,8 @@ def fit_cluster(
     Examples
     --------
     >>> import tempfile
-    >>> from btfstore.synthesis.database import generate_database
-    >>> from btfstore.sampling import dome1
+    >>> from cgstore.btfstore.synthesis.database import generate_database
+    >>> from cgstore.btfstore.sampling import dome1
     >>> s = dome1().subset([0, 10, 40, 90])
     >>> db = generate_database(os.path.join(tempfile.mkdtemp(), "d.h5"), ["wood"], 2, s, s, size=6)
     >>> m = fit_cluster(db.entries, patch_size=3, rank=6, material_ranks=[4])

@@ -214,7 +214,7 @@ def generate_database(
     Examples
     --------
     >>> import tempfile
-    >>> from btfstore.sampling import dome1
+    >>> from cgstore.btfstore.sampling import dome1
     >>> s = dome1().subset([0, 10, 40])
     >>> p = os.path.join(tempfile.mkdtemp(), "db.h5")
     >>> db = generate_database(p, ["wood", "metal"], 2, s, s, size=4)

@@ -356,7 +356,7 @@ def generated_btf(
 
     Examples
     --------
-    >>> from btfstore.sampling import ubo2003
+    >>> from cgstore.btfstore.sampling import ubo2003
     >>> ds = generated_btf("wood", ubo2003(), ubo2003(), size=8)
     >>> dict(ds.sizes)
     {'light': 81, 'view': 81, 'channel': 3, 'y': 8, 'x': 8}
@@ -428,7 +428,7 @@ def write_generated(
     Examples
     --------
     >>> import tempfile, os
-    >>> from btfstore.sampling import ubo2003
+    >>> from cgstore.btfstore.sampling import ubo2003
     >>> p = os.path.join(tempfile.mkdtemp(), "g.h5")
     >>> write_generated(p, "btf/wood", "wood", ubo2003(), ubo2003(), size=4)
     """

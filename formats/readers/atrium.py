@@ -6,7 +6,7 @@ channel is exact only to about 1/256 of the pixel's largest channel.
 
 Examples
 --------
->>> from formats import registry
+>>> from cgstore.formats import registry
 >>> registry.get("atrium").extensions
 ('.zip',)
 """

@@ -9,7 +9,7 @@ new folder, atomically (a temporary folder renamed into place).
 
 Examples
 --------
->>> from formats import registry
+>>> from cgstore.formats import registry
 >>> registry.get("btf_images").options
 ('linearize', 'group', 'ext')
 """

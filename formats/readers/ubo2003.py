@@ -9,7 +9,7 @@ coded values / 255).
 
 Examples
 --------
->>> from formats import registry
+>>> from cgstore.formats import registry
 >>> registry.get("ubo2003").options
 ('linearize', 'group', 'quality')
 """

@@ -28,7 +28,7 @@ Conventions (explicit, so nothing is silently guessed):
 
 Examples
 --------
->>> from formats import registry
+>>> from cgstore.formats import registry
 >>> registry.get("ubo2014").extensions
 ('.btf', '.bdi', '.ubo')
 """

@@ -1,6 +1,6 @@
 """Schema declarations, one module per kind of dataset.
 
->>> from formats.schemas import get_schema
+>>> from cgstore.formats.schemas import get_schema
 >>> get_schema("btf").variables[0].dims
 ('light', 'view', 'channel', 'y', 'x')
 """

@@ -10,7 +10,7 @@ def schema_markdown(schema: Schema) -> str:
 
     Examples
     --------
-    >>> from formats.schemas import get_schema
+    >>> from cgstore.formats.schemas import get_schema
     >>> print(schema_markdown(get_schema("gaze")).splitlines()[0])
     ## `gaze` (version 1)
     """

@@ -345,7 +345,7 @@ def fit_trial(
     Examples
     --------
     >>> import numpy as np
-    >>> from sims.gaze.model import Cycles
+    >>> from cgstore.sims.gaze.model import Cycles
     >>> t = np.linspace(0, 0.5, 61)
     >>> h = 0.2 * np.exp(-((t - 0.25) ** 2) / (2 * 0.06**2))
     >>> r = fit_trial(t, h, Cycles(np.array([0.0]), np.array([0.5])))

@@ -112,7 +112,7 @@ def fit_dataset(
     Examples
     --------
     >>> from pathlib import Path
-    >>> from formats.readers.c3d import read_c3d_trial
+    >>> from cgstore.formats.readers.c3d import read_c3d_trial
     >>> p = Path(__file__).resolve().parents[3] / "shared/data/mocap/PiG_Motion-FlatFoot-Full.c3d"
     >>> fitted, result = fit_dataset(read_c3d_trial(p))
     >>> bool(result.rmse_head_deg.max() < 1.0)
@@ -239,7 +239,7 @@ def resample_onto(
     Examples
     --------
     >>> import numpy as np
-    >>> from formats.schemas import gaze
+    >>> from cgstore.formats.schemas import gaze
     >>> ds = gaze.from_numpy({"eye": np.arange(4) / 2, "mocap": np.arange(7) / 4},
     ...                      {"eye_pitch": np.arange(4.0)})
     >>> out = resample_onto(ds, "eye_pitch", "time_mocap")

@@ -67,7 +67,7 @@ def head_pitch_from_markers(
     Examples
     --------
     >>> import numpy as np
-    >>> from formats.schemas import gaze
+    >>> from cgstore.formats.schemas import gaze
     >>> pos = np.zeros((1, 2, 3), np.float32); pos[0, 0] = (0.1, 0, 1.6); pos[0, 1] = (0, 0, 1.7)
     >>> ds = gaze.from_numpy({"mocap": [0.0]}, {"marker": ["F", "B"], "marker_position": pos})
     >>> round(float(np.degrees(head_pitch_from_markers(ds, [("F", "B")], up=2)[0])), 1)

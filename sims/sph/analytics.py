@@ -40,8 +40,8 @@ def run_stats(
     Examples
     --------
     >>> import tempfile, os
-    >>> from sims.sph.scenes import dam_break
-    >>> from sims.sph.run import run_scene
+    >>> from cgstore.sims.sph.scenes import dam_break
+    >>> from cgstore.sims.sph.run import run_scene
     >>> p = os.path.join(tempfile.mkdtemp(), "db.h5")
     >>> sc = dam_break(resolution=4); sc["output"] = {"steps": 2, "frame_every": 1}
     >>> _ = run_scene(sc, p)

@@ -64,7 +64,7 @@ def enthalpy_from_temperature(
     Examples
     --------
     >>> import numpy as np
-    >>> from sims.sph.state import Materials
+    >>> from cgstore.sims.sph.state import Materials
     >>> m = Materials.default()
     >>> enthalpy_from_temperature(np.array([-10.0, 10.0]), np.array([0, 1]), m).round(0)
     array([-20500., 375860.])

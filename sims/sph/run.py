@@ -274,7 +274,7 @@ def run_scene(
     Examples
     --------
     >>> import tempfile, os
-    >>> from sims.sph.scenes import dam_break
+    >>> from cgstore.sims.sph.scenes import dam_break
     >>> sc = dam_break(resolution=4)
     >>> sc["output"] = {"steps": 4, "frame_every": 2}
     >>> r = run_scene(sc, os.path.join(tempfile.mkdtemp(), "db.h5"))
