@@ -106,7 +106,7 @@ def test_the_layer_checker_catches_an_upward_import():
 
 
 def test_docstring_examples_import_the_installed_namespace():
-    """A doctest that imports a bare ``formats`` runs a second copy of the module (other classes)."""
+    """A doctest importing a bare ``formats`` runs a second copy of the module (other classes)."""
     bare = re.compile(rf"^\s*(>>>|\.\.\.)\s+(from|import)\s+({'|'.join(PACKAGES)})\b")
     found = [
         f"{path.relative_to(ROOT)}:{n}"
