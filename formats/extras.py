@@ -7,7 +7,7 @@ engine, the schemas and the command line. The science stacks are extras:
 ``[btf]``      BTF image readers (OpenCV, OpenEXR), previews, texture synthesis
 ``[sph]``      SPH ice melting: voxelized meshes (meshio), plots
 ``[gaze]``     motion capture and eye readers (ezc3d, c3d, bvhio), plots
-``[retrieval]``  saliency and descriptors (OpenCV), plots
+``[retrieval]``  saliency and descriptors (OpenCV, Pillow), plots
 ``[paraview]``   ParaView/VTK export (vtk)
 ``[remote]``     stores on HTTP servers and object stores (fsspec, aiohttp)
 ``[all]``        everything above
@@ -28,6 +28,7 @@ from .errors import CgstoreError
 PROVIDERS: dict[str, tuple[str, tuple[str, ...]]] = {
     "cv2": ("opencv-python-headless", ("btf", "retrieval")),
     "OpenEXR": ("openexr", ("btf",)),
+    "PIL": ("pillow", ("retrieval",)),
     "pyrtools": ("pyrtools", ("btf",)),
     "matplotlib": ("matplotlib", ("btf", "sph", "gaze", "retrieval")),
     "distributed": ("distributed", ("btf", "sph", "retrieval")),
@@ -46,13 +47,23 @@ class MissingExtraError(CgstoreError, ImportError):
     """An optional dependency is not installed; the message names the extra to install."""
 
 
-def install_hint(module: str) -> str | None:
+#: The extra a CLI command group needs first (for the hint of a missing module).
+COMMAND_EXTRAS = {"btf": "btf", "sim": "sph", "gaze": "gaze", "index": "retrieval"}
+COMMAND_EXTRAS["export"] = "paraview"
+
+
+def install_hint(module: str, prefer: str | None = None) -> str | None:
     """``"needs vtk: pip install 'cgstore[paraview]'"`` for an optional module, else None.
+
+    ``prefer`` names the extra to suggest when several provide the module
+    (e.g. ``"sph"`` for matplotlib in ``cgstore sim``).
 
     Examples
     --------
     >>> install_hint("vtkmodules.vtkIOXML")
     "needs vtk (not installed): pip install 'cgstore[paraview]' (or 'cgstore[all]')"
+    >>> install_hint("matplotlib.pyplot", prefer="sph")
+    "needs matplotlib (not installed): pip install 'cgstore[sph]' (or 'cgstore[all]')"
     >>> install_hint("numpy") is None
     True
     """
@@ -60,7 +71,8 @@ def install_hint(module: str) -> str | None:
     if top not in PROVIDERS:
         return None
     dist, extras = PROVIDERS[top]
-    return f"needs {dist} (not installed): pip install 'cgstore[{extras[0]}]' (or 'cgstore[all]')"
+    extra = prefer if prefer in extras else extras[0]
+    return f"needs {dist} (not installed): pip install 'cgstore[{extra}]' (or 'cgstore[all]')"
 
 
 def require(module: str, purpose: str) -> ModuleType:

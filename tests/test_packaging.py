@@ -118,6 +118,15 @@ def test_core_install_runs_demo_and_names_the_missing_extra(tmp_path):
     )
     assert export.returncode == 1
     assert export.stderr.strip().splitlines() == [
-        "cgstore: error: cgstore export paraview needs vtk (not installed): "
+        "cgstore: error: ParaView export needs vtk (not installed): "
         "pip install 'cgstore[paraview]' (or 'cgstore[all]')"
+    ]
+    # a module imported deep inside a command: the CLI names the extra as well
+    plot = _core_only(
+        tmp_path, "sim", "stats", str(store), "--group", "particles/falling_cube", "--plot", "s.png"
+    )
+    assert plot.returncode == 1
+    assert plot.stderr.strip().splitlines() == [
+        "cgstore: error: cgstore sim stats needs matplotlib (not installed): "
+        "pip install 'cgstore[sph]' (or 'cgstore[all]')"
     ]

@@ -79,9 +79,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         click.echo(f"cgstore: error: {exc}", err=True)
         return 1
     except ModuleNotFoundError as exc:
-        from cgstore.formats.extras import install_hint
+        from cgstore.formats.extras import COMMAND_EXTRAS, install_hint
 
-        hint = install_hint(exc.name or "")
+        hint = install_hint(exc.name or "", COMMAND_EXTRAS.get(args[0] if args else ""))
         if debug or hint is None:
             raise
         command = " ".join(a for a in args[:2] if not a.startswith("-"))
