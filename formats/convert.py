@@ -8,7 +8,7 @@ from typing import Any
 
 from . import registry
 from .compression import Compression, parse_chunks
-from .errors import FormatError, StoreError
+from .errors import FormatError, ParameterError, StoreError
 
 
 def _select(datasets: dict[str, Any], groups: list[str], source: Path) -> dict[str, Any]:
@@ -24,6 +24,32 @@ def _select(datasets: dict[str, Any], groups: list[str], source: Path) -> dict[s
             )
         chosen.update(matches)
     return chosen
+
+
+def _check_options(options: dict[str, Any], fmt: Any, flag: str) -> None:
+    """Refuse options the format does not declare (a misspelt one would be ignored)."""
+    import difflib
+
+    for key in options:
+        if key in fmt.options:
+            continue
+        close = difflib.get_close_matches(key, fmt.options, n=1)
+        hint = f"; did you mean {close[0]}?" if close else ""
+        takes = ", ".join(fmt.options) or "none"
+        raise ParameterError(
+            f"{flag} {key}: format {fmt.name!r} has no such option (it takes: {takes}){hint}"
+        )
+
+
+def _check_chunk_dims(chunks: dict[str, int], datasets: dict[str, Any]) -> None:
+    """Refuse ``--chunks`` for dimensions no dataset has."""
+    dims = sorted({str(d) for ds in datasets.values() for d in ds.dims})
+    unknown = [d for d in chunks if d not in dims]
+    if unknown:
+        raise ParameterError(
+            f"--chunks {unknown[0]}={chunks[unknown[0]]}: no dimension {unknown[0]!r} in the "
+            f"datasets to convert (their dimensions: {', '.join(dims)})"
+        )
 
 
 def convert(
@@ -65,11 +91,18 @@ def convert(
     source, target = Path(source), Path(target)
     if target.exists() and not overwrite:
         raise StoreError(f"{target}: already exists; pass --force to replace it")
-    datasets = registry.read(source, from_format, **(read_options or {}))
+    if not source.exists():
+        raise FormatError(f"{source}: no such file or directory")
+    in_fmt = registry.get(from_format) if from_format else registry.detect(source)
+    _check_options(read_options or {}, in_fmt, "--option")
+    datasets = registry.read(source, in_fmt.name, **(read_options or {}))
     datasets = _select(datasets, list(groups or []), source)
     if not datasets:
         raise FormatError(f"{source}: nothing to convert (no datasets)")
+    if chunks is not None:
+        _check_chunk_dims(parse_chunks(chunks) if isinstance(chunks, str) else chunks, datasets)
     out_fmt = registry.get(to_format) if to_format else registry.detect(target, for_writing=True)
+    _check_options(write_options or {}, out_fmt, "--write-option")
     options = dict(write_options or {})
     storage = {
         "chunks": parse_chunks(chunks) if isinstance(chunks, str) else chunks,

@@ -152,8 +152,7 @@ def resolve_group(path: str | os.PathLike | Any, group: str | None) -> str:
         if not infos:
             raise StoreError(f"{path}: holds no cgstore dataset (no group with {KIND_ATTR})")
         raise StoreError(
-            f"{path}: holds {len(infos)} datasets; choose one with --group (group=...): "
-            f"{', '.join(names)}"
+            f"{path}: holds {len(infos)} datasets; choose one with --group: {', '.join(names)}"
         )
     group = "/" + group.strip("/")
     if group not in names:
@@ -188,7 +187,7 @@ def _check_target(path: Path, *, overwrite: bool) -> None:
     if path.is_dir():
         raise StoreError(f"{path}: is a directory, expected a file name")
     if path.exists() and not overwrite:
-        raise StoreError(f"{path}: already exists; pass --force (overwrite=True) to replace it")
+        raise StoreError(f"{path}: already exists; pass --force to replace it")
 
 
 #: Age [s] after which a temporary file without a writer pid in its name counts as stale.
@@ -447,8 +446,8 @@ class StoreWriter:
         else:
             if not replace:
                 raise StoreError(
-                    f"{where(self.path, group)}: group already exists; pass --force "
-                    "(if_exists='replace_group') to replace it, other groups are kept"
+                    f"{where(self.path, group)}: group already exists; pass --force to "
+                    "replace it (other groups are kept)"
                 )
             self._delete_group(group)
         node = self._file

@@ -66,6 +66,7 @@ class _FormatHelp(click.Command):
     help="Eye-tracker recording to merge into a motion-capture trial.",
 )
 @force_option
+@click.option("--json", "as_json", is_flag=True, help="Print what was written as JSON.")
 def command(
     source: str,
     target: str,
@@ -78,6 +79,7 @@ def command(
     write_options: tuple[str, ...],
     eye: tuple[str, ...],
     force: bool,
+    as_json: bool,
 ) -> None:
     """Convert SOURCE to TARGET: re-chunk, re-compress, subset groups or change format.
 
@@ -100,4 +102,9 @@ def command(
         read_options=opts,
         progress=True,
     )
-    click.echo(f"wrote {target} ({written['format']}): {', '.join(written['groups'])}")
+    if as_json:
+        import json
+
+        click.echo(json.dumps({"target": target, **written}, indent=2))
+    else:
+        click.echo(f"wrote {target} ({written['format']}): {', '.join(written['groups'])}")

@@ -29,7 +29,7 @@ def scenes_cmd() -> None:
 @click.option(
     "--swmr",
     is_flag=True,
-    help="HDF5 SWMR: readers open OUT any time (latest HDF5 format, needs HDF5 >= 1.10).",
+    help="HDF5 SWMR: readers open OUT any time (HDF5 1.10 format, needs HDF5 >= 1.10).",
 )
 @click.option(
     "--memory-budget",
@@ -37,8 +37,9 @@ def scenes_cmd() -> None:
     default=None,
     help="Refuse scenes estimated to need more than GIB gibibytes (default 8).",
 )
+@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
 def run_cmd(
-    scene, out, steps, frame_every, spacing, group, force, no_progress, swmr, memory_budget
+    scene, out, steps, frame_every, spacing, group, force, no_progress, swmr, memory_budget, as_json
 ) -> None:
     """Run SCENE (a built-in name or a .json/.toml file) into the store OUT."""
     from cgstore.sims.sph.run import run_scene
@@ -62,6 +63,12 @@ def run_cmd(
         swmr=swmr,
         memory_budget_bytes=budget,
     )
+    if as_json:
+        import json
+
+        report = {"store": str(r.path), "group": r.group, "frames": r.frames, "steps": r.steps}
+        click.echo(json.dumps({**report, "time_s": r.time_s}, indent=2))
+        return
     click.echo(f"{r.path}:{r.group}: {r.frames} frames, {r.steps} steps, t = {r.time_s:.6g} s")
 
 
@@ -83,23 +90,40 @@ def resume_cmd(store, group, steps, no_progress) -> None:
 @click.option("--group", help="Dataset group (default: the store's only one).")
 @click.option("--plot", "plot", type=click.Path(dir_okay=False), help="Write a PNG plot.")
 @click.option("--axis", type=int, default=0, show_default=True, help="Axis of the surge front.")
-def stats_cmd(store, group, plot, axis) -> None:
+@click.option("--json", "as_json", is_flag=True, help="Print the table as JSON (NaN as null).")
+@click.option("--csv", "as_csv", is_flag=True, help="Print the table as CSV (empty for NaN).")
+def stats_cmd(store, group, plot, axis, as_json, as_csv) -> None:
     """Melt fraction, ice mass, temperatures, surge front and kinetic energy per frame."""
     import numpy as np
     from cgstore.sims.sph.analytics import plot_stats, run_stats
 
+    if as_json and as_csv:
+        raise click.UsageError("--json and --csv are exclusive")
     st = run_stats(store, group, axis=axis)
-    click.echo("frame  time_s        melt_frac  ice_mass_kg  front_m     kinetic_J")
-    for i in range(st.sizes["frame"]):
-        vals = [
-            float(st["time"][i]),
-            float(st["melt_fraction"][i]),
-            float(st["ice_mass"][i]),
-            float(st["front_position"][i]),
-            float(st["kinetic_energy"][i]),
+    columns = ("time", "melt_fraction", "ice_mass", "front_position", "kinetic_energy")
+    rows = [[float(st[c][i]) for c in columns] for i in range(st.sizes["frame"])]
+    plotted = str(plot_stats(st, plot)) if plot else None
+    if as_json:
+        import json
+
+        table = [
+            {
+                "frame": i,
+                **{c: (v if np.isfinite(v) else None) for c, v in zip(columns, r, strict=True)},
+            }
+            for i, r in enumerate(rows)
         ]
+        click.echo(json.dumps({"store": store, "frames": table, "plot": plotted}, indent=2))
+        return
+    if as_csv:
+        click.echo("frame," + ",".join(f"{c}_{st[c].attrs.get('units', '1')}" for c in columns))
+        for i, r in enumerate(rows):
+            click.echo(f"{i}," + ",".join(repr(v) if np.isfinite(v) else "" for v in r))
+        return
+    click.echo("frame  time_s        melt_frac  ice_mass_kg  front_m     kinetic_J")
+    for i, vals in enumerate(rows):
         click.echo(
             f"{i:5d}  " + "  ".join(f"{v:11.5g}" if np.isfinite(v) else f"{'-':>11s}" for v in vals)
         )
-    if plot:
-        click.echo(f"plot: {plot_stats(st, plot)}")
+    if plotted:
+        click.echo(f"plot: {plotted}")

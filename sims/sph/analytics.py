@@ -114,8 +114,28 @@ def run_stats(
     )
 
 
+def stats_panels(stats: Any) -> list[tuple[str, list[tuple[str, np.ndarray]]]]:
+    """The panels :func:`plot_stats` draws: ``(y label, [(curve name, values)])``, only what
+    the run has (no melt panel without ice, no surge front without water)."""
+    temps = [
+        (str(name), stats["mean_temperature"].values[:, i])
+        for i, name in enumerate(stats["phase"].values)
+        if np.isfinite(stats["mean_temperature"].values[:, i]).any()
+    ]
+    panels: list[tuple[str, list[tuple[str, np.ndarray]]]] = []
+    if np.isfinite(stats["melt_fraction"].values).any():
+        panels.append(("melted fraction of ice", [("", stats["melt_fraction"].values)]))
+    if temps:
+        panels.append(("mean temperature (degC)", temps))
+    if np.isfinite(stats["front_position"].values).any():
+        panels.append(("surge front (m)", [("", stats["front_position"].values)]))
+    panels.append(("kinetic energy (J)", [("", stats["kinetic_energy"].values)]))
+    return panels
+
+
 def plot_stats(stats: Any, out: str | os.PathLike) -> Path:
-    """A PNG with melt fraction, mean temperatures, surge front and kinetic energy vs time."""
+    """A PNG of what the run has, against time: melt fraction (runs with ice), mean
+    temperatures, surge front (runs with water) and kinetic energy, one panel each."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -123,19 +143,19 @@ def plot_stats(stats: Any, out: str | os.PathLike) -> Path:
     from cgstore.formats.store import atomic_file
 
     t = stats["time"].values
-    fig, ax = plt.subplots(2, 2, figsize=(9, 6), constrained_layout=True)
-    ax[0, 0].plot(t, stats["melt_fraction"].values)
-    ax[0, 0].set(xlabel="t (s)", ylabel="melted fraction of ice")
-    for i, name in enumerate(stats["phase"].values):
-        y = stats["mean_temperature"].values[:, i]
-        if np.isfinite(y).any():
-            ax[0, 1].plot(t, y, label=str(name))
-    ax[0, 1].set(xlabel="t (s)", ylabel="mean temperature (degC)")
-    ax[0, 1].legend()
-    ax[1, 0].plot(t, stats["front_position"].values)
-    ax[1, 0].set(xlabel="t (s)", ylabel="surge front (m)")
-    ax[1, 1].plot(t, stats["kinetic_energy"].values)
-    ax[1, 1].set(xlabel="t (s)", ylabel="kinetic energy (J)")
+    panels = stats_panels(stats)
+    cols = 1 if len(panels) == 1 else 2
+    rows = (len(panels) + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(4.5 * cols, 3 * rows), constrained_layout=True)
+    axes = np.atleast_1d(axes).ravel()
+    for ax, (label, curves) in zip(axes, panels, strict=False):
+        for name, y in curves:
+            ax.plot(t, y, label=name or None)
+        ax.set(xlabel="t (s)", ylabel=label)
+        if len(curves) > 1 or curves[0][0]:
+            ax.legend()
+    for ax in axes[len(panels) :]:
+        ax.remove()
     out = Path(out)
     with atomic_file(out, overwrite=True) as tmp:
         fig.savefig(tmp, format="png", dpi=100)
