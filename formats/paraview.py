@@ -185,6 +185,7 @@ def export_paraview(
     frames: str | Sequence[int] | None = None,
     surfaces: bool = False,
     overwrite: bool = False,
+    progress: bool = False,
 ) -> ExportResult:
     """Export a stored dataset for ParaView.
 
@@ -204,6 +205,8 @@ def export_paraview(
         Also build metaball surfaces of the exported frames (particle runs).
     overwrite
         Replace existing output files.
+    progress
+        A progress bar over the frames (stderr, terminals only).
 
     Examples
     --------
@@ -250,19 +253,29 @@ def export_paraview(
     idx = parse_frames(frames, n_frames)
     if not idx:
         raise FormatError(f"{where(store_path, group)}: no frames selected to export")
-    out = Path(out)
-    stream = spec.frames(store_path, group, idx)
-    if fmt == "pvd":
-        files = _frames_to_pvd(stream, out, overwrite)
-    elif fmt == "vtkhdf":
-        files = [_frames_to_vtkhdf(stream, out, overwrite, _times(store_path, group, spec, idx))]
-    else:
-        from .xdmf_export import frames_to_xdmf
+    from .progress import progress_bar
 
-        files = frames_to_xdmf(stream, out, overwrite=overwrite)
+    out = Path(out)
+    with progress_bar(len(idx), f"export {fmt}", enabled=progress, unit="frame") as bar:
+        stream = _counted(spec.frames(store_path, group, idx), bar)
+        if fmt == "pvd":
+            files = _frames_to_pvd(stream, out, overwrite)
+        elif fmt == "vtkhdf":
+            times = _times(store_path, group, spec, idx)
+            files = [_frames_to_vtkhdf(stream, out, overwrite, times)]
+        else:
+            from .xdmf_export import frames_to_xdmf
+
+            files = frames_to_xdmf(stream, out, overwrite=overwrite)
     if surfaces:
         files += _write_surfaces(store_path, group, out, idx, overwrite)
     return ExportResult(files, idx, _times(store_path, group, spec, idx))
+
+
+def _counted(frames: Iterator[Frame], bar: Any) -> Iterator[Frame]:
+    for frame in frames:
+        yield frame
+        bar.update(1)
 
 
 def _times(path: Path, group: str, spec: KindExport, frames: list[int]) -> list[float]:

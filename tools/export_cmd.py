@@ -36,7 +36,14 @@ def paraview_cmd(store, out, fmt, frames, group, surfaces, force, as_json) -> No
     from cgstore.formats.paraview import export_paraview
 
     r = export_paraview(
-        store, out, fmt=fmt, group=group, frames=frames, surfaces=surfaces, overwrite=force
+        store,
+        out,
+        fmt=fmt,
+        group=group,
+        frames=frames,
+        surfaces=surfaces,
+        overwrite=force,
+        progress=True,
     )
     if as_json:
         report = {

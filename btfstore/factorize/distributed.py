@@ -21,6 +21,7 @@ readable at the same path there), then pass ``scheduler="tcp://HOST:8786"``
 from __future__ import annotations
 
 import contextlib
+import os
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import Any
 
@@ -123,6 +124,7 @@ class DaskRunner:
 
     def _submit(self, fn: Callable, matrix: Any, ranges: Sequence[tuple[int, int]], args: tuple):
         shared = self._share(args)
+        matrix = _absolute(matrix)
         return [self.client.submit(fn, matrix, y0, y1, *shared, pure=False) for y0, y1 in ranges]
 
     def map(self, fn: Callable, matrix: Any, ranges: Sequence[tuple[int, int]], *args: Any):
@@ -158,6 +160,16 @@ class DaskRunner:
 
 
 Runner = InProcessRunner | DaskRunner
+
+
+def _absolute(matrix: Any) -> Any:
+    """``matrix`` with an absolute ``path``: workers run in their own working directory."""
+    import dataclasses
+
+    path = getattr(matrix, "path", None)
+    if path is None or not dataclasses.is_dataclass(matrix) or os.path.isabs(path):
+        return matrix
+    return dataclasses.replace(matrix, path=type(path)(os.path.abspath(path)))
 
 
 def get_runner(scheduler: Any = None) -> Runner:

@@ -101,3 +101,33 @@ def test_validate_and_convert_json(sample_store, tmp_path, capsys):
     assert main(["convert", str(sample_store), str(out), "--group", "btf", "--json"]) == 0
     written = json.loads(capsys.readouterr().out)
     assert written == {"target": str(out), "format": "cgstore", "groups": ["/btf/sample"]}
+
+
+def test_dask_runner_sends_absolute_store_paths(tmp_path, monkeypatch):
+    """Workers open the store themselves, in their own working directory."""
+    from dataclasses import dataclass
+    from pathlib import Path
+
+    from cgstore.btfstore.factorize.distributed import DaskRunner
+
+    @dataclass(frozen=True)
+    class Matrix:
+        path: Path
+        group: str
+
+    class Client:  # records what would travel to the workers
+        def __init__(self):
+            self.sent = []
+
+        def submit(self, fn, matrix, *args, pure=False):
+            self.sent.append(matrix)
+            return matrix
+
+        def gather(self, futures):
+            return futures
+
+    monkeypatch.chdir(tmp_path)
+    client = Client()
+    DaskRunner(client).map(len, Matrix(Path("btf.h5"), "/btf/a"), [(0, 1), (1, 2)])
+    assert [m.path for m in client.sent] == [tmp_path / "btf.h5"] * 2
+    assert client.sent[0].group == "/btf/a"
