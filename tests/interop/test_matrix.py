@@ -62,3 +62,17 @@ def test_readme_table_is_the_generated_one(matrix):
     assert generated == recorded, (
         "README's interop table is stale: run `python tests/interop/matrix.py --write-readme`"
     )
+
+
+@pytest.mark.parametrize("reader", ["ParaView pvbatch", "VTK Xdmf3"])
+def test_paraview_own_readers_open_every_export(matrix, reader):
+    cells = {w: c[reader] for w, c in matrix.items() if w.startswith("export")}
+    if any(c.note == NOT_INSTALLED for c in cells.values()):
+        pytest.skip(
+            f"{reader} is not installed here (ParaView's pvbatch; the vtk wheels on PyPI "
+            "do not build vtkXdmf3Reader)"
+        )
+    for writer, cell in cells.items():
+        if reader == "VTK Xdmf3" and "xdmf" not in writer:
+            continue
+        assert cell.opens and cell.steps == matrix[writer]["VTK"].steps, (writer, cell)
