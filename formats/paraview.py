@@ -519,21 +519,51 @@ def _frames_to_vtkhdf(
             return 1
 
     with atomic_file(out, overwrite=overwrite) as tmp:
-        source = _Steps()
-        w = vtkHDFWriter()
-        w.SetInputConnection(source.GetOutputPort())
-        w.SetFileName(str(tmp))
-        w.SetCompressionLevel(4)
-        w.SetWriteAllTimeSteps(True)
-        if w.Write() != 1 or not tmp.exists():
-            raise StoreError(f"{out}: VTK could not write the file")
-        import h5py
-
-        with h5py.File(tmp, "a") as h5:  # vtkHDFWriter stores the times as float32
-            steps = h5["VTKHDF/Steps"]
-            del steps["Values"]
-            steps.create_dataset("Values", data=np.asarray(times, np.float64))
+        raw = tmp.with_name(tmp.name + ".vtk")
+        try:
+            source = _Steps()
+            w = vtkHDFWriter()
+            w.SetInputConnection(source.GetOutputPort())
+            w.SetFileName(str(raw))
+            w.SetCompressionLevel(4)
+            w.SetWriteAllTimeSteps(True)
+            if w.Write() != 1 or not raw.exists():
+                raise StoreError(f"{out}: VTK could not write the file")
+            _repack_vtkhdf(raw, tmp, times)
+        finally:
+            raw.unlink(missing_ok=True)
     return out
+
+
+def _repack_vtkhdf(src: Path, dst: Path, times: list[float], rows: int = 1 << 20) -> None:
+    """Copy ``src`` compressed throughout, with the exact float64 times.
+
+    ``vtkHDFWriter`` leaves its offset arrays uncompressed in 25000-element
+    chunks (200 kB for an 11-element array) and stores the times as float32.
+    """
+    import h5py
+
+    gzip = {"compression": "gzip", "compression_opts": 4, "shuffle": True}
+    with h5py.File(src, "r") as a, h5py.File(dst, "w") as b:
+        b.attrs.update(a.attrs)
+
+        def copy(name: str, obj: Any) -> None:
+            if isinstance(obj, h5py.Group):
+                b.require_group(name).attrs.update(obj.attrs)
+                return
+            if name == "VTKHDF/Steps/Values":
+                b.create_dataset(name, data=np.asarray(times, np.float64))
+                return
+            big = obj.size > 64
+            chunks = (min(obj.shape[0], 65536), *obj.shape[1:]) if big and obj.ndim else None
+            d = b.create_dataset(name, obj.shape, obj.dtype, chunks=chunks, **(gzip if big else {}))
+            for start in range(0, obj.shape[0] if obj.ndim else 0, rows):
+                d[start : start + rows] = obj[start : start + rows]
+            if not obj.ndim:
+                d[()] = obj[()]
+            d.attrs.update(obj.attrs)
+
+        a.visititems(copy)
 
 
 register_kind("particles", particle_frames, clock="time", requires=("time", "position"))

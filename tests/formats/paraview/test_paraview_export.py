@@ -86,6 +86,15 @@ def test_vtkhdf_read_back_by_vtkhdfreader(run2d, tmp_path):
     path, ref = run2d
     out = tmp_path / "out.vtkhdf"
     export_paraview(path, out, fmt="vtkhdf")
+    import h5py
+
+    with h5py.File(out) as f:  # compressed throughout, exact times
+        sizes = []
+        f.visititems(
+            lambda n, o: sizes.append((n, o.size, o.compression)) if hasattr(o, "ndim") else None
+        )
+        assert all(c == "gzip" for n, size, c in sizes if size > 64), sizes
+        assert f["VTKHDF/Steps/Values"].dtype == np.float64
     r = vtkHDFReader()
     assert r.CanReadFile(str(out))
     r.SetFileName(str(out))
