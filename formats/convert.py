@@ -26,7 +26,7 @@ def _select(datasets: dict[str, Any], groups: list[str], source: Path) -> dict[s
     return chosen
 
 
-def _check_options(options: dict[str, Any], fmt: Any, flag: str) -> None:
+def _check_options(options: dict[str, Any], fmt: Any, flag: str, path: Path) -> None:
     """Refuse options the format does not declare (a misspelt one would be ignored)."""
     import difflib
 
@@ -37,7 +37,8 @@ def _check_options(options: dict[str, Any], fmt: Any, flag: str) -> None:
         hint = f"; did you mean {close[0]}?" if close else ""
         takes = ", ".join(fmt.options) or "none"
         raise ParameterError(
-            f"{flag} {key}: format {fmt.name!r} has no such option (it takes: {takes}){hint}"
+            f"{path}: {flag} {key}: format {fmt.name!r} has no such option "
+            f"(it takes: {takes}){hint}"
         )
 
 
@@ -94,7 +95,7 @@ def convert(
     if not source.exists():
         raise FormatError(f"{source}: no such file or directory")
     in_fmt = registry.get(from_format) if from_format else registry.detect(source)
-    _check_options(read_options or {}, in_fmt, "--option")
+    _check_options(read_options or {}, in_fmt, "--option", source)
     datasets = registry.read(source, in_fmt.name, **(read_options or {}))
     datasets = _select(datasets, list(groups or []), source)
     if not datasets:
@@ -102,7 +103,7 @@ def convert(
     if chunks is not None:
         _check_chunk_dims(parse_chunks(chunks) if isinstance(chunks, str) else chunks, datasets)
     out_fmt = registry.get(to_format) if to_format else registry.detect(target, for_writing=True)
-    _check_options(write_options or {}, out_fmt, "--write-option")
+    _check_options(write_options or {}, out_fmt, "--write-option", target)
     options = dict(write_options or {})
     storage = {
         "chunks": parse_chunks(chunks) if isinstance(chunks, str) else chunks,

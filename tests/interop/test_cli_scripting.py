@@ -25,7 +25,7 @@ def test_misspelt_reader_option_is_refused_with_a_suggestion(tmp_path, capsys):
     assert main(argv) == 1
     err = capsys.readouterr().err.strip()
     assert err == (
-        "cgstore: error: --option imag_origin: format 'ubo2014' has no such option "
+        f"cgstore: error: {src}: --option imag_origin: format 'ubo2014' has no such option "
         "(it takes: image_origin, group, fill, layout, scalar_size); did you mean image_origin?"
     )
     argv[-1] = "image_origin=bottom-left"
