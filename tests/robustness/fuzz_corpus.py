@@ -34,6 +34,8 @@ class Seed:
     options: tuple[str, ...] = ()
     companions: tuple[Path, ...] = ()
     commands: tuple[tuple[str, ...], ...] = (("convert",),)
+    #: the input is the folder that holds ``path`` and its companions (image-folder BTFs)
+    folder: bool = False
 
 
 @dataclass(frozen=True)
@@ -101,6 +103,13 @@ def _sample_seeds(root: Path) -> list[Seed]:
         except Exception:  # a writer that refuses this toy is simply not a seed
             continue
         seeds.append(Seed(name, path, fmt))
+    # an image-folder BTF (UTIA names, 16-bit PNG): one image is damaged, the rest stay
+    images = root / "small_images"
+    registry.write(images, {"btf/small": sample_btf(n_dirs=2, size=8, seed=2)}, "btf_images")
+    files = sorted(p for p in images.rglob("*") if p.is_file())
+    seeds.append(
+        Seed(images.name, files[0], "btf_images", companions=tuple(files[1:]), folder=True)
+    )
     return seeds
 
 
@@ -217,4 +226,4 @@ def materialize(case: Case, root: Path) -> Path:
     target.write_bytes(data)
     for comp in case.seed.companions:
         shutil.copyfile(comp, folder / comp.name)
-    return target
+    return folder if case.seed.folder else target

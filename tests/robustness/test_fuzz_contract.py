@@ -24,18 +24,20 @@ def test_the_corpus_covers_every_registered_reader(seeds):
     from cgstore.formats import registry
 
     readable = {n for n, f in registry.formats().items() if f.read is not None}
-    # btf_images reads folders, which the byte mutations do not apply to
-    assert readable - {s.reader for s in seeds} == {"btf_images"}
+    # btf_images reads a folder: one of its images is damaged, the others stay intact
+    assert readable == {s.reader for s in seeds}
 
 
 def test_cases_are_deterministic(seeds, tmp_path):
     from fuzz_corpus import materialize
 
-    a = make_cases(seeds, 12, global_seed=3)
-    b = make_cases(seeds, 12, global_seed=3)
-    assert [materialize(c, tmp_path / "a").read_bytes() for c in a] == [
-        materialize(c, tmp_path / "b").read_bytes() for c in b
-    ]
+    def damaged(case, root):
+        path = materialize(case, root)  # a folder seed gives its folder
+        return (path / case.seed.path.name if path.is_dir() else path).read_bytes()
+
+    a = make_cases(seeds, 2 * len(seeds), global_seed=3)
+    b = make_cases(seeds, 2 * len(seeds), global_seed=3)
+    assert [damaged(c, tmp_path / "a") for c in a] == [damaged(c, tmp_path / "b") for c in b]
     assert {c.mutation for c in a} <= set(MUTATIONS)
 
 
