@@ -17,6 +17,15 @@ def scenes_cmd() -> None:
         click.echo(f"{name:26s} {text}")
 
 
+memory_budget_option = click.option(
+    "--memory-budget",
+    type=float,
+    default=None,
+    metavar="GIB",
+    help="Refuse scenes estimated to need more than GIB gibibytes (default 8).",
+)
+
+
 @command.command("run")
 @click.argument("scene")
 @click.argument("out", type=click.Path(dir_okay=False))
@@ -31,12 +40,7 @@ def scenes_cmd() -> None:
     is_flag=True,
     help="HDF5 SWMR: readers open OUT any time (HDF5 1.10 format, needs HDF5 >= 1.10).",
 )
-@click.option(
-    "--memory-budget",
-    type=float,
-    default=None,
-    help="Refuse scenes estimated to need more than GIB gibibytes (default 8).",
-)
+@memory_budget_option
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
 def run_cmd(
     scene, out, steps, frame_every, spacing, group, force, no_progress, swmr, memory_budget, as_json
@@ -77,11 +81,13 @@ def run_cmd(
 @click.option("--group", help="Dataset group (default: the store's only one).")
 @click.option("--steps", type=int, help="New total number of steps.")
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
-def resume_cmd(store, group, steps, no_progress) -> None:
+@memory_budget_option
+def resume_cmd(store, group, steps, no_progress, memory_budget) -> None:
     """Continue the run in STORE from its last complete frame."""
     from cgstore.sims.sph.run import resume_run
 
-    r = resume_run(store, group, steps=steps, progress=not no_progress)
+    budget = None if memory_budget is None else memory_budget * 2**30
+    r = resume_run(store, group, steps=steps, progress=not no_progress, memory_budget_bytes=budget)
     click.echo(f"{r.path}:{r.group}: {r.frames} frames, {r.steps} steps, t = {r.time_s:.6g} s")
 
 

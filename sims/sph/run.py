@@ -313,10 +313,16 @@ def _truncate_frames(path: Path, group: str, n: int) -> None:
             st.truncate(group, "frame", n)
 
 
-def load_checkpoint(path: str | os.PathLike, group: str | None = None) -> tuple[Solver, dict, int]:
+def load_checkpoint(
+    path: str | os.PathLike,
+    group: str | None = None,
+    *,
+    memory_budget_bytes: float | None = None,
+) -> tuple[Solver, dict, int]:
     """Rebuild the solver at the last complete checkpoint of a stored run.
 
     Returns the solver, the scene and the number of frames up to that checkpoint.
+    ``memory_budget_bytes`` bounds the scene's estimated memory as in :func:`run_scene`.
     """
     path = Path(path)
     group = store.resolve_group(path, group)
@@ -334,7 +340,7 @@ def load_checkpoint(path: str | os.PathLike, group: str | None = None) -> tuple[
             for name in _SLOT_VARS
             if f"checkpoint_{ck['slot']}_{name}" in g  # older runs lack accelerations
         }
-    built = build_scene(scene)
+    built = build_scene(scene, memory_budget_bytes=memory_budget_bytes)
     st = built.state
     if slot["position"].shape != st.x.shape:
         raise StoreError(
@@ -368,17 +374,19 @@ def resume_run(
     progress: bool = False,
     max_frames: int | None = None,
     steps: int | None = None,
+    memory_budget_bytes: float | None = None,
 ) -> RunResult:
     """Continue a stored run from its last complete frame to the scene's end.
 
-    ``steps`` raises the scene's total step count (to run further than planned).
+    ``steps`` raises the scene's total step count (to run further than planned);
+    ``memory_budget_bytes`` bounds the scene's estimated memory (default 8 GiB).
     """
     path = Path(path)
     # a killed SWMR writer leaves its "open for write" flags (no-op on other files)
     _swmr.clear_status_flags(path)
     group = store.resolve_group(path, group)
     swmr = _swmr.is_swmr_run(path, group)
-    solver, scene, frames = load_checkpoint(path, group)
+    solver, scene, frames = load_checkpoint(path, group, memory_budget_bytes=memory_budget_bytes)
     if steps is not None:
         scene["output"]["steps"] = int(steps)
         with store.open_h5(path, "a") as f:

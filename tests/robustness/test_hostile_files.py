@@ -258,6 +258,19 @@ def test_sim_run_refuses_a_hostile_scene_with_one_line(tmp_path, capsys):
     assert len(err.splitlines()) == 1 and "memory budget" in err and "--memory-budget" in err
 
 
+def test_sim_resume_takes_the_same_memory_budget(tmp_path, capsys):
+    scene = tmp_path / "s.json"
+    scene.write_text(json.dumps(_scene(**{"output.steps": 4, "output.frame_every": 2})))
+    out = tmp_path / "o.h5"
+    assert main(["sim", "run", str(scene), str(out), "--no-progress", "--steps", "2"]) == 0
+    capsys.readouterr()
+    # a budget below the scene's estimate refuses the resume before it rebuilds the solver
+    assert main(["sim", "resume", str(out), "--no-progress", "--memory-budget", "1e-6"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "memory budget" in err
+    assert main(["sim", "resume", str(out), "--no-progress", "--memory-budget", "64"]) == 0
+
+
 # ------------------------------------------------- negative values into a log colour model
 
 
