@@ -25,7 +25,7 @@ Examples
 from __future__ import annotations
 
 import os
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .formats.errors import (
     CgstoreError,
@@ -35,6 +35,9 @@ from .formats.errors import (
     SchemaError,
     StoreError,
 )
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 __all__ = [
     "KINDS",
@@ -57,14 +60,14 @@ __all__ = [
 KINDS = ("btf", "btf_factors", "btf_basis", "particles", "gaze", "descriptors")
 
 
-def open_dataset(path: str | os.PathLike, group: str | None = None, **kwargs: Any) -> Any:
+def open_dataset(path: str | os.PathLike, group: str | None = None, **kwargs: Any) -> xr.Dataset:
     """One dataset of a store, lazy and schema-checked (``xr.open_dataset(engine="cgstore")``)."""
     from .formats import store
 
     return store.open_dataset(path, group, **kwargs)
 
 
-def open_datatree(path: str | os.PathLike, **kwargs: Any) -> Any:
+def open_datatree(path: str | os.PathLike, **kwargs: Any) -> xr.DataTree:
     """Every dataset of a store as an ``xarray.DataTree`` (``engine="cgstore"``)."""
     import xarray as xr
 

@@ -22,12 +22,15 @@ import importlib
 import os
 from collections.abc import Iterable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from xarray.backends import BackendEntrypoint
 
 from .errors import StoreError
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 #: Decoders applied on open, by kind: ``"module:function"`` taking and returning a Dataset.
 DECODERS: dict[str, str] = {"btf_factors": "cgstore.formats.btf_decode:decode_dataset"}
@@ -100,7 +103,7 @@ def _float16_of_bits(bits: Any) -> np.ndarray:
     return np.asarray(bits).view(np.float16)
 
 
-def decode_half(ds: Any) -> Any:
+def decode_half(ds: Any) -> xr.Dataset:
     """``ds`` with its float16-bits variables (uint16, ``cgstore_dtype``) as float16, lazily."""
     import xarray as xr
 
@@ -129,7 +132,7 @@ def open_group(
     decode: bool = True,
     allow_external: bool = False,
     label: str | None = None,
-) -> Any:
+) -> xr.Dataset:
     """Open ``group`` of ``path`` (a path or file-like object) lazily, validated and decoded.
 
     Data outside the file (external links, external storage, virtual datasets)
@@ -176,7 +179,7 @@ def open_group(
     return ds
 
 
-def _keep_dask_chunks(ds: Any) -> Any:
+def _keep_dask_chunks(ds: Any) -> xr.Dataset:
     """Record the decoded block shape as ``preferred_chunks`` of every variable.
 
     ``chunks={}`` then keeps the decoder's blocks (which follow the stored
@@ -238,7 +241,7 @@ class CgstoreBackendEntrypoint(BackendEntrypoint):
         validate: bool = True,
         decode: bool = True,
         allow_external: bool = False,
-    ) -> Any:
+    ) -> xr.Dataset:
         from .store import resolve_group
 
         source, label = _source(filename_or_obj)
@@ -290,7 +293,7 @@ class CgstoreBackendEntrypoint(BackendEntrypoint):
 
     def open_datatree(  # type: ignore[override]
         self, filename_or_obj: Any, **kwargs: Any
-    ) -> Any:
+    ) -> xr.DataTree:
         from xarray import DataTree
 
         return DataTree.from_dict(self.open_groups_as_dict(filename_or_obj, **kwargs))

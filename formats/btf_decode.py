@@ -19,13 +19,17 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .color_models import ColorModel, color_model_from_config, get_color_model
 from .errors import FormatError, SchemaError, where
 from .regions import check_region, parse_region
+
+if TYPE_CHECKING:
+    import dask.array as da
+    import xarray as xr
 
 Index = int | slice | Sequence[int] | np.ndarray | None
 
@@ -50,7 +54,7 @@ def _decoded_space(model: ColorModel, n_channels: int) -> str:
     return "spectral" if n_channels > 3 else "linear_rgb"
 
 
-def decode_dataset(ds: Any, *, dtype: Any = np.float32, light_chunk: int = 1) -> Any:
+def decode_dataset(ds: Any, *, dtype: Any = np.float32, light_chunk: int = 1) -> xr.Dataset:
     """Rebuild a lazy ``btf`` dataset from a ``btf_factors`` dataset.
 
     Parameters
@@ -95,7 +99,7 @@ def decode_dataset(ds: Any, *, dtype: Any = np.float32, light_chunk: int = 1) ->
     model = model_of(ds.attrs)
     dtype = np.dtype(dtype)
 
-    def lazy(name: str) -> Any:
+    def lazy(name: str) -> da.Array:
         data = ds[name].data
         return data if isinstance(data, da.Array) else da.from_array(np.asarray(data))
 
@@ -279,7 +283,7 @@ def decoded_btf(
     components: int | None = None,
     *,
     dtype: Any = np.float32,
-) -> Any:
+) -> xr.Dataset:
     """A decoded subset of a stored ``btf_factors`` dataset, as a validated ``btf`` dataset.
 
     What ``cgstore btf decode`` writes: :func:`decode_factors` of the subset with

@@ -58,13 +58,16 @@ import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
 from . import color_kernels
 from .color_kernels import as_outer_channel_inner
 from .errors import FormatError, SchemaError
+
+if TYPE_CHECKING:
+    import dask.array as da
 
 #: Channel names of linear RGB data (what every 3-channel model decodes to).
 LINEAR_RGB_NAMES = ("R", "G", "B")
@@ -148,7 +151,7 @@ class ColorModel:
         return [str(c)[n:] if n and str(c).startswith(self.coded_prefix) else str(c) for c in coded]
 
     # -- public API ---------------------------------------------------------
-    def encode(self, rgb: Any, axis: int = -1) -> Any:
+    def encode(self, rgb: Any, axis: int = -1) -> np.ndarray | da.Array:
         """Map linear values to coded channels.
 
         Parameters
@@ -175,7 +178,7 @@ class ColorModel:
         """
         return 0
 
-    def decode(self, coded: Any, axis: int = -1) -> Any:
+    def decode(self, coded: Any, axis: int = -1) -> np.ndarray | da.Array:
         """Exact inverse of :meth:`encode` (see the module notes on ``Y <= 0``).
 
         Parameters
@@ -221,7 +224,7 @@ class ColorModel:
                 f"channel axis, found {n}"
             )
 
-    def _apply(self, array: Any, axis: int, func: Any) -> Any:
+    def _apply(self, array: Any, axis: int, func: Any) -> np.ndarray | da.Array:
         ndim = np.ndim(array)
         if ndim == 0:
             raise SchemaError(f"colour model {self.name!r}: expected an array with a channel axis")

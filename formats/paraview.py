@@ -38,12 +38,15 @@ import xml.etree.ElementTree as ET
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .errors import FormatError, ParameterError, StoreError, where
 from .store import atomic_file, open_h5, resolve_group
+
+if TYPE_CHECKING:
+    from vtkmodules.vtkCommonDataModel import vtkPolyData
 
 #: Formats of ``cgstore export paraview``.
 EXPORT_FORMATS = ("pvd", "vtkhdf", "xdmf")
@@ -305,7 +308,7 @@ def particle_frames(path: Path, group: str, frames: list[int]) -> Iterator[Frame
 
 def _polydata(
     points: np.ndarray, data: dict[str, np.ndarray], labels: dict[str, list[str]] | None = None
-) -> Any:
+) -> vtkPolyData:
     """Vertex PolyData of ``points`` (n, 3) with point data (and text point data ``labels``)."""
     from vtkmodules.util.numpy_support import numpy_to_vtk, numpy_to_vtkIdTypeArray
     from vtkmodules.vtkCommonCore import vtkPoints, vtkStringArray
@@ -366,7 +369,7 @@ def _write_pvd(path: Path, entries: list[tuple[float, str]], overwrite: bool) ->
 
 def metaball_surface(
     points: np.ndarray, spacing: float, *, radius_factor: float = 1.0, level: float = 0.5
-) -> Any:
+) -> vtkPolyData:
     """Iso-surface (polydata, VTK) of a Gaussian metaball field of ``points`` (n, 3) in m.
 
     The field is ``sum_i exp(-|x - x_i|^2 / (2 s^2))`` with ``s = radius_factor *

@@ -7,9 +7,12 @@ index replace each of them in their own packages.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 
 def hemisphere_directions(n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -33,7 +36,7 @@ def _unit(theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
     )
 
 
-def sample_btf(n_dirs: int = 13, size: int = 32, seed: int = 0) -> Any:
+def sample_btf(n_dirs: int = 13, size: int = 32, seed: int = 0) -> xr.Dataset:
     """A tiny ``btf``: textured Lambert + Blinn-Phong material, HDR highlights above 1."""
     from .schemas import btf
 
@@ -63,7 +66,7 @@ def sample_btf(n_dirs: int = 13, size: int = 32, seed: int = 0) -> Any:
     )
 
 
-def sample_btf_factors(ds_btf: Any, rank: int = 8) -> Any:
+def sample_btf_factors(ds_btf: Any, rank: int = 8) -> xr.Dataset:
     """Per-channel (DFMF-layout) truncated SVD of a ``btf`` dataset."""
     from .schemas import btf_factors
 
@@ -89,7 +92,7 @@ def sample_btf_factors(ds_btf: Any, rank: int = 8) -> Any:
     )
 
 
-def sample_btf_basis(ds_factors: Any) -> Any:
+def sample_btf_basis(ds_factors: Any) -> xr.Dataset:
     """A ``btf_basis`` made of the first group's left factors."""
     from .schemas import btf_basis
 
@@ -103,7 +106,7 @@ def sample_btf_basis(ds_factors: Any) -> Any:
     )
 
 
-def sample_particles(n_side: int = 8, n_frames: int = 6, seed: int = 0) -> Any:
+def sample_particles(n_side: int = 8, n_frames: int = 6, seed: int = 0) -> xr.Dataset:
     """A falling, warming cube of ice particles (ballistic, no SPH)."""
     from .schemas import particles
 
@@ -136,7 +139,7 @@ def sample_particles(n_side: int = 8, n_frames: int = 6, seed: int = 0) -> Any:
     )
 
 
-def sample_gaze(duration_s: float = 4.0, seed: int = 0) -> Any:
+def sample_gaze(duration_s: float = 4.0, seed: int = 0) -> xr.Dataset:
     """Head pitch (120 Hz) and eye pitch (60 Hz) with one Gaussian bump per step."""
     from .schemas import gaze
 
@@ -168,7 +171,7 @@ def sample_gaze(duration_s: float = 4.0, seed: int = 0) -> Any:
     )
 
 
-def sample_descriptors(n_images: int = 24, seed: int = 0) -> Any:
+def sample_descriptors(n_images: int = 24, seed: int = 0) -> xr.Dataset:
     """A ``descriptors`` index of random NHOG/GIST descriptors with labels and weights."""
     from .schemas import descriptors
 

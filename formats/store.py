@@ -21,7 +21,7 @@ import uuid
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -29,6 +29,11 @@ from .boundary import reading
 from .compression import DEFAULT_COMPRESSION, Compression, chunk_shape
 from .errors import ParameterError, SchemaError, StoreError, where
 from .schemas import KIND_ATTR, VERSION_ATTR, schema_of, validate
+
+if TYPE_CHECKING:
+    import h5netcdf
+    import h5py
+    import xarray as xr
 
 #: Version of the store layout itself (root attribute ``cgstore_version``).
 STORE_VERSION = 1
@@ -71,7 +76,7 @@ def is_hdf5(path: str | os.PathLike) -> bool:
         return False
 
 
-def open_h5(path: str | os.PathLike, mode: str = "r", **h5py_options: Any) -> Any:
+def open_h5(path: str | os.PathLike, mode: str = "r", **h5py_options: Any) -> h5py.File:
     """Open ``path`` with h5py, turning every failure into a :class:`StoreError`.
 
     ``h5py_options`` go to :class:`h5py.File` (e.g. ``swmr=True`` for a SWMR reader).
@@ -162,7 +167,7 @@ def resolve_group(path: str | os.PathLike | Any, group: str | None) -> str:
     return group
 
 
-def open_dataset(path: str | os.PathLike, group: str | None = None, **kwargs: Any) -> Any:
+def open_dataset(path: str | os.PathLike, group: str | None = None, **kwargs: Any) -> xr.Dataset:
     """Open one dataset lazily through the ``cgstore`` xarray backend.
 
     Keyword arguments go to :func:`xarray.open_dataset` (e.g. ``chunks={}``
@@ -291,7 +296,7 @@ def atomic_file(
         raise
 
 
-def _h5_dtype(dtype: np.dtype) -> Any:
+def _h5_dtype(dtype: np.dtype) -> np.dtype:
     import h5py
 
     if np.dtype(dtype).kind in "USO":
@@ -389,7 +394,7 @@ def _check_text(values: Any, loc: str, source: object) -> None:
         )
 
 
-def _encode_half(ds: Any, half: str, location: str) -> Any:
+def _encode_half(ds: Any, half: str, location: str) -> xr.Dataset:
     """``ds`` with its float16 variables widened to float32 or turned into uint16 bits."""
     names = [n for n, v in ds.variables.items() if np.dtype(v.dtype) == np.float16]
     if not names:
@@ -432,7 +437,7 @@ class StoreWriter:
             del f[group]
         self._file = h5netcdf.File(self._work_path, "a")
 
-    def _group(self, group: str, *, replace: bool) -> Any:
+    def _group(self, group: str, *, replace: bool) -> h5netcdf.Group:
         parts = [p for p in group.strip("/").split("/") if p]
         if not parts:
             raise StoreError(
@@ -582,7 +587,7 @@ class StoreWriter:
         self._file.flush()
         return int(length)
 
-    def _unlimited_group(self, group: str, dim: str) -> Any:
+    def _unlimited_group(self, group: str, dim: str) -> h5netcdf.Group:
         group = "/" + group.strip("/")
         try:
             g = self._file[group]
@@ -647,7 +652,7 @@ class StoreWriter:
 Libver = str | tuple[str, str] | None
 
 
-def _open_h5netcdf(path: Path, mode: str, libver: Libver = None) -> Any:
+def _open_h5netcdf(path: Path, mode: str, libver: Libver = None) -> h5netcdf.File:
     import h5netcdf
 
     f = h5netcdf.File(path, mode, **({"libver": libver} if libver else {}))

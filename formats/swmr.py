@@ -30,12 +30,15 @@ import struct
 import time as _time
 from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from . import store
 from .errors import StoreError, where
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 #: h5py ``libver`` bounds of SWMR stores: HDF5 1.10 format, readable by HDF5 >= 1.10 tools.
 SWMR_LIBVER = ("v110", "v110")
@@ -151,7 +154,7 @@ def open_prefix(
     committed: Callable[[Any], int] | None = None,
     skip: Callable[[str], bool] | None = None,
     timeout_s: float = 10.0,
-) -> Any:
+) -> xr.Dataset:
     """The whole-index prefix (loaded ``xarray.Dataset``) of a store a SWMR writer appends to.
 
     Parameters

@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import json
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..errors import SchemaError
 from ._spec import STRING, Schema
 from ._validate import KIND_ATTR, VERSION_ATTR, validate
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 
 def _as_attr(value: Any) -> Any:
@@ -30,7 +33,7 @@ def build_dataset(
     attrs: Mapping[str, Any] | None = None,
     *,
     extra_dims: Mapping[str, tuple[str, ...]] | None = None,
-) -> Any:
+) -> xr.Dataset:
     """Assemble and validate an ``xarray.Dataset`` of ``schema``'s kind.
 
     Parameters

@@ -9,11 +9,14 @@ view ``(r // nc) % nv``, channel ``r % nc``.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ._build import build_dataset
 from ._directions import DIRECTION_DIMS, DIRECTION_VARS, direction_values
 from ._spec import STRING, Attr, Dim, Schema, Var
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 #: Accepted values of the ``color_space`` attribute.
 COLOR_SPACES = ("linear_rgb", "yuv_log", "yuv", "ycocg", "pca", "rgb_log", "spectral")
@@ -78,7 +81,7 @@ def from_numpy(
     color_space: str = "linear_rgb",
     sampling: str = "custom",
     **attrs: Any,
-) -> Any:
+) -> xr.Dataset:
     """Build a validated ``btf`` dataset.
 
     Parameters

@@ -9,13 +9,16 @@ kappa(M U) it reached.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ._build import build_dataset
 from ._spec import STRING, Attr, Dim, Schema, Var
 from .btf import COLOR_SPACES
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 SCHEMA = Schema(
     kind="btf_basis",
@@ -88,7 +91,7 @@ def from_numpy(
     mean: Any = None,
     sample_row: Any = None,
     **attrs: Any,
-) -> Any:
+) -> xr.Dataset:
     """Build a validated ``btf_basis`` dataset.
 
     Examples

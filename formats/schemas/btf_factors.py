@@ -12,7 +12,7 @@ exact.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -20,6 +20,9 @@ from ._build import build_dataset
 from ._directions import DIRECTION_DIMS, DIRECTION_VARS, direction_values
 from ._spec import STRING, Attr, Dim, Schema, Var
 from .btf import COLOR_SPACES
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 _FLOATS = ("float32", "float16", "float64")
 
@@ -94,7 +97,7 @@ def from_numpy(
     color_space: str = "linear_rgb",
     sampling: str = "custom",
     **attrs: Any,
-) -> Any:
+) -> xr.Dataset:
     """Build a validated ``btf_factors`` dataset.
 
     Parameters

@@ -10,12 +10,15 @@ stored with the index, so a query is always described like the database.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ._build import build_dataset
 from ._spec import STRING, Attr, Dim, Schema, Var
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 _DESC = ("float32", "float16")
 
@@ -121,7 +124,7 @@ def from_numpy(
     parameters: dict[str, Any],
     image_size: int = 200,
     **descriptors: Any,
-) -> Any:
+) -> xr.Dataset:
     """Build a validated ``descriptors`` dataset.
 
     Parameters

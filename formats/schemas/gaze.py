@@ -10,12 +10,15 @@ declared ones are allowed as long as their dimensions are declared.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ._build import build_dataset
 from ._spec import STRING, Attr, Dim, Schema, Var
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 SCHEMA = Schema(
     kind="gaze",
@@ -115,7 +118,7 @@ def from_numpy(
     streams: dict[str, Any],
     variables: dict[str, Any] | None = None,
     **attrs: Any,
-) -> Any:
+) -> xr.Dataset:
     """Build a validated ``gaze`` dataset from streams with their own clocks.
 
     Parameters

@@ -8,12 +8,15 @@ history or one time window are each cheap to read.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ._build import build_dataset
 from ._spec import Attr, Dim, Schema, Var
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 #: Flag table of the ``phase`` variable (CF ``flag_values``/``flag_meanings``).
 PHASES = {"ice": 0, "water": 1, "air": 2, "solid": 3}
@@ -98,7 +101,7 @@ def from_numpy(
     gravity_m_s2: Any = (0.0, 0.0, -9.81),
     scene: dict[str, Any] | None = None,
     **attrs: Any,
-) -> Any:
+) -> xr.Dataset:
     """Build a validated ``particles`` dataset.
 
     Parameters
