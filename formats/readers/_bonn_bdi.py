@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import struct
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -39,6 +39,9 @@ from ._bonn_io import (
     rotations_bytes,
     sampling_block_bytes,
 )
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 SIGNATURE = "!BDIF06R2!"
 HALF = np.dtype("<f2")
@@ -136,7 +139,7 @@ def _read_rows(
     return np.ascontiguousarray(out[:, :, :, ::-1] if flip else out)
 
 
-def read_bdi(r: BinaryReader, image_origin: str, fill: float = np.nan) -> Any:
+def read_bdi(r: BinaryReader, image_origin: str, fill: float = np.nan) -> xr.Dataset:
     """A BDI file (cursor after the signature) as a lazy ``btf`` dataset."""
     import dask
     import dask.array as da

@@ -39,11 +39,17 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..color_models import BONN_EPS, bonn_color_model, color_model_from_config, get_color_model
+from ..color_models import (
+    BONN_EPS,
+    ColorModel,
+    bonn_color_model,
+    color_model_from_config,
+    get_color_model,
+)
 from ..errors import FormatError, where
 from ._bonn_io import (
     SCALAR_DTYPES,
@@ -56,6 +62,10 @@ from ._bonn_io import (
     read_sampling_block,
     to_half_checked,
 )
+
+if TYPE_CHECKING:
+    import dask.array as da
+    import xarray as xr
 
 IMAGE_ORIGINS = ("top-left", "bottom-left")
 PVF_LEGACY_MAGIC = 301074
@@ -184,7 +194,7 @@ def _v_rows(
 
 def _lazy_v(
     sv: StoredSV, s64: np.ndarray, h: BonnHeader, image_origin: str, dtype: np.dtype
-) -> Any:
+) -> da.Array:
     """V (k, y, x) as a dask array that reads S*V from the file one block of rows at a time."""
     import dask
     import dask.array as da
@@ -211,7 +221,7 @@ def _spatial(v: np.ndarray, h: BonnHeader, image_origin: str) -> np.ndarray:
     return img[:, ::-1, :] if image_origin == "bottom-left" else img
 
 
-def _pad_components(v: Any, k_max: int) -> Any:
+def _pad_components(v: Any, k_max: int) -> np.ndarray | da.Array:
     """(k, y, x) -> (k_max, y, x) with zero components (lazy when ``v`` is a dask array)."""
     import dask.array as da
 
@@ -222,7 +232,7 @@ def _pad_components(v: Any, k_max: int) -> Any:
     return da.concatenate([da.asarray(v), zeros], axis=0)
 
 
-def _stack(groups: list[Any]) -> Any:
+def _stack(groups: list[Any]) -> np.ndarray | da.Array:
     import dask.array as da
 
     if all(isinstance(g, np.ndarray) for g in groups):
@@ -249,7 +259,7 @@ def _dataset(
     model: Any,
     attrs: dict[str, Any],
     mean: Any = None,
-) -> Any:
+) -> xr.Dataset:
     from ..schemas import btf_factors
 
     color_space = model.color_space
@@ -272,7 +282,7 @@ def _dataset(
     )
 
 
-def read_dfmf(r: BinaryReader, signature: str, image_origin: str) -> Any:
+def read_dfmf(r: BinaryReader, signature: str, image_origin: str) -> xr.Dataset:
     """A DFMF file (cursor after the signature) as a ``btf_factors`` dataset."""
     h = read_common_header(r, signature)
     n_max = r.u32("maximum component count")
@@ -340,7 +350,7 @@ def read_dfmf(r: BinaryReader, signature: str, image_origin: str) -> Any:
     return _dataset(h, U, S, V, rank, model, attrs)
 
 
-def read_fmf(r: BinaryReader, signature: str, image_origin: str) -> Any:
+def read_fmf(r: BinaryReader, signature: str, image_origin: str) -> xr.Dataset:
     """An FMF file as a one-group ``btf_factors`` dataset."""
     h = read_common_header(r, signature)
     header_version = 0
@@ -390,7 +400,7 @@ def _pvf_u_block(cs: np.ndarray, l0: int, l1: int) -> np.ndarray:
     return out.reshape((l1 - l0) * n_v * n_c, n_v * k)
 
 
-def read_pvf(r: BinaryReader, signature: str, image_origin: str) -> Any:
+def read_pvf(r: BinaryReader, signature: str, image_origin: str) -> xr.Dataset:
     """A PVF file (current or legacy) as one block-structured factorisation with a mean."""
     import dask
     import dask.array as da
@@ -471,7 +481,7 @@ def read_pvf(r: BinaryReader, signature: str, image_origin: str) -> Any:
 # --------------------------------------------------------------------------- writing
 
 
-def _model_of(ds: Any, file: Path) -> Any:
+def _model_of(ds: Any, file: Path) -> ColorModel:
     if "color_model" in ds.attrs:
         return color_model_from_config(ds.attrs["color_model"])
     by_space = {"linear_rgb": "rgb", "spectral": "rgb", "yuv": "yuv", "ycocg": "ycocg"}

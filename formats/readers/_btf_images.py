@@ -27,11 +27,14 @@ import re
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..errors import FormatError
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 KEYS = ("tl", "pl", "tv", "pv")
 _PATTERNS = {k: re.compile(rf"(?<![a-z]){k}(-?\d+(?:\.\d+)?)", re.IGNORECASE) for k in KEYS}
@@ -253,7 +256,7 @@ def grid_dataset(
     load_view: Callable[[tuple[str, ...]], np.ndarray],
     first: np.ndarray,
     attrs: Mapping[str, Any],
-) -> Any:
+) -> xr.Dataset:
     """A lazy ``btf`` dataset from a grid; ``load_view(members) -> (light, channel, y, x)``."""
     import dask
     import dask.array as da
@@ -328,7 +331,7 @@ def iter_images(ds: Any, pattern: str) -> Iterable[tuple[str, np.ndarray]]:
             yield image_name(pattern, lt[li], lp[li], vt[v], vp[v]), img
 
 
-def single_dataset(datasets: Mapping[str, Any], path: Path) -> Any:
+def single_dataset(datasets: Mapping[str, Any], path: Path) -> xr.Dataset:
     """The one dataset a single-BTF container holds."""
     if len(datasets) != 1:
         raise FormatError(

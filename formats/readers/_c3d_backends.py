@@ -245,7 +245,7 @@ def _load_ezc3d(path: Path) -> C3DContent:
         plates, plate_note = {}, f"force platforms not computed (ezc3d: {exc})"
     params = c["parameters"]
 
-    def get(group: str, name: str) -> Any:
+    def get(group: str, name: str) -> list[Any] | np.ndarray | None:
         try:
             value = params[group][name]["value"]
         except KeyError:
@@ -310,7 +310,7 @@ def _load_c3d(path: Path, raw: bytes | None = None) -> C3DContent:
         warnings.simplefilter("ignore")
         reader = c3d.Reader(fh)
 
-        def get(group: str, name: str) -> Any:
+        def get(group: str, name: str) -> list[Any] | np.ndarray | None:
             param = reader.get(f"{group}:{name}")
             if param is None:
                 return None

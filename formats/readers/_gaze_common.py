@@ -27,11 +27,14 @@ import io
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..errors import FormatError
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 #: Seconds per unit of a time column.
 TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
@@ -405,7 +408,7 @@ def event_variables(
     }
 
 
-def annotate_clocks(ds: Any, clocks: Mapping[str, Mapping[str, Any]]) -> Any:
+def annotate_clocks(ds: Any, clocks: Mapping[str, Mapping[str, Any]]) -> xr.Dataset:
     """Attach clock attributes (``rate_hz``, gaps, source, device ...) to ``time_<stream>``."""
     for stream, attrs in clocks.items():
         dim = f"time_{stream}"
@@ -438,7 +441,7 @@ def _values(value: Any) -> np.ndarray:
     return np.asarray(getattr(value, "values", value))
 
 
-def merge_trials(datasets: Sequence[Any], *, path: Path, **attrs: Any) -> Any:
+def merge_trials(datasets: Sequence[Any], *, path: Path, **attrs: Any) -> xr.Dataset:
     """Merge gaze datasets of one trial (e.g. motion capture + eye tracker) into one.
 
     Streams must have distinct clocks; ``event`` variables are concatenated

@@ -21,13 +21,16 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..errors import FormatError
 from ..registry import FileFormat, register
 from . import _gaze_common as common
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 REQUIRED_SIDECAR = ("SamplingFrequency", "StartTime", "Columns")
 
@@ -92,7 +95,7 @@ def read_physio(
     screen_size_m: Any = None,
     screen_resolution_px: Any = None,
     trial: str | None = None,
-) -> Any:
+) -> xr.Dataset:
     """Read a BIDS eye-tracking physio file into a ``gaze`` dataset (stream ``eye``)."""
     from ..schemas import gaze
 

@@ -38,13 +38,16 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..errors import FormatError
 from ..registry import FileFormat, register
 from . import _gaze_common as common
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 #: Metres per BVH length unit. ``cmu``: the CMU motion-capture database's BVH
 #: conversions, whose unit is the ASF "length 0.45" convention (1/0.45 inch).
@@ -295,7 +298,7 @@ def _world_positions_bvhio(path: Path, names: list[str], frames: int) -> np.ndar
     return out
 
 
-def read_bvh_trial(path: Path, *, units: str = "cm", trial: str | None = None) -> Any:
+def read_bvh_trial(path: Path, *, units: str = "cm", trial: str | None = None) -> xr.Dataset:
     """Read a BVH file into a ``gaze`` dataset (stream ``bvh``); see the module docstring."""
     from ..schemas import gaze
 

@@ -63,7 +63,7 @@ from __future__ import annotations
 import math
 import warnings
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -71,6 +71,10 @@ from ..errors import FormatError
 from ..registry import FileFormat, register
 from . import _gaze_common as common
 from ._c3d_backends import C3DContent, C3DHeader, load_c3d, read_header
+
+if TYPE_CHECKING:
+    import ezc3d
+    import xarray as xr
 
 __all__ = ["C3DContent", "C3DHeader", "load_c3d", "read_header", "read_c3d_trial", "write_c3d"]
 
@@ -88,7 +92,7 @@ def read_c3d_trial(
     eye_offset: float = 0.0,
     align_event: str | None = None,
     trial: str | None = None,
-) -> Any:
+) -> xr.Dataset:
     """Read a C3D trial (and optional eye-tracker files) into one ``gaze`` dataset.
 
     Parameters
@@ -322,7 +326,7 @@ def merge_eye(
     eye_offset: float,
     path: Path,
     align_event: str | None = None,
-) -> Any:
+) -> xr.Dataset:
     """Merge the streams of eye-tracker files into the trial ``ds`` (clocks shifted by offset).
 
     ``align_event``: an event label both the C3D file and each eye file hold
@@ -379,7 +383,7 @@ def read_c3d(path: Path, **options: Any) -> dict[str, Any]:
     return {f"/gaze/{ds.attrs['trial']}": ds}
 
 
-def c3d_from_dataset(ds: Any) -> Any:
+def c3d_from_dataset(ds: Any) -> ezc3d.c3d:
     """An ``ezc3d.c3d`` object holding a trial's markers, analog channels and events.
 
     Positions are written in millimetres (float storage); NaN samples get

@@ -38,13 +38,16 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..errors import FormatError
 from ..registry import FileFormat, register
 from . import _gaze_common as common
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 _EVENT_LABELS = {"EFIX": "fixation", "ESACC": "saccade", "EBLINK": "blink"}
 _TIME = re.compile(r"\d+(?:\.\d+)?\Z")
@@ -231,7 +234,7 @@ def read_eyelink(
     screen_size_m: Any = None,
     eye: str | None = None,
     trial: str | None = None,
-) -> Any:
+) -> xr.Dataset:
     """Read an EyeLink ASC file into a ``gaze`` dataset (stream ``eye``)."""
     from ..schemas import gaze
 

@@ -28,11 +28,14 @@ At least one of ``eye_pitch``/``eye_elevation`` must be mapped for the
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..errors import FormatError
 from ..registry import FileFormat, register
 from . import _gaze_common as common
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 DEFAULT_COLUMNS = {"time": "time", "eye_pitch": "eye_pitch"}
 ANGLE_KEYS = ("eye_pitch", "eye_elevation", "eye_yaw")
@@ -49,7 +52,7 @@ def read_gaze_table(
     rate_hz: float | None = None,
     device: str = "eye tracker (generic CSV)",
     trial: str | None = None,
-) -> Any:
+) -> xr.Dataset:
     """Read a generic gaze table into a ``gaze`` dataset.
 
     Parameters

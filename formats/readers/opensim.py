@@ -25,15 +25,18 @@ atomically.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..errors import FormatError
 from ..registry import FileFormat, register
 
+if TYPE_CHECKING:
+    import xarray as xr
 
-def _trial(path: Path, datasets: Any, group: str | None, need: str | None) -> Any:
+
+def _trial(path: Path, datasets: Any, group: str | None, need: str | None) -> xr.Dataset:
     """The one dataset holding ``need`` (``None``: any dataset with a ``time_*`` clock)."""
 
     def has(d: Any) -> bool:

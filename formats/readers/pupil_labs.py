@@ -29,13 +29,16 @@ time stamps (Pupil time, seconds) start at 0 at the first sample.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..errors import FormatError
 from ..registry import FileFormat, register
 from . import _gaze_common as common
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 NEON_TIME = "timestamp [ns]"
 CORE_TIME = "gaze_timestamp"
@@ -139,7 +142,7 @@ def read_neon(
     imu: str | Path | bool | None = None,
     blinks: str | Path | bool | None = None,
     trial: str | None = None,
-) -> Any:
+) -> xr.Dataset:
     """Read an Invisible/Neon ``gaze.csv`` (and its ``imu.csv``/``blinks.csv``) or an ``imu.csv``.
 
     Parameters
@@ -206,7 +209,7 @@ def read_neon(
     return common.annotate_clocks(ds, clocks)
 
 
-def read_core(path: Path, *, min_confidence: float = 0.6, trial: str | None = None) -> Any:
+def read_core(path: Path, *, min_confidence: float = 0.6, trial: str | None = None) -> xr.Dataset:
     """Read a Pupil Core ``gaze_positions.csv`` export.
 
     Eye pitch comes from ``gaze_point_3d`` in scene-camera coordinates
