@@ -93,7 +93,7 @@ def region_rmse(
     *,
     max_bytes: int = 64 * 2**20,
     with_bias: bool = False,
-) -> Any:
+) -> float | list[float] | tuple[float | list[float], np.ndarray]:
     """Eq. 11 of ``U @ Z`` against the stored BTF in ``region``, one pass over its blocks.
 
     Parameters

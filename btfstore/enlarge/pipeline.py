@@ -31,7 +31,7 @@ import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from cgstore.formats import store
@@ -48,6 +48,9 @@ from .texture_optimisation import (
     TextureOptimisationResult,
     texture_optimisation,
 )
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 #: Views (light x view pairs) of Dome I, for which the paper chose lambda = 20 000.
 DOME1_VIEWS = 151 * 151
@@ -124,7 +127,7 @@ class EnlargementResult:
         }
 
 
-def factors_dataset(result: EnlargementResult, Z: np.ndarray | None = None) -> Any:
+def factors_dataset(result: EnlargementResult, Z: np.ndarray | None = None) -> xr.Dataset:
     """The ``btf_factors`` dataset of ``U_S`` and a synthesised Sigma V^T (default the final)."""
     from cgstore.formats.color_models import color_model_from_config
     from cgstore.formats.schemas import btf_factors

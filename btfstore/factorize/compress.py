@@ -21,7 +21,7 @@ import json
 import os
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from cgstore.formats.errors import ParameterError, where
@@ -30,6 +30,9 @@ from cgstore.formats.progress import Progress, ProgressEvent, notify
 from .empca import SVDResult, empca
 from .matrix import BTFMatrix
 from .merge import merged_svd
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 #: The paper's ranks for (log Y, U/Y, V/Y).
 PAPER_RANKS = (200, 100, 100)
@@ -65,7 +68,7 @@ class CompressionReport:
         return asdict(self)
 
 
-def _source_metadata(path: str | os.PathLike, group: str) -> Any:
+def _source_metadata(path: str | os.PathLike, group: str) -> xr.Dataset:
     from cgstore.formats import store
 
     ds = store.open_dataset(path, group, decode=False)

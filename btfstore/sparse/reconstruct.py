@@ -30,7 +30,7 @@ import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from cgstore.formats.color_models import color_model_from_config
@@ -47,6 +47,9 @@ from .solve import (
     lstsq,
     pseudo_inverse,
 )
+
+if TYPE_CHECKING:
+    import dask.array as da
 
 __all__ = [
     "DEFAULT_RCOND",
@@ -556,7 +559,7 @@ def _lazy_rows(
     shape_of: Callable[[int, int], tuple[int, ...]],
     extra: tuple,
     progress: Progress | None,
-) -> Any:
+) -> da.Array:
     """A dask array of the row blocks, concatenated along the texel-row axis (axis -2)."""
     import dask
     import dask.array as da

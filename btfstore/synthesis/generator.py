@@ -25,13 +25,16 @@ surface normal; azimuth ``phi`` turns from +x towards +y.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numba
 import numpy as np
 from cgstore.btfstore.sampling import Sampling, dome1
 
 from .materials import Material, make_material
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 #: Soft shadow edge [texels of height]: visibility ramps from 0 to 1 over this clearance.
 SHADOW_SOFTNESS = 0.5
@@ -332,7 +335,7 @@ def generated_btf(
     rows_per_block: int = 4,
     shadows: bool = True,
     **params: Any,
-) -> Any:
+) -> xr.Dataset:
     """A ``btf`` dataset whose reflectance is rendered lazily, block by block (a dask array).
 
     Parameters
