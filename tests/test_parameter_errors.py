@@ -1,5 +1,5 @@
-"""Bad arguments to the BTF library raise ParameterError (not SchemaError) with a message naming
-what was expected; SchemaError stays for datasets that violate their schema."""
+"""Bad arguments to the BTF and simulation libraries raise ParameterError (not SchemaError) with a
+message naming what was expected; SchemaError stays for datasets that violate their schema."""
 
 from __future__ import annotations
 
@@ -58,6 +58,51 @@ def _if_exists(tmp_path):
     store.write_dataset(tmp_path / "s.h5", "btf/x", sample_btf(), if_exists="always")
 
 
+def _sph_dim():
+    from cgstore.sims.sph.solver import SolverSettings
+
+    SolverSettings(dim=4)
+
+
+def _sph_clamp():
+    from cgstore.sims.sph.solver import SolverSettings
+
+    SolverSettings(pressure_clamp="sometimes")
+
+
+def _kernel_dim():
+    from cgstore.sims.sph.kernels import cubic_sigma
+
+    cubic_sigma(1.0, 5)
+
+
+def _head_markers():
+    from cgstore.sims.gaze.bodypoints import parse_head_markers
+
+    parse_head_markers("LFHD,LBHD")
+
+
+def _cycle_kind():
+    import xarray as xr
+    from cgstore.sims.gaze.gait import trial_cycles
+
+    trial_cycles(xr.Dataset(), kind="stride", source="guess")
+
+
+def _rigid_fit():
+    from cgstore.sims.gaze.headpose import rigid_body_pitch
+
+    rigid_body_pitch(np.zeros((5, 2, 3)), 2)
+
+
+def _resample_clock():
+    import xarray as xr
+    from cgstore.sims.gaze.pipeline import resample_onto
+
+    ds = xr.Dataset({"eye_pitch": ("time_eye", np.zeros(3))}, coords={"time_eye": np.arange(3.0)})
+    resample_onto(ds, "eye_pitch", "time_mocap")
+
+
 CASES = [
     (_region, r"--sample-region must have 4 values x0,y0,w,h, got '1,2,3'"),
     (_ranks, r"ranks must be integers separated by commas, got '200,a'"),
@@ -67,6 +112,13 @@ CASES = [
     (_lambda, r"texture optimisation: lambda must be finite and >= 0, got -1.0"),
     (_recipe, r"no generator recipe for class 'plastic'; choose from"),
     (_if_exists, r"if_exists='always'; expected one of fail, replace_group, replace_file"),
+    (_sph_dim, r"dim must be 1, 2 or 3, got 4"),
+    (_sph_clamp, r"pressure_clamp must be one of \["),
+    (_kernel_dim, r"dimension must be 1, 2 or 3, got 5"),
+    (_head_markers, r"head markers 'LFHD,LBHD': expected FRONT/BACK pairs"),
+    (_cycle_kind, r"cycle source 'guess': expected auto, events, stored or detect"),
+    (_rigid_fit, r"a rigid-body head fit needs three or more markers, got \(2,\)"),
+    (_resample_clock, r"trial has no clock 'time_mocap'; clocks: \['time_eye'\]"),
 ]
 
 

@@ -350,10 +350,10 @@ def normalise_command(
         clock, values, _, _ = head_pitch(ds, head_markers=head_markers)
         units = "rad"
     else:
-        from cgstore.formats.errors import SchemaError
+        from cgstore.formats.errors import ParameterError
 
         if variable not in ds or not str(ds[variable].dims[0]).startswith("time_"):
-            raise SchemaError(f"{group}: no stream variable {variable!r}")
+            raise ParameterError(f"{group}: no stream variable {variable!r}")
         clock, values = str(ds[variable].dims[0]), ds[variable].values
         units = str(ds[variable].attrs.get("units", ""))
     cycles, used = gait.trial_cycles(ds, kind=kind)

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from cgstore.formats.errors import SchemaError
+from cgstore.formats.errors import ParameterError, SchemaError
 
 #: Head-marker presets: (front, back) pairs, normalised names.
 HEAD_PRESETS: dict[str, tuple[tuple[str, str], ...]] = {
@@ -85,7 +85,7 @@ class Points:
             if found is None:
                 shown = ", ".join(self.labels[:40]) + (" ..." if len(self.labels) > 40 else "")
                 who = f" of subject {self.subject!r}" if self.subject else ""
-                raise SchemaError(f"no {self.kind} {label!r}{who}; {self.kind}s: {shown}")
+                raise ParameterError(f"no {self.kind} {label!r}{who}; {self.kind}s: {shown}")
             label = found
         return np.asarray(self.positions[:, self.labels.index(label)], dtype=np.float64)
 
@@ -127,7 +127,7 @@ def points(ds: Any, subject: str | None = None) -> Points:
         if subject is None:
             subject = max(groups, key=lambda s: (_subject_score(groups[s]), len(groups[s])))
         elif subject not in groups:
-            raise SchemaError(
+            raise ParameterError(
                 f"trial {ds.attrs.get('trial', '?')!r}: no subject {subject!r}; subjects "
                 f"(label prefixes): {', '.join(repr(s) for s in groups)}"
             )
@@ -188,11 +188,11 @@ def parse_head_markers(text: str | Sequence[str]) -> tuple[list[tuple[str, str]]
         for t in items:
             f, b = (s.strip() for s in t.split("/", 1))
             if not f or not b:
-                raise SchemaError(f"head markers {t!r}: expected FRONT/BACK")
+                raise ParameterError(f"head markers {t!r}: expected FRONT/BACK")
             pairs.append((f, b))
         return pairs, []
     if any("/" in t for t in items) or len(items) < 3:
-        raise SchemaError(
+        raise ParameterError(
             f"head markers {text!r}: expected FRONT/BACK pairs (LFHD/LBHD,RFHD/RBHD) or "
             "three or more marker names for a rigid-body fit"
         )
@@ -215,7 +215,7 @@ def foot_landmarks(
     if names:
         names = list(names)
         if len(names) not in (2, 4):
-            raise SchemaError(
+            raise ParameterError(
                 f"foot markers {names}: expected LEFT_HEEL,RIGHT_HEEL[,LEFT_TOE,RIGHT_TOE]"
             )
         for k, side in enumerate(sides):
@@ -247,7 +247,7 @@ def _pelvis_names() -> set[str]:
 
 
 def _missing(pts: Points, name: str) -> str:
-    raise SchemaError(
+    raise ParameterError(
         f"no {pts.kind} {name!r}"
         + (f" of subject {pts.subject!r}" if pts.subject else "")
         + f"; {pts.kind}s: {', '.join(pts.labels[:40])}"

@@ -18,7 +18,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from cgstore.formats.errors import NumericalError, SchemaError
+from cgstore.formats.errors import NumericalError, ParameterError, SchemaError
 from scipy.signal import find_peaks
 
 from .model import Cycles
@@ -229,7 +229,7 @@ def trial_cycles(
     stored cycles, else detection. ``subject``: label prefix of the walker.
     """
     if source not in ("auto", "events", "stored", "detect"):
-        raise SchemaError(f"cycle source {source!r}: expected auto, events, stored or detect")
+        raise ParameterError(f"cycle source {source!r}: expected auto, events, stored or detect")
     has_stored = "cycle_start" in ds and "cycle_end" in ds
     if source == "stored" or (
         source == "auto"
@@ -254,7 +254,7 @@ def trial_cycles(
     elif kind == "stride":
         cycles = stride_cycles(strikes, foot)
     else:
-        raise SchemaError(f"cycle kind {kind!r}: expected step or stride")
+        raise ParameterError(f"cycle kind {kind!r}: expected step or stride")
     if cycles.start.size == 0:
         raise NumericalError(f"no complete {kind} cycle in the trial (heel strikes from {used})")
     return cycles, used

@@ -23,7 +23,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from cgstore.formats.errors import NumericalError, SchemaError
+from cgstore.formats.errors import NumericalError, ParameterError, SchemaError
 
 from . import bodypoints
 from .signals import mean_pair_pitch, pitch_of_vectors
@@ -75,7 +75,7 @@ def rigid_body_pitch(
     """
     tracks = np.asarray(tracks, dtype=np.float64)
     if tracks.ndim != 3 or tracks.shape[1] < 3:
-        raise SchemaError(
+        raise ParameterError(
             f"a rigid-body head fit needs three or more markers, got {tracks.shape[1:2]}"
         )
     seen = np.all(np.isfinite(tracks), axis=2)  # (time, marker)

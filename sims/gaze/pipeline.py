@@ -7,7 +7,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from cgstore.formats.errors import NumericalError, SchemaError
+from cgstore.formats.errors import NumericalError, ParameterError, SchemaError
 
 from . import fit, gait, headpose, signals
 from .model import DEG
@@ -31,7 +31,7 @@ def head_pitch(
     """
     sources = ("stored", "markers", "bvh", "imu")
     if source not in ("auto", *sources):
-        raise SchemaError(
+        raise ParameterError(
             f"head-pitch source {source!r}: expected auto, stored, markers, bvh or imu"
         )
     if source == "auto":
@@ -171,7 +171,7 @@ def strike_check(
         return {}
     try:
         detected = gait.detect_heel_strikes(ds, foot_markers=foot_markers, subject=subject)
-    except (SchemaError, NumericalError) as exc:
+    except (SchemaError, ParameterError, NumericalError) as exc:
         return {"detection": f"not possible: {exc}"}
     return gait.compare_strikes(gait.strikes_from_events(ds), detected)
 
@@ -203,7 +203,7 @@ def add_foot_heights(
     pts = bodypoints.points(ds, subject)
     try:
         heels, toes, _ = bodypoints.foot_landmarks(pts, foot_markers)
-    except SchemaError:
+    except (SchemaError, ParameterError):
         return ds
     up = bodypoints.vertical_axis(pts)
     new = {}
@@ -247,12 +247,12 @@ def resample_onto(
     [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0]
     """
     if variable not in ds:
-        raise SchemaError(f"trial {ds.attrs.get('trial', '?')!r}: no variable {variable!r}")
+        raise ParameterError(f"trial {ds.attrs.get('trial', '?')!r}: no variable {variable!r}")
     dims = ds[variable].dims
     if len(dims) != 1 or not str(dims[0]).startswith("time_"):
-        raise SchemaError(f"{variable!r} must be a 1-D stream variable, has dims {dims}")
+        raise ParameterError(f"{variable!r} must be a 1-D stream variable, has dims {dims}")
     if onto not in ds.dims:
-        raise SchemaError(
+        raise ParameterError(
             f"trial has no clock {onto!r}; clocks: {[d for d in ds.dims if d.startswith('time_')]}"
         )
     source = str(dims[0])

@@ -12,7 +12,7 @@ import json
 from typing import Any
 
 import numpy as np
-from cgstore.formats.errors import NumericalError, SchemaError
+from cgstore.formats.errors import NumericalError, ParameterError
 
 
 def _history(attrs: dict[str, Any]) -> list[dict[str, Any]]:
@@ -35,10 +35,10 @@ def _record(ds: Any, variable: str, values: np.ndarray, step: dict[str, Any]) ->
 
 def _stream(ds: Any, variable: str) -> tuple[str, np.ndarray, np.ndarray]:
     if variable not in ds:
-        raise SchemaError(f"trial {ds.attrs.get('trial', '?')!r}: no variable {variable!r}")
+        raise ParameterError(f"trial {ds.attrs.get('trial', '?')!r}: no variable {variable!r}")
     dim = str(ds[variable].dims[0])
     if not dim.startswith("time_"):
-        raise SchemaError(f"{variable!r} is not a stream variable (first dimension {dim!r})")
+        raise ParameterError(f"{variable!r} is not a stream variable (first dimension {dim!r})")
     return dim, np.asarray(ds[dim].values, np.float64), np.asarray(ds[variable].values, float)
 
 

@@ -10,7 +10,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from cgstore.formats.errors import NumericalError, SchemaError
+from cgstore.formats.errors import NumericalError, ParameterError, SchemaError
 
 HEAD_PAIRS = (("LFHD", "LBHD"), ("RFHD", "RBHD"))
 FOOT_MARKERS = ("LHEE", "RHEE", "LTOE", "RTOE")
@@ -20,7 +20,7 @@ def marker_track(ds: Any, name: str) -> np.ndarray:
     """Trajectory ``(time_mocap, 3)`` of marker ``name`` (float64, NaN where missing)."""
     labels = [str(m) for m in ds["marker"].values]
     if name not in labels:
-        raise SchemaError(
+        raise ParameterError(
             f"trial {ds.attrs.get('trial', '?')!r}: no marker {name!r}; markers: "
             f"{', '.join(labels[:40])}{' ...' if len(labels) > 40 else ''}"
         )

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 
+from cgstore.formats.errors import ParameterError
 from numba import njit
 
 #: Regularisation of the Laplacian approximation: ``eta^2 = ETA2 * h^2``.
@@ -36,7 +37,7 @@ def cubic_sigma(h: float, dim: int) -> float:
         return 40.0 / (7.0 * math.pi * h * h)
     if dim == 3:
         return 8.0 / (math.pi * h**3)
-    raise ValueError(f"dimension must be 1, 2 or 3, got {dim}")
+    raise ParameterError(f"dimension must be 1, 2 or 3, got {dim}")
 
 
 @njit(cache=True, inline="always")

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numba
 import numpy as np
-from cgstore.formats.errors import NumericalError
+from cgstore.formats.errors import NumericalError, ParameterError
 
 from .boundary import boundary_volumes
 from .forces import CLAMPS, accelerations, density_pressure
@@ -135,13 +135,13 @@ class SolverSettings:
 
     def __post_init__(self) -> None:
         if self.dim not in (1, 2, 3):
-            raise ValueError(f"dim must be 1, 2 or 3, got {self.dim}")
+            raise ParameterError(f"dim must be 1, 2 or 3, got {self.dim}")
         if self.density_model not in ("mass", "contrast"):
-            raise ValueError("density_model must be 'mass' or 'contrast'")
+            raise ParameterError("density_model must be 'mass' or 'contrast'")
         if self.pressure_clamp not in CLAMPS:
-            raise ValueError(f"pressure_clamp must be one of {sorted(CLAMPS)}")
+            raise ParameterError(f"pressure_clamp must be one of {sorted(CLAMPS)}")
         if self.heat_model not in HEAT_MODELS:
-            raise ValueError(f"heat_model must be one of {HEAT_MODELS}")
+            raise ParameterError(f"heat_model must be one of {HEAT_MODELS}")
 
     @property
     def axes(self) -> list[int]:

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 import pytest
-from cgstore.formats.errors import SchemaError
+from cgstore.formats.errors import ParameterError, SchemaError
 from cgstore.formats.readers.bvh import read_bvh_trial
 from cgstore.formats.readers.c3d import read_c3d_trial
 from cgstore.formats.schemas import gaze
@@ -102,7 +102,7 @@ def test_qualisys_preset_with_subject_prefix_and_a_second_object():
     assert clock == "time_mocap" and how["preset"] == "qualisys" and how["up_axis"] == "Z"
     assert how["markers"] == "Anna:L_HDF/Anna:L_HDB,Anna:R_HDF/Anna:R_HDB"
     np.testing.assert_allclose(got, pitch, atol=2e-6)
-    with pytest.raises(SchemaError, match="no subject 'Bob'; subjects .*'Anna', 'box'"):
+    with pytest.raises(ParameterError, match="no subject 'Bob'; subjects .*'Anna', 'box'"):
         bodypoints.points(ds, "Bob")
 
 
@@ -122,9 +122,9 @@ def test_head_markers_option_forms():
     assert how["method"] == "pairs" and how["preset"] == "user"
     np.testing.assert_allclose(got, pitch, atol=2e-6)
     for bad in ("L_HDF,L_HDB", "L_HDF/L_HDB,R_HDF"):
-        with pytest.raises(SchemaError, match="FRONT/BACK pairs"):
+        with pytest.raises(ParameterError, match="FRONT/BACK pairs"):
             headpose.head_pitch(ds, head_markers=bad)
-    with pytest.raises(SchemaError, match="no marker 'NOPE'"):
+    with pytest.raises(ParameterError, match="no marker 'NOPE'"):
         headpose.head_pitch(ds, head_markers="NOPE/L_HDB")
 
 
@@ -145,7 +145,7 @@ def test_foot_markers_option_and_its_errors():
         gait.detect_heel_strikes(ds)
     strikes = gait.detect_heel_strikes(ds, foot_markers=["LeftHeelThing", "RightHeelThing"])
     np.testing.assert_allclose(strikes["right"], [0.25, 1.25, 2.25, 3.25], atol=0.011)
-    with pytest.raises(SchemaError, match="no marker 'L_NOPE'"):
+    with pytest.raises(ParameterError, match="no marker 'L_NOPE'"):
         gait.detect_heel_strikes(ds, foot_markers=["L_NOPE", "RightHeelThing"])
 
 

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from cgstore.formats.errors import NumericalError, SchemaError
+from cgstore.formats.errors import NumericalError, ParameterError, SchemaError
 from cgstore.formats.readers.c3d import read_c3d_trial
 from cgstore.formats.readers.pupil_labs import read_neon
 from cgstore.formats.schemas import gaze
@@ -89,7 +89,7 @@ def test_step_and_stride_cycles(pig):
     np.testing.assert_allclose(strides.start, [0.06, 1.07, 2.10], atol=1e-6)
     detected, src = gait.trial_cycles(pig, kind="step", source="detect")
     assert src == "detected" and detected.start.size >= 3
-    with pytest.raises(SchemaError, match="expected step or stride"):
+    with pytest.raises(ParameterError, match="expected step or stride"):
         gait.trial_cycles(pig, kind="hop")
 
 
@@ -150,7 +150,7 @@ def test_resample_onto_stores_the_method_and_keeps_the_original():
     k = 1000
     nearest = np.argmin(np.abs(t_eye - t_imu[k]))
     assert float(new.values[k]) == pytest.approx(float(ds.eye_pitch.values[nearest]))
-    with pytest.raises(SchemaError, match="trial has no clock 'time_mocap'"):
+    with pytest.raises(ParameterError, match="trial has no clock 'time_mocap'"):
         resample_onto(ds, "eye_pitch", "time_mocap")
 
 
