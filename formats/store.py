@@ -423,19 +423,22 @@ def _encode_half(ds: Any, half: str, location: str) -> xr.Dataset:
 class StoreWriter:
     """Writes validated datasets into an open store file (see :func:`create`)."""
 
-    def __init__(self, h5nc: Any, path: Path, work_path: Path | None = None) -> None:
+    def __init__(
+        self, h5nc: Any, path: Path, work_path: Path | None = None, libver: Libver = None
+    ) -> None:
         self._file = h5nc
         self.path = path
         self._work_path = work_path or path
+        self._libver = libver
 
     def _delete_group(self, group: str) -> None:
-        import h5netcdf
         import h5py
 
         self._file.close()
         with h5py.File(self._work_path, "a") as f:
             del f[group]
-        self._file = h5netcdf.File(self._work_path, "a")
+        # reopened with the same format bounds (a SWMR store keeps its HDF5 1.10 objects)
+        self._file = _open_h5netcdf(self._work_path, "a", self._libver)
 
     def _group(self, group: str, *, replace: bool) -> h5netcdf.Group:
         parts = [p for p in group.strip("/").split("/") if p]
@@ -666,7 +669,7 @@ def _open_h5netcdf(path: Path, mode: str, libver: Libver = None) -> h5netcdf.Fil
 @contextlib.contextmanager
 def _writer(work_path: Path, path: Path, mode: str, libver: Libver = None) -> Iterator[StoreWriter]:
     """A :class:`StoreWriter` on ``work_path`` (``path`` in messages), closed on exit."""
-    writer = StoreWriter(_open_h5netcdf(work_path, mode, libver), path, work_path)
+    writer = StoreWriter(_open_h5netcdf(work_path, mode, libver), path, work_path, libver)
     try:
         yield writer
     finally:
@@ -704,13 +707,16 @@ def create(
 
 
 @contextlib.contextmanager
-def update(path: str | os.PathLike) -> Iterator[StoreWriter]:
-    """Add or replace datasets of an existing store atomically (works on a copy)."""
+def update(path: str | os.PathLike, *, libver: Libver = None) -> Iterator[StoreWriter]:
+    """Add or replace datasets of an existing store atomically (works on a copy).
+
+    ``libver``: format bounds of the objects written (see :func:`create`).
+    """
     path = Path(path)
     if path.exists():
         open_h5(path).close()  # refuse a damaged or foreign file before copying it
     mode = "a" if path.exists() else "w"
-    with atomic_file(path, copy_existing=True) as tmp, _writer(tmp, path, mode) as st:
+    with atomic_file(path, copy_existing=True) as tmp, _writer(tmp, path, mode, libver) as st:
         yield st
 
 

@@ -70,6 +70,81 @@ def create(path: str | os.PathLike, *, overwrite: bool = False) -> Iterator[stor
         yield st
 
 
+def is_swmr_format(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is an HDF5 file with a version 3 superblock (the format SWMR needs).
+
+    The superblock version is fixed when a file is created: a store written in
+    the default (HDF5 1.8) format cannot become SWMR-capable in place.
+    """
+    with open(path, "rb") as fh:
+        head = fh.read(9)
+    return len(head) == 9 and head[:8] == SIGNATURE and head[8] >= 3
+
+
+def write_dataset(
+    path: str | os.PathLike,
+    group: str,
+    ds: Any,
+    *,
+    if_exists: str = "fail",
+    chunks: Mapping[str, int] | None = None,
+) -> str:
+    """Write ``ds`` as ``group`` of a new or existing SWMR store (``if_exists`` as in
+    :func:`cgstore.formats.store.write_dataset`), atomically.
+
+    ``"replace_group"`` (the CLI's ``--force``) keeps every other group of the
+    store. An existing SWMR-format store (:func:`is_swmr_format`) is updated
+    on a copy: other groups are copied byte for byte and a SWMR writer never
+    touches them. A store in the default format can hold no SWMR dataset
+    (its superblock cannot change): it is recreated when ``group`` is all it
+    holds, and refused with a :class:`StoreError` naming its other groups
+    otherwise, instead of deleting them.
+
+    Returns
+    -------
+    str
+        The group written (``"/particles/x"`` form).
+    """
+    from .errors import ParameterError
+
+    if if_exists not in store.IF_EXISTS:
+        raise ParameterError(
+            f"{path}: if_exists={if_exists!r}; expected one of {', '.join(store.IF_EXISTS)}"
+        )
+    path = Path(path)
+    group = "/" + group.strip("/")
+    replace = if_exists != "fail"
+    if if_exists == "replace_file" or not path.exists():
+        ctx = create(path, overwrite=path.exists())
+    elif not store.is_hdf5(path):
+        if not replace:
+            raise StoreError(
+                f"{path}: already exists and is not an HDF5 store; pass --force to replace it"
+            )
+        ctx = create(path, overwrite=True)
+    else:
+        found = [d.group for d in store.list_datasets(path)]
+        if group in found and not replace:
+            raise StoreError(
+                f"{where(path, group)}: group already exists; pass --force to "
+                "replace it (other groups are kept)"
+            )
+        others = [g for g in found if g != group]
+        if is_swmr_format(path):
+            ctx = store.update(path, libver=SWMR_LIBVER)
+        elif not others and replace:
+            ctx = create(path, overwrite=True)
+        else:
+            kept = f"its groups {', '.join(others)}" if others else "it"
+            raise StoreError(
+                f"{path}: not in the HDF5 1.10 (SWMR) file format, so a SWMR dataset cannot "
+                f"be added and keep {kept}; write the SWMR run to a new file"
+            )
+    with ctx as st:
+        st.write_dataset(group, ds, chunks=chunks, replace=replace)
+    return group
+
+
 def is_lock_error(exc: BaseException) -> bool:
     """Whether ``exc`` says another process holds the HDF5 file lock."""
     text = str(exc).lower()

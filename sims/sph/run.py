@@ -259,7 +259,8 @@ def run_scene(
         Dataset group; default ``particles/<scene name>``.
     overwrite
         Replace ``group`` if the store holds it (other groups are kept; with
-        ``swmr`` the file is recreated).
+        ``swmr`` a store in the default format holding other groups is refused,
+        see :func:`cgstore.formats.swmr.write_dataset`).
     progress
         Progress bar on stderr (terminals only).
     max_frames

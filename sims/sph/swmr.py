@@ -37,13 +37,18 @@ when_unlocked = _swmr.when_unlocked
 
 
 def create_store(path: Path, group: str, ds: Any, *, overwrite: bool) -> None:
-    """Create the run store in the SWMR format, with its checkpoint record, atomically."""
+    """Write the run group in the SWMR format, with its checkpoint record, atomically.
+
+    ``overwrite`` replaces ``group`` and keeps the store's other groups, or
+    refuses with a :class:`StoreError` where the store's format cannot hold
+    them beside a SWMR run (see :func:`cgstore.formats.swmr.write_dataset`).
+    """
     ds = ds.copy()
     # a netCDF variable on the schema's dimensions, so every netCDF reader still opens it
     shape = (ds.sizes["particle"], ds.sizes["space"])
     ds["checkpoint_record"] = (("particle", "space"), record_array(ds.attrs["checkpoint"], shape))
-    with _swmr.create(path, overwrite=overwrite) as st:
-        st.write_dataset(group, ds, chunks={"frame": 1})
+    if_exists = "replace_group" if overwrite else "fail"
+    _swmr.write_dataset(path, group, ds, if_exists=if_exists, chunks={"frame": 1})
 
 
 def record_array(text: str, shape: tuple[int, int], where_: str = "") -> np.ndarray:
