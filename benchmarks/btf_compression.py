@@ -51,7 +51,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import subprocess
 import sys
 import time
@@ -62,44 +61,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from _memory import PeakRSS, peak_rss_mb, rss_mb  # noqa: E402
 from _report import RESULTS, markdown_table, save  # noqa: E402
 
 GROUP = "btf/bench"
 #: BLAS and dask threads per method (set by --threads; children read CGSTORE_BENCH_THREADS).
 THREADS = int(os.environ.get("CGSTORE_BENCH_THREADS", "1"))
-
-
-def _rss_mb() -> float:
-    """Current resident set size [MB] (Linux /proc; falls back to the peak)."""
-    try:
-        with open("/proc/self/statm") as fh:
-            return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
-    except OSError:
-        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-
-
-class _PeakRSS:
-    """Samples the current RSS every few milliseconds in a thread; ``peak`` in MB."""
-
-    def __init__(self, interval_s: float = 0.005) -> None:
-        import threading
-
-        self.peak = _rss_mb()
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, args=(interval_s,), daemon=True)
-
-    def _run(self, interval_s: float) -> None:
-        while not self._stop.wait(interval_s):
-            self.peak = max(self.peak, _rss_mb())
-
-    def __enter__(self) -> _PeakRSS:
-        self._thread.start()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self._stop.set()
-        self._thread.join()
-        self.peak = max(self.peak, _rss_mb())
 
 
 def make_data(path: Path, *, quick: bool, size: int | None, seed: int = 0) -> None:
@@ -184,8 +151,8 @@ def _run_once(path: str, method: str, k: int, params: dict[str, Any]) -> dict[st
     import gc
 
     gc.collect()
-    base = _rss_mb()
-    sampler = _PeakRSS().__enter__()
+    base = rss_mb()
+    sampler = PeakRSS().__enter__()
     t0 = time.perf_counter()
     U = None
     passes: Any = 1
@@ -272,7 +239,7 @@ def _run_once(path: str, method: str, k: int, params: dict[str, Any]) -> dict[st
         "rss_peak_mb": peak,
         "rss_delta_mb": peak - base,
         "beyond_factors_mb": peak - base - (n + m) * k * 8 / 2**20,
-        "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "maxrss_mb": peak_rss_mb(),
         "passes": passes,
     }
     if U is not None:

@@ -32,11 +32,8 @@ reconstructions, 20x absolute difference) for one (light, view) pair.
 from __future__ import annotations
 
 import argparse
-import os
-import resource
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -45,43 +42,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from _memory import PeakRSS  # noqa: E402
 from _report import RESULTS, markdown_table, save  # noqa: E402
 
 NAME = "btf_sparse"
-
-
-def _rss_mb() -> float:
-    try:
-        with open("/proc/self/statm") as fh:
-            return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
-    except OSError:
-        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-
-
-class Phase:
-    """Wall time [s] and peak RSS [MB] (sampled every 5 ms) of a block of code."""
-
-    def __init__(self) -> None:
-        self.peak = 0.0
-        self.seconds = 0.0
-        self._stop = threading.Event()
-
-    def _run(self) -> None:
-        while not self._stop.wait(0.005):
-            self.peak = max(self.peak, _rss_mb())
-
-    def __enter__(self) -> Phase:
-        self.peak = _rss_mb()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-        self._t0 = time.perf_counter()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.seconds = time.perf_counter() - self._t0
-        self._stop.set()
-        self._thread.join()
-        self.peak = max(self.peak, _rss_mb())
 
 
 def _pct(x: float | None) -> str | float:
@@ -145,7 +109,7 @@ def table2_row(cls, entry, models, ns, steps, seed, timings) -> tuple[dict[str, 
         row[f"{label} proj"] = _pct(projection_error(model, entry, k))
         pm = plan_for_model(m, device="pmap7")
         rnd = random_plan(pm.n_samples, n_light=m.n_light, n_view=m.n_view, seed=seed)
-        with Phase() as ph:
+        with PeakRSS() as ph:
             opt = plan_for_model(m, pm.n_samples, device="free", steps=steps, seed=seed)
         timings.append(
             {
@@ -168,7 +132,7 @@ def table2_row(cls, entry, models, ns, steps, seed, timings) -> tuple[dict[str, 
 
             plan.kappa = model_kappa(m, plan)
             try:
-                with Phase() as ph:
+                with PeakRSS() as ph:
                     err = reconstruction_error(m, entry.path, entry.group, plan=plan, dtype=DTYPE)
                 row[f"{label} {name}"] = _pct(err)
                 if name == "optimised":
@@ -245,7 +209,7 @@ def kappa_methods(label, model, ns, steps, seed) -> list[dict[str, Any]]:
 
     rows = []
     for method in ("dense", "woodbury", "spectral"):
-        with Phase() as ph:
+        with PeakRSS() as ph:
             plan = plan_for_model(model, ns, steps=steps, seed=seed, kappa_method=method)
         r = plan.report
         rows.append(
@@ -475,7 +439,7 @@ def main(argv: list[str] | None = None) -> int:
         f"{len(sampling)}^2 directions, {size}x{size} texels, p={args.patch}",
         flush=True,
     )
-    with Phase() as ph:
+    with PeakRSS() as ph:
         db = generate_database(
             work / "db.h5",
             classes,
@@ -508,7 +472,7 @@ def main(argv: list[str] | None = None) -> int:
         members = train.cluster(cls)
         models = []
         for p in (1, args.patch):
-            with Phase() as ph:
+            with PeakRSS() as ph:
                 models.append(
                     fit_cluster(
                         members,
@@ -557,7 +521,7 @@ def main(argv: list[str] | None = None) -> int:
                 m, _, opt, _ = plans[label]
                 kappa_rows += kappa_methods(label, m, pm_count, max(50, steps // 10), args.seed)
                 meas = stored_measurement(entry.path, entry.group, m, opt)
-                with Phase() as ph:
+                with PeakRSS() as ph:
                     rep = reconstruct(m, meas, work / f"rec_{label}.h5", plan=opt, overwrite=True)
                 timings.append(
                     {

@@ -49,6 +49,7 @@ import numpy as np
 
 _HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(_HERE))
+from _memory import peak_rss_mb  # noqa: E402
 from _report import RESULTS, markdown_table, save  # noqa: E402
 from _retrieval_protocol import evaluation_tables, faithfulness  # noqa: E402
 
@@ -118,12 +119,6 @@ def _timeit(fn, repeats: int) -> tuple[float, float, float, object]:
         float(np.median(cpu)) * 1e3,
         out,
     )
-
-
-def _peak_rss_gib() -> float:
-    import resource
-
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20  # KiB on Linux
 
 
 def synthetic_store(path: Path, base: dict, n: int, seed: int, chunk: int = 2048) -> float:
@@ -346,7 +341,7 @@ def latency(index: Path, tmp: Path, sizes: list[int], repeats: int, seed: int) -
         "stores": stores,
         "query_active_cells": active,
         "faiss": "present" if faiss is not None else f"rows skipped: {FAISS_NOTE}",
-        "peak_rss_GiB": _peak_rss_gib(),
+        "peak_rss_GiB": peak_rss_mb() / 1024.0,
     }
 
 

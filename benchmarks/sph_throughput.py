@@ -24,7 +24,6 @@ import argparse
 import json
 import os
 import platform
-import resource
 import subprocess
 import sys
 import tempfile
@@ -34,6 +33,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from _memory import peak_rss_mb  # noqa: E402
 
 L = 0.146
 DT = 1e-4
@@ -186,7 +188,7 @@ def _melting_child(target: int, steps: int) -> dict:
     for _ in range(steps):
         sol.step()
     w, c = time.perf_counter() - w0, time.process_time() - c0
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    rss = peak_rss_mb()
     return {
         "particles": b.state.n,
         "steps": steps,
