@@ -40,25 +40,8 @@ def _plt():
     return plt
 
 
-def _state(x, phase, temp, mat, dx, dim, fixed=None):
-    from cgstore.sims.sph.phase import enthalpy_from_temperature
-    from cgstore.sims.sph.state import ParticleState
-
-    n = len(x)
-    phase = np.asarray(phase, np.int8)
-    return ParticleState(
-        x=x,
-        v=np.zeros((n, 3)),
-        e=enthalpy_from_temperature(temp, phase, mat),
-        phase=phase,
-        body=np.full(n, -1),
-        body0=np.full(n, -1),
-        mass=mat.rest_density[phase] * dx**dim,
-        fixed_temperature=np.zeros(n, bool) if fixed is None else fixed,
-    )
-
-
 def gaussian(dx: float) -> dict:
+    from cgstore.sims.sph.phase import resting_state
     from cgstore.sims.sph.solver import Solver, SolverSettings
     from cgstore.sims.sph.state import WATER, Materials
 
@@ -70,7 +53,9 @@ def gaussian(dx: float) -> dict:
     r2 = (x[:, 0] - 0.5) ** 2 + (x[:, 2] - 0.5) ** 2
     mat = Materials.default()
     a = mat.diffusivity()[WATER]
-    st = _state(x, np.full(len(x), WATER), base + amp * np.exp(-r2 / (2 * s0**2)), mat, dx, 2)
+    st = resting_state(
+        x, np.full(len(x), WATER), base + amp * np.exp(-r2 / (2 * s0**2)), mat, dx, 2
+    )
     sol = Solver(
         st,
         mat,
@@ -131,6 +116,7 @@ def neumann_lambda(mat) -> float:
 
 
 def stefan(dx: float) -> dict:
+    from cgstore.sims.sph.phase import resting_state
     from cgstore.sims.sph.solver import Solver, SolverSettings
     from cgstore.sims.sph.state import ICE, WATER, Materials
 
@@ -139,7 +125,7 @@ def stefan(dx: float) -> dict:
     xs = np.r_[-(np.arange(4) + 0.5) * dx, (np.arange(int(0.15 / dx)) + 0.5) * dx]
     x = np.zeros((len(xs), 3))
     x[:, 0] = xs
-    st = _state(
+    st = resting_state(
         x, np.where(xs < 0, WATER, ICE), np.where(xs < 0, 10.0, -10.0), mat, dx, 1, fixed=xs < 0
     )
     sol = Solver(
@@ -178,26 +164,11 @@ def stefan(dx: float) -> dict:
 
 
 def hydrostatic(dx: float) -> dict:
+    from cgstore.sims.sph.scene_library import water_column
     from cgstore.sims.sph.scenes import build_scene
     from cgstore.sims.sph.solver import Solver
 
-    sc = {
-        "name": "column",
-        "dim": 2,
-        "spacing": dx,
-        "domain": {"lo": [0, 0, 0], "hi": [0.1, 0, 0.3], "open_top": True},
-        "materials": {"sound_speed": 20.0},
-        "bodies": [
-            {
-                "name": "w",
-                "phase": "water",
-                "lo": [0, 0, 0],
-                "hi": [0.1, 0, 0.2],
-                "temperature": 20.0,
-            }
-        ],
-        "solver": {"pressure_clamp": "all", "artificial_viscosity": 0.1, "heat": False},
-    }
+    sc = water_column(dx)
     b = build_scene(sc)
     sol = Solver(b.state, b.materials, b.settings)
     while sol.time < 1.0:

@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .state import AIR, ICE, SOLID, WATER, Materials
+from .state import AIR, ICE, SOLID, WATER, Materials, ParticleState
 
 
 @njit(cache=True, inline="always")
@@ -78,6 +78,48 @@ def enthalpy_from_temperature(
     e[ice] = c[ICE] * np.minimum(t[ice], 0.0)
     e[water] = mat.latent_heat + c[WATER] * np.maximum(t[water], 0.0)
     return e
+
+
+def resting_state(
+    x: np.ndarray,
+    phase: np.ndarray,
+    temperature: np.ndarray,
+    mat: Materials,
+    dx: float,
+    dim: int,
+    fixed: np.ndarray | None = None,
+) -> ParticleState:
+    """Free particles at rest at ``temperature``: the start of a heat-conduction case.
+
+    Parameters
+    ----------
+    x
+        ``(n, 3)`` positions [m].
+    phase
+        ``(n,)`` phase codes (``ICE``, ``WATER``, ...).
+    temperature
+        ``(n,)`` temperatures [degC]; the enthalpies are derived from them.
+    mat
+        Material table (rest densities, heat capacities, latent heat).
+    dx
+        Particle spacing [m]; a particle's mass is ``rest_density * dx**dim`` [kg].
+    dim
+        1, 2 or 3.
+    fixed
+        ``(n,)`` bool, particles held at their temperature (default none).
+    """
+    n = len(x)
+    phase = np.asarray(phase, np.int8)
+    return ParticleState(
+        x=x,
+        v=np.zeros((n, 3)),
+        e=enthalpy_from_temperature(temperature, phase, mat),
+        phase=phase,
+        body=np.full(n, -1),
+        body0=np.full(n, -1),
+        mass=mat.rest_density[phase] * dx**dim,
+        fixed_temperature=np.zeros(n, bool) if fixed is None else fixed,
+    )
 
 
 @njit(cache=True)

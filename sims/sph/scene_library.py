@@ -74,6 +74,31 @@ def ice_cube_warm_air(spacing: float = 0.01) -> dict[str, Any]:
     }
 
 
+def water_column(spacing: float = 0.01, **solver: Any) -> dict[str, Any]:
+    """A 2-D column of 20 degC water at rest, 0.1 m wide and 0.2 m deep, open at the top.
+
+    The hydrostatic validation case (pressure ``rho g depth``); not a
+    :data:`BUILTIN` scene. ``solver`` entries override the solver section.
+    """
+    return {
+        "name": "column",
+        "dim": 2,
+        "spacing": spacing,
+        "domain": {"lo": [0, 0, 0], "hi": [0.1, 0, 0.3], "open_top": True},
+        "materials": {"sound_speed": 20.0},
+        "bodies": [
+            {
+                "name": "w",
+                "phase": "water",
+                "lo": [0, 0, 0],
+                "hi": [0.1, 0, 0.2],
+                "temperature": 20.0,
+            }
+        ],
+        "solver": {"pressure_clamp": "all", "artificial_viscosity": 0.1, "heat": False, **solver},
+    }
+
+
 def _water_box(name: str, lo: list[float], hi: list[float]) -> dict[str, Any]:
     """A box of 20 degC water (the bath around the partially submerged ice)."""
     return {"name": name, "phase": "water", "shape": "box", "lo": lo, "hi": hi, "temperature": 20.0}

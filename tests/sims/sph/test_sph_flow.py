@@ -7,7 +7,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _sph_scenes import box
 from cgstore.formats.errors import FormatError, NumericalError
+from cgstore.sims.sph.scene_library import water_column
 from cgstore.sims.sph.scenes import build_scene, dam_break, load_scene, validate_scene
 from cgstore.sims.sph.solver import Solver
 from cgstore.sims.sph.state import WATER
@@ -15,28 +17,8 @@ from cgstore.sims.sph.state import WATER
 DATA = Path(__file__).resolve().parents[3] / ".." / "shared" / "data" / "sph"
 
 
-def _column(**solver):
-    return {
-        "name": "column",
-        "dim": 2,
-        "spacing": 0.01,
-        "domain": {"lo": [0, 0, 0], "hi": [0.1, 0, 0.3], "open_top": True},
-        "materials": {"sound_speed": 20.0},
-        "bodies": [
-            {
-                "name": "w",
-                "phase": "water",
-                "lo": [0, 0, 0],
-                "hi": [0.1, 0, 0.2],
-                "temperature": 20.0,
-            }
-        ],
-        "solver": {"pressure_clamp": "all", "artificial_viscosity": 0.1, "heat": False, **solver},
-    }
-
-
 def test_resting_column_carries_hydrostatic_pressure():
-    b = build_scene(_column())
+    b = build_scene(water_column())
     sol = Solver(b.state, b.materials, b.settings)
     while sol.time < 1.0:
         sol.step()
@@ -100,15 +82,7 @@ def _blob(temp, z_lo):
         "domain": {"lo": [0, 0, 0], "hi": [0.2, 0, 0.2]},
         "air": {"fill": True, "temperature": 20.0},
         "materials": {"sound_speed": 20.0, "buoyancy_sigma": 0.5},
-        "bodies": [
-            {
-                "name": "blob",
-                "phase": "air",
-                "lo": [0.07, 0, z_lo],
-                "hi": [0.13, 0, z_lo + 0.06],
-                "temperature": temp,
-            }
-        ],
+        "bodies": [box("blob", "air", [0.07, 0, z_lo], [0.13, 0, z_lo + 0.06], temp)],
         "solver": {"heat": False, "artificial_viscosity": 0.2},
     }
 
@@ -134,20 +108,20 @@ def test_warm_air_rises_and_cold_air_sinks(temp, z_lo, sign):
 
 
 def test_nan_is_reported_at_the_step_it_appears_with_particle_phase_and_quantity():
-    b = build_scene(_column())
+    b = build_scene(water_column())
     sol = Solver(b.state, b.materials, b.settings)
     sol.step()
     sol.state.v[5, 2] = np.nan
     with pytest.raises(NumericalError, match=r"step 1, .*particle 5 \(phase water\).*velocity"):
         sol.step()
-    sol2 = Solver(build_scene(_column()).state, b.materials, b.settings)
+    sol2 = Solver(build_scene(water_column()).state, b.materials, b.settings)
     sol2.state.e[7] = np.inf
     with pytest.raises(NumericalError, match=r"step 0, .*particle 7 .*specific enthalpy"):
         sol2.step()
 
 
 def test_blow_up_from_a_too_large_fixed_step_is_caught():
-    b = build_scene(_column(dt=0.02))
+    b = build_scene(water_column(dt=0.02))
     sol = Solver(b.state, b.materials, b.settings)
     with pytest.raises(NumericalError, match=r"step \d+.*particle \d+ \(phase water\)"):
         for _ in range(200):
@@ -155,7 +129,7 @@ def test_blow_up_from_a_too_large_fixed_step_is_caught():
 
 
 def test_density_leaving_its_window_is_refused():
-    b = build_scene(_column(density_window=[0.1, 1.0001]))
+    b = build_scene(water_column(density_window=[0.1, 1.0001]))
     sol = Solver(b.state, b.materials, b.settings)
     with pytest.raises(NumericalError, match=r"density .* outside the window \[0.1, 1.0001\]"):
         for _ in range(100):
@@ -163,7 +137,7 @@ def test_density_leaving_its_window_is_refused():
 
 
 def test_initial_overlap_of_bodies_is_refused():
-    sc = _column()
+    sc = water_column()
     sc["bodies"].append(
         {"name": "ice", "phase": "ice", "lo": [0.0, 0, 0.15], "hi": [0.05, 0, 0.25]}
     )
@@ -224,7 +198,7 @@ def test_time_step_takes_the_tightest_of_its_limits():
     assert name == "force" and dt == pytest.approx(0.25 * math.sqrt(0.02 / 1e6))
     dt, name = time_step(**{**base, "dynamics": False})
     assert name == "heat"
-    b = build_scene(_column(dt=1e-4))
+    b = build_scene(water_column(dt=1e-4))
     sol = Solver(b.state, b.materials, b.settings)
     assert sol.step() == 1e-4 and sol.last_limit == "fixed"
 

@@ -4,28 +4,17 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from cgstore.sims.sph.phase import enthalpy_from_temperature, temperature_from_enthalpy
+from _sph_scenes import box
+from cgstore.sims.sph.phase import (
+    resting_state,
+    temperature_from_enthalpy,
+)
 from cgstore.sims.sph.scenes import build_scene
 from cgstore.sims.sph.solver import Solver, SolverSettings
-from cgstore.sims.sph.state import AIR, ICE, WATER, Materials, ParticleState
+from cgstore.sims.sph.state import AIR, ICE, WATER, Materials
 from cgstore.sims.sph.timestep import TimeStepLimits
 from scipy.optimize import brentq
 from scipy.special import erf, erfc
-
-
-def _state(x, phase, temperature, mat, dx, dim, fixed=None):
-    n = len(x)
-    phase = np.asarray(phase, np.int8)
-    return ParticleState(
-        x=x,
-        v=np.zeros((n, 3)),
-        e=enthalpy_from_temperature(temperature, phase, mat),
-        phase=phase,
-        body=np.full(n, -1),
-        body0=np.full(n, -1),
-        mass=mat.rest_density[phase] * dx**dim,
-        fixed_temperature=np.zeros(n, bool) if fixed is None else fixed,
-    )
 
 
 @pytest.mark.parametrize("model", ["cleary_monaghan", "paper"])
@@ -38,7 +27,9 @@ def test_gaussian_pulse_matches_analytic_solution(model):
     r2 = (x[:, 0] - 0.5) ** 2 + (x[:, 2] - 0.5) ** 2
     mat = Materials.default()
     alpha = mat.diffusivity()[WATER]
-    st = _state(x, np.full(len(x), WATER), base + amp * np.exp(-r2 / (2 * s0**2)), mat, dx, 2)
+    st = resting_state(
+        x, np.full(len(x), WATER), base + amp * np.exp(-r2 / (2 * s0**2)), mat, dx, 2
+    )
     cfg = SolverSettings(
         dim=2,
         spacing=dx,
@@ -73,7 +64,7 @@ def test_contact_temperature_of_two_bodies_is_effusivity_weighted():
     x[:, 0] = xs
     ta, tb = 80.0, 20.0
     phase = np.where(xs < 0, WATER, AIR)
-    st = _state(x, phase, np.where(xs < 0, ta, tb), mat, dx, 1)
+    st = resting_state(x, phase, np.where(xs < 0, ta, tb), mat, dx, 1)
     cfg = SolverSettings(
         dim=1, spacing=dx, h_force=2 * dx, h_heat=2 * dx, gravity=(0, 0, 0), dynamics=False
     )
@@ -109,20 +100,8 @@ def test_heat_energy_is_conserved_in_a_closed_box_with_flow_and_melting():
         "air": {"fill": True, "temperature": 30.0},
         "materials": {"sound_speed": 10.0},
         "bodies": [
-            {
-                "name": "ice",
-                "phase": "ice",
-                "lo": [0.05, 0, 0.0],
-                "hi": [0.1, 0, 0.05],
-                "temperature": -1.0,
-            },
-            {
-                "name": "water",
-                "phase": "water",
-                "lo": [0.12, 0, 0.0],
-                "hi": [0.2, 0, 0.1],
-                "temperature": 60.0,
-            },
+            box("ice", "ice", [0.05, 0, 0.0], [0.1, 0, 0.05], -1.0),
+            box("water", "water", [0.12, 0, 0.0], [0.2, 0, 0.1], 60.0),
         ],
         "solver": {"artificial_viscosity": 0.05},
     }
@@ -173,7 +152,7 @@ def test_stefan_problem_matches_neumann_solution():
     x = np.zeros((len(xs), 3))
     x[:, 0] = xs
     phase = np.where(xs < 0, WATER, ICE)
-    st = _state(x, phase, np.where(xs < 0, 10.0, -10.0), mat, dx, 1, fixed=xs < 0)
+    st = resting_state(x, phase, np.where(xs < 0, 10.0, -10.0), mat, dx, 1, fixed=xs < 0)
     cfg = SolverSettings(
         dim=1,
         spacing=dx,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _sph_scenes import box
 from cgstore.sims.sph.scenes import build_scene
 from cgstore.sims.sph.solver import Solver
 from cgstore.sims.sph.state import AIR, ICE
@@ -31,34 +32,10 @@ def test_submerged_part_of_ice_melts_faster_than_the_part_in_air():
         "air": {"fill": True, "temperature": 20.0},
         "materials": _fast_materials(),
         "bodies": [
-            {
-                "name": "ice",
-                "phase": "ice",
-                "lo": [0.08, 0, 0.04],
-                "hi": [0.12, 0, 0.16],
-                "temperature": -1.0,
-            },
-            {
-                "name": "w1",
-                "phase": "water",
-                "lo": [0, 0, 0],
-                "hi": [0.2, 0, 0.0399],
-                "temperature": 20.0,
-            },
-            {
-                "name": "w2",
-                "phase": "water",
-                "lo": [0, 0, 0.04],
-                "hi": [0.0799, 0, 0.1],
-                "temperature": 20.0,
-            },
-            {
-                "name": "w3",
-                "phase": "water",
-                "lo": [0.1201, 0, 0.04],
-                "hi": [0.2, 0, 0.1],
-                "temperature": 20.0,
-            },
+            box("ice", "ice", [0.08, 0, 0.04], [0.12, 0, 0.16], -1.0),
+            box("w1", "water", [0, 0, 0], [0.2, 0, 0.0399], 20.0),
+            box("w2", "water", [0, 0, 0.04], [0.0799, 0, 0.1], 20.0),
+            box("w3", "water", [0.1201, 0, 0.04], [0.2, 0, 0.1], 20.0),
         ],
         "solver": {"artificial_viscosity": 0.1},
     }
@@ -93,20 +70,8 @@ def _dryer_scene(with_source):
         "air": {"fill": True, "temperature": 0.0},
         "materials": _fast_materials(),
         "bodies": [
-            {
-                "name": "i1",
-                "phase": "ice",
-                "lo": [0.1, 0, 0.06],
-                "hi": [0.13, 0, 0.14],
-                "temperature": -1.0,
-            },
-            {
-                "name": "i2",
-                "phase": "ice",
-                "lo": [0.18, 0, 0.06],
-                "hi": [0.21, 0, 0.14],
-                "temperature": -1.0,
-            },
+            box("i1", "ice", [0.1, 0, 0.06], [0.13, 0, 0.14], -1.0),
+            box("i2", "ice", [0.18, 0, 0.06], [0.21, 0, 0.14], -1.0),
         ],
         "sources": src if with_source else [],
         "ambient": {"temperature": 0.0, "width": 0.02, "rate": 20.0},
@@ -145,15 +110,7 @@ def test_sleeping_far_particles_leaves_the_melting_unchanged():
             "domain": {"lo": [0, 0, 0], "hi": [0.4, 0, 0.2]},
             "air": {"fill": True, "temperature": 20.0},
             "materials": _fast_materials(),
-            "bodies": [
-                {
-                    "name": "ice",
-                    "phase": "ice",
-                    "lo": [0.05, 0, 0.0],
-                    "hi": [0.09, 0, 0.04],
-                    "temperature": -1.0,
-                }
-            ],
+            "bodies": [box("ice", "ice", [0.05, 0, 0.0], [0.09, 0, 0.04], -1.0)],
             "solver": {"dynamics": False, "sleeping": sleeping, "sleep_temp_eps": 1e-3},
         }
         b = build_scene(sc)
@@ -257,15 +214,7 @@ def test_with_convection_the_lower_part_of_the_ice_keeps_more_volume():
                 "water": {"conductivity": 0.6e4},
                 "air": {"conductivity": 0.026e5},
             },
-            "bodies": [
-                {
-                    "name": "ice",
-                    "phase": "ice",
-                    "lo": [0.08, 0, 0.04],
-                    "hi": [0.12, 0, 0.2],
-                    "temperature": -1.0,
-                }
-            ],
+            "bodies": [box("ice", "ice", [0.08, 0, 0.04], [0.12, 0, 0.2], -1.0)],
             "ambient": {"temperature": 40.0, "width": 0.03, "rate": 50.0},
             "solver": {"artificial_viscosity": 0.1},
         }
@@ -307,15 +256,7 @@ def test_heat_skipped_in_thermal_equilibrium_while_the_air_moves():
             "domain": {"lo": [0, 0, 0], "hi": [0.3, 0, 0.2]},
             "air": {"fill": True, "temperature": 20.0},
             "materials": _fast_materials(air_theta=0.0),
-            "bodies": [
-                {
-                    "name": "ice",
-                    "phase": "ice",
-                    "lo": [0.05, 0, 0.0],
-                    "hi": [0.09, 0, 0.04],
-                    "temperature": -1.0,
-                }
-            ],
+            "bodies": [box("ice", "ice", [0.05, 0, 0.0], [0.09, 0, 0.04], -1.0)],
             "solver": {"artificial_viscosity": 0.1, "sleeping": sleeping, "sleep_speed_eps": 0.0},
         }
         b = build_scene(sc)

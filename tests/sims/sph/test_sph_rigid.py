@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from _sph_scenes import box
 from cgstore.sims.sph.scenes import build_scene
 from cgstore.sims.sph.solver import Solver
 from cgstore.sims.sph.state import WATER
@@ -93,13 +94,7 @@ def test_ice_floats_at_the_archimedes_depth():
         "domain": {"lo": [0, 0, 0], "hi": [0.24, 0, 0.24], "open_top": True},
         "materials": {"sound_speed": 20.0, "ice": {"rest_density": 917.0}},
         "bodies": [
-            {
-                "name": "w",
-                "phase": "water",
-                "lo": [0, 0, 0],
-                "hi": [0.3, 0, 0.15],
-                "temperature": 20.0,
-            },
+            box("w", "water", [0, 0, 0], [0.3, 0, 0.15], 20.0),
             _ice("ice", [0.07, 0, 0.16], [0.17, 0, 0.16 + h_block]),
         ],
         "solver": {**_SOLVER, "density_model": "contrast"},

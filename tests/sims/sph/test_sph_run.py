@@ -13,6 +13,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from _sph_scenes import box
 from cgstore.formats import store
 from cgstore.formats.schemas.particles import PHASES
 from cgstore.sims.sph.analytics import plot_stats, run_stats, stats_many
@@ -43,27 +44,9 @@ def _melting(steps=60, every=10):
             "water": {"conductivity": 0.6e5},
         },
         "bodies": [
-            {
-                "name": "ice",
-                "phase": "ice",
-                "lo": [0.04, 0, 0.0],
-                "hi": [0.08, 0, 0.04],
-                "temperature": -1.0,
-            },
-            {
-                "name": "w1",
-                "phase": "water",
-                "lo": [0.0, 0, 0.0],
-                "hi": [0.035, 0, 0.06],
-                "temperature": 60.0,
-            },
-            {
-                "name": "w2",
-                "phase": "water",
-                "lo": [0.085, 0, 0.0],
-                "hi": [0.12, 0, 0.06],
-                "temperature": 60.0,
-            },
+            box("ice", "ice", [0.04, 0, 0.0], [0.08, 0, 0.04], -1.0),
+            box("w1", "water", [0.0, 0, 0.0], [0.035, 0, 0.06], 60.0),
+            box("w2", "water", [0.085, 0, 0.0], [0.12, 0, 0.06], 60.0),
         ],
         "solver": {"artificial_viscosity": 0.05, "pressure_clamp": "all"},
         "output": {"steps": steps, "frame_every": every},
