@@ -733,6 +733,24 @@ def append(path: str | os.PathLike) -> Iterator[StoreWriter]:
 IF_EXISTS = ("fail", "replace_group", "replace_file")
 
 
+def check_if_exists(path: Path, if_exists: str) -> bool:
+    """Refuse an unknown ``if_exists`` (:class:`ParameterError`) or a foreign file ``path``
+    under ``"fail"`` (:class:`StoreError`); return whether ``path`` is a file that is no store.
+    """
+    from .errors import ParameterError
+
+    if if_exists not in IF_EXISTS:
+        raise ParameterError(
+            f"{path}: if_exists={if_exists!r}; expected one of {', '.join(IF_EXISTS)}"
+        )
+    foreign = path.is_file() and not is_hdf5(path)
+    if foreign and if_exists == "fail":
+        raise StoreError(
+            f"{path}: already exists and is not an HDF5 store; pass --force to replace it"
+        )
+    return foreign
+
+
 def write_datasets(
     path: str | os.PathLike,
     datasets: Mapping[str, Any] | Iterable[tuple[str, Any]],
@@ -792,18 +810,8 @@ def write_datasets(
     >>> [d.group for d in list_datasets(path)]
     ['/btf/a', '/btf/b']
     """
-    from .errors import ParameterError
-
-    if if_exists not in IF_EXISTS:
-        raise ParameterError(
-            f"{path}: if_exists={if_exists!r}; expected one of {', '.join(IF_EXISTS)}"
-        )
     path = Path(path)
-    foreign = path.is_file() and not is_hdf5(path)  # an existing file that is no store
-    if foreign and if_exists == "fail":
-        raise StoreError(
-            f"{path}: already exists and is not an HDF5 store; pass --force to replace it"
-        )
+    foreign = check_if_exists(path, if_exists)
     if if_exists == "replace_file" or not path.exists() or foreign:
         ctx = create(path, overwrite=path.exists())
     else:

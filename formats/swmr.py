@@ -105,23 +105,12 @@ def write_dataset(
     str
         The group written (``"/particles/x"`` form).
     """
-    from .errors import ParameterError
-
-    if if_exists not in store.IF_EXISTS:
-        raise ParameterError(
-            f"{path}: if_exists={if_exists!r}; expected one of {', '.join(store.IF_EXISTS)}"
-        )
     path = Path(path)
+    foreign = store.check_if_exists(path, if_exists)
     group = "/" + group.strip("/")
     replace = if_exists != "fail"
-    if if_exists == "replace_file" or not path.exists():
+    if if_exists == "replace_file" or not path.exists() or foreign:
         ctx = create(path, overwrite=path.exists())
-    elif not store.is_hdf5(path):
-        if not replace:
-            raise StoreError(
-                f"{path}: already exists and is not an HDF5 store; pass --force to replace it"
-            )
-        ctx = create(path, overwrite=True)
     else:
         found = [d.group for d in store.list_datasets(path)]
         if group in found and not replace:
