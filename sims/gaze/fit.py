@@ -31,13 +31,16 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from cgstore.formats.errors import NumericalError
 from scipy.optimize import least_squares
 
 from .model import Cycles
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 DEG = math.pi / 180.0
 MIN_SAMPLES = 6
@@ -407,7 +410,7 @@ def to_dataset(
     head: np.ndarray | None = None,
     head_dim: str = "time_mocap",
     **attrs: Any,
-) -> Any:
+) -> xr.Dataset:
     """The trial with the fit stored beside its streams (a new, validated ``gaze`` dataset).
 
     Adds ``cycle_start``/``cycle_end``/``cycle_foot`` (cycle), ``parameter``

@@ -18,11 +18,14 @@ the ground (stairs).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .model import Generated
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 #: joint, parent, offset (m), channels
 SKELETON = (
@@ -66,7 +69,7 @@ def skeleton_variables(gen: Generated) -> dict[str, Any]:
     }
 
 
-def to_dataset(gen: Generated, *, trial: str = "generated") -> Any:
+def to_dataset(gen: Generated, *, trial: str = "generated") -> xr.Dataset:
     """A ``gaze`` dataset of generated curves: head/eye pitch, cycles, obstacles, skeleton.
 
     Streams ``mocap`` (``head_pitch``), ``eye`` (``eye_pitch``) and ``bvh``

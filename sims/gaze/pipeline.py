@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import json
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from cgstore.formats.errors import NumericalError, ParameterError, SchemaError
 
 from . import fit, gait, headpose, signals
 from .model import DEG
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 
 def head_pitch(
@@ -191,7 +194,7 @@ def eye_note(ds: Any, result: fit.FitResult) -> str:
 
 def add_foot_heights(
     ds: Any, *, foot_markers: Sequence[str] | None = None, subject: str | None = None
-) -> Any:
+) -> xr.Dataset:
     """Add ``foot_height_left``/``foot_height_right`` (time_mocap, m): the lower of heel and toe.
 
     Heel and toe markers of any marker set (:func:`.bodypoints.foot_landmarks`);
@@ -230,7 +233,7 @@ def resample_onto(
     *,
     method: str = "linear",
     max_gap_s: float | str | None = "auto",
-) -> Any:
+) -> xr.Dataset:
     """Add ``<variable>_on_<stream>``: ``variable`` on the clock ``onto`` (e.g. ``time_mocap``).
 
     Only done when asked; the new variable records ``resample_method``,

@@ -9,10 +9,13 @@ what was done to it. Nothing here changes the input dataset.
 from __future__ import annotations
 
 import json
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from cgstore.formats.errors import NumericalError, ParameterError
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 
 def _history(attrs: dict[str, Any]) -> list[dict[str, Any]]:
@@ -22,7 +25,7 @@ def _history(attrs: dict[str, Any]) -> list[dict[str, Any]]:
         return []
 
 
-def _record(ds: Any, variable: str, values: np.ndarray, step: dict[str, Any]) -> Any:
+def _record(ds: Any, variable: str, values: np.ndarray, step: dict[str, Any]) -> xr.Dataset:
     var = ds[variable]
     attrs = dict(var.attrs)
     attrs["processing_history"] = json.dumps([*_history(attrs), step])
@@ -48,7 +51,7 @@ def _runs(ok: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True))
 
 
-def fill_gaps(ds: Any, variable: str, *, max_gap_s: float, method: str = "spline") -> Any:
+def fill_gaps(ds: Any, variable: str, *, max_gap_s: float, method: str = "spline") -> xr.Dataset:
     """Fill NaN gaps no longer than ``max_gap_s`` (cubic spline, or linear), per column.
 
     Longer gaps, and gaps at the start or end, stay NaN. Recorded as
@@ -78,7 +81,7 @@ def fill_gaps(ds: Any, variable: str, *, max_gap_s: float, method: str = "spline
     return _record(ds, variable, flat.reshape(v.shape), step)
 
 
-def lowpass(ds: Any, variable: str, *, cutoff_hz: float, order: int = 4) -> Any:
+def lowpass(ds: Any, variable: str, *, cutoff_hz: float, order: int = 4) -> xr.Dataset:
     """Zero-phase Butterworth low-pass (forward-backward, ``scipy.signal.filtfilt``).
 
     Filtered per run of valid samples (NaN gaps are never filtered across;

@@ -14,12 +14,15 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from cgstore.formats import blocks, store
 from cgstore.formats.errors import StoreError, where
 from cgstore.formats.schemas.particles import PHASES
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 _VARS = ("phase", "temperature", "velocity", "position")
 
@@ -30,7 +33,7 @@ def run_stats(
     *,
     axis: int = 0,
     max_bytes: int = 16 * 2**20,
-) -> Any:
+) -> xr.Dataset:
     """Per-frame statistics of a stored run as an :class:`xarray.Dataset` (dim ``frame``).
 
     Variables: ``time`` (s), ``melt_fraction`` (1), ``ice_mass`` (kg),

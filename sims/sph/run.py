@@ -40,7 +40,7 @@ import time as _time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from cgstore.formats import store
@@ -51,6 +51,9 @@ from . import swmr as _swmr
 from .phase import melt_fraction
 from .scenes import build_scene, validate_scene
 from .solver import Solver
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 _SLOT_VARS = ("position", "velocity", "enthalpy", "phase", "body", "acceleration")
 
@@ -119,7 +122,7 @@ def _checkpoint_attr(solver: Solver, slot: str, frame: int) -> str:
     return json.dumps(_checkpoint_record(solver, slot, frame))
 
 
-def _initial_dataset(solver: Solver, scene: dict[str, Any]) -> Any:
+def _initial_dataset(solver: Solver, scene: dict[str, Any]) -> xr.Dataset:
     s = solver.state
     f = _frame_arrays(solver)
     mat = solver.mat
@@ -408,7 +411,7 @@ def resume_run(
 
 def open_when_free(
     path: str | os.PathLike, group: str | None = None, *, timeout_s: float = 10.0
-) -> Any:
+) -> xr.Dataset:
     """Open a store that a simulation may be appending to, retrying while it is locked.
 
     Returns an in-memory (loaded) :class:`xarray.Dataset` of the frames stored so far.
