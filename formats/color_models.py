@@ -62,8 +62,6 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from . import color_kernels
-from .color_kernels import as_outer_channel_inner
 from .errors import FormatError, SchemaError
 
 if TYPE_CHECKING:
@@ -244,6 +242,8 @@ class ColorModel:
         if kernel is not None and x.size and x.dtype in (np.float32, np.float64):
             kernel_fn, matrix = kernel
             axis %= ndim
+            from .color_kernels import as_outer_channel_inner  # numba: loaded on first use
+
             view = as_outer_channel_inner(x, axis)
             out = np.empty(view.shape, dtype=out_dtype)
             kernel_fn(view, matrix, float(self.eps), out)
@@ -454,6 +454,8 @@ class YUVLog(_LogModel):
         return yuv
 
     def _kernel(self, func: Any) -> tuple[Any, np.ndarray] | None:
+        from . import color_kernels
+
         if func == self._encode:
             return color_kernels.yuv_log_encode, RGB_TO_YUV
         if func == self._decode:

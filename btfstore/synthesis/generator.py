@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING, Any
 import numba
 import numpy as np
 from cgstore.btfstore.sampling import Sampling, dome1
+from cgstore.formats.color_models import LINEAR_RGB_NAMES
 
 from .materials import Material, make_material
 
@@ -399,7 +400,7 @@ def generated_btf(
         renderer.lights.phi,
         renderer.views.theta,
         renderer.views.phi,
-        channel=("R", "G", "B"),
+        channel=LINEAR_RGB_NAMES,
         color_space="linear_rgb",
         sampling=renderer.lights.name
         if renderer.lights.name == renderer.views.name

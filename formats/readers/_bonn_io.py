@@ -34,6 +34,7 @@ from typing import IO, Any
 
 import numpy as np
 
+from ..color_models import LINEAR_RGB_NAMES
 from ..errors import FormatError
 
 #: Bonn scalar sizes -> little-endian dtypes (2 = IEEE half).
@@ -153,7 +154,7 @@ class BonnHeader:
     rgb_scale_factor: tuple[float, float, float] = (1.0, 1.0, 1.0)
     cosine_flag: int = 0
     xml: str = ""
-    channel_names: list[str] = field(default_factory=lambda: ["R", "G", "B"])
+    channel_names: list[str] = field(default_factory=lambda: list(LINEAR_RGB_NAMES))
     view_theta: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
     view_phi: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
     light_theta: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))

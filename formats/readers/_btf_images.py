@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..color_models import LINEAR_RGB_NAMES
 from ..errors import FormatError
 
 if TYPE_CHECKING:
@@ -272,7 +273,7 @@ def grid_dataset(
         for members in grid.members
     ]
     refl = da.stack(views, axis=1)  # (light, view, channel, y, x)
-    channel = ("R", "G", "B") if n_c == 3 else tuple(f"C{i}" for i in range(n_c))
+    channel = LINEAR_RGB_NAMES if n_c == 3 else tuple(f"C{i}" for i in range(n_c))
     return btf.from_numpy(
         refl,
         np.radians(grid.lights_deg[:, 0]),

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+from ..color_models import LINEAR_RGB_NAMES
 from ._build import build_dataset
 from ._directions import DIRECTION_DIMS, DIRECTION_VARS, direction_values
 from ._spec import STRING, Attr, Dim, Schema, Var
@@ -77,7 +78,7 @@ def from_numpy(
     view_theta: Any,
     view_phi: Any,
     *,
-    channel: tuple[str, ...] | list[str] = ("R", "G", "B"),
+    channel: tuple[str, ...] | list[str] = LINEAR_RGB_NAMES,
     color_space: str = "linear_rgb",
     sampling: str = "custom",
     **attrs: Any,

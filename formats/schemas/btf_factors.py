@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..color_models import LINEAR_RGB_NAMES
 from ._build import build_dataset
 from ._directions import DIRECTION_DIMS, DIRECTION_VARS, direction_values
 from ._spec import STRING, Attr, Dim, Schema, Var
@@ -91,7 +92,7 @@ def from_numpy(
     view_theta: Any,
     view_phi: Any,
     *,
-    channel: tuple[str, ...] | list[str] = ("R", "G", "B"),
+    channel: tuple[str, ...] | list[str] = LINEAR_RGB_NAMES,
     rank: Any = None,
     mean: Any = None,
     color_space: str = "linear_rgb",
