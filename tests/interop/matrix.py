@@ -271,22 +271,38 @@ _PVBATCH = r"""
 import sys
 from paraview.simple import OpenDataFile
 r = OpenDataFile(sys.argv[1])
-r.UpdatePipeline()
-print(len(r.TimestepValues or []), r.GetDataInformation().GetNumberOfPoints())
+if r is None:
+    sys.exit("no reader")
+t = r.TimestepValues
+t = list(t) if hasattr(t, "__len__") else ([] if t is None else [t])
+r.UpdatePipeline(t[0] if t else 0.0)  # without a time, Xdmf3ReaderS reports 0 points
+print(type(r).__name__, len(t), r.GetDataInformation().GetNumberOfPoints())
 """
+
+#: ParaView reads VTKHDF point-cloud time series from 5.12 on (README: "vtkhdf needs >= 5.12").
+NO_VTKHDF = "ParaView < 5.12 has no VTKHDF reader"
+
+
+def _pvbatch_version(exe: str) -> tuple[int, ...]:
+    proc = _run([exe, "--version"], timeout=60)
+    words = (proc.stdout + proc.stderr).split()
+    numbers = [w for w in words if w[:1].isdigit() and "." in w]
+    return tuple(int(v) for v in numbers[0].split(".")[:2]) if numbers else (0,)
 
 
 def read_pvbatch(path: Path, fmt: str) -> Cell:
     exe = shutil.which("pvbatch")
     if exe is None:
         return Cell(False, note=NOT_INSTALLED)
+    if fmt == "vtkhdf" and _pvbatch_version(exe) < (5, 12):
+        return Cell(False, note=NO_VTKHDF)
     script = path.with_name("pvbatch_probe.py")
     script.write_text(_PVBATCH)
     proc = _run([exe, str(script), str(path)], timeout=300)
     if proc.returncode:
         return Cell(False, note=f"exit {proc.returncode}")
-    steps, points = (int(v) for v in proc.stdout.split()[-2:])
-    return Cell(points > 0, None, steps)
+    name, steps, points = proc.stdout.split()[-3:]
+    return Cell(int(points) > 0, None, int(steps), name)  # the reader ParaView picked
 
 
 EXPORT_READER_FNS = {

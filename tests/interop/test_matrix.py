@@ -7,6 +7,7 @@ import pytest
 from matrix import (
     EXPORT_READERS,
     KINDS,
+    NO_VTKHDF,
     NOT_INSTALLED,
     STORE_READERS,
     build_matrix,
@@ -74,5 +75,8 @@ def test_paraview_own_readers_open_every_export(matrix, reader):
         )
     for writer, cell in cells.items():
         if reader == "VTK Xdmf3" and "xdmf" not in writer:
+            continue
+        if cell.note == NO_VTKHDF:  # ParaView 5.11 (Debian 12): VTKHDF needs >= 5.12
+            assert "vtkhdf" in writer
             continue
         assert cell.opens and cell.steps == matrix[writer]["VTK"].steps, (writer, cell)
