@@ -143,10 +143,9 @@ def faithfulness(index: Path, tmp: Path, seed: int = 0) -> list[dict]:
     """
     from dataclasses import replace
 
-    from cgstore.retrieval.describe import raw_weights
+    from cgstore.retrieval.describe import gist_of, raw_weights
     from cgstore.retrieval.evaluate import DISPLAY, evaluate
     from cgstore.retrieval.fhog import fhog, nhog
-    from cgstore.retrieval.gist import gist
     from cgstore.retrieval.imageio import read_image, resize_square
     from cgstore.retrieval.index import read_index, write_index
 
@@ -155,15 +154,7 @@ def faithfulness(index: Path, tmp: Path, seed: int = 0) -> list[dict]:
         if part == "weights":
             return raw_weights(p.saliency_function()(img), p)
         if part == "gist":
-            return gist(
-                img,
-                grid=p.gist_grid,
-                orientations_per_scale=tuple(p.gist_orientations),
-                prefilter_fc=p.gist_fc,
-                boundary_extension=p.gist_boundary_extension,
-                grey=p.gist_grey,
-                rescale=p.gist_rescale,
-            )
+            return gist_of(img, p)
         return nhog(fhog(img, p.hog_cell, p.hog_grid).reshape(-1, 31))
 
     params, a = read_index(index)

@@ -224,6 +224,19 @@ def query_weights(
     return apply_threshold(raw, t)
 
 
+def gist_of(img: np.ndarray, params: Parameters) -> np.ndarray:
+    """GIST (cells, scales, orientations) of a resized image with the settings of ``params``."""
+    return gist(
+        img,
+        grid=params.gist_grid,
+        orientations_per_scale=tuple(params.gist_orientations),
+        prefilter_fc=params.gist_fc,
+        boundary_extension=params.gist_boundary_extension,
+        grey=params.gist_grey,
+        rescale=params.gist_rescale,
+    )
+
+
 def describe_image(
     image: np.ndarray,
     params: Parameters,
@@ -255,15 +268,7 @@ def describe_image(
     sal = params.saliency_function()(img)
     out: dict[str, Any] = {"saliency": sal, "weights": raw_weights(sal, params)}
     if "gist" in params.descriptors:
-        out["gist"] = gist(
-            img,
-            grid=params.gist_grid,
-            orientations_per_scale=tuple(params.gist_orientations),
-            prefilter_fc=params.gist_fc,
-            boundary_extension=params.gist_boundary_extension,
-            grey=params.gist_grey,
-            rescale=params.gist_rescale,
-        )
+        out["gist"] = gist_of(img, params)
     if "nhog" in params.descriptors or "fhog" in params.descriptors:
         h = fhog(img, params.hog_cell, params.hog_grid)
         h = h.reshape(-1, h.shape[-1])

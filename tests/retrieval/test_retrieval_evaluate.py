@@ -15,21 +15,15 @@ from cgstore.retrieval.evaluate import (
 )
 from cgstore.retrieval.index import read_index
 from cgstore.retrieval.similarity import weighted_canberra, weighted_sq_euclidean
+from trec_runs import random_run
 
 
 @pytest.mark.parametrize("seed", range(4))
 def test_precision_and_ap_match_trec_eval(seed):
-    rng = np.random.default_rng(seed)
-    n_q, n_docs, depth = 6, 80, 40
-    qrels, run, rel_rows, n_rel = {}, {}, [], []
-    for q in range(n_q):
-        relevant = set(rng.choice(n_docs, rng.integers(0, 25), replace=False).tolist())
-        ranking = rng.permutation(n_docs)[:depth]
-        qrels[f"q{q}"] = {f"d{d}": int(d in relevant) for d in range(n_docs)}
-        run[f"q{q}"] = {f"d{d}": float(depth - r) for r, d in enumerate(ranking)}
-        rel_rows.append([d in relevant for d in ranking])
-        n_rel.append(len(relevant))
-    rel = np.array(rel_rows)
+    n_q, depth = 6, 40
+    qrels, run, rel, n_rel = random_run(
+        seed, n_q=n_q, n_docs=80, depth=depth, min_relevant=0, max_relevant=25
+    )
     ev = pytrec_eval.RelevanceEvaluator(qrels, {"P.10,30", "map_cut.10,30"})
     ref = ev.evaluate(run)
     for k in (10, 30):

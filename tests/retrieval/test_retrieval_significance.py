@@ -15,19 +15,11 @@ from cgstore.retrieval.significance import (
     paired_t_test,
 )
 from scipy import stats
+from trec_runs import random_run
 
 
 def _random_run(seed, n_q=8, n_docs=60, depth=40):
-    rng = np.random.default_rng(seed)
-    qrels, run, rel_rows, n_rel = {}, {}, [], []
-    for q in range(n_q):
-        relevant = set(rng.choice(n_docs, rng.integers(1, 30), replace=False).tolist())
-        ranking = rng.permutation(n_docs)[:depth]
-        qrels[f"q{q}"] = {f"d{d}": int(d in relevant) for d in range(n_docs)}
-        run[f"q{q}"] = {f"d{d}": float(depth - r) for r, d in enumerate(ranking)}
-        rel_rows.append([d in relevant for d in ranking])
-        n_rel.append(len(relevant))
-    return qrels, run, np.array(rel_rows), np.array(n_rel)
+    return random_run(seed, n_q=n_q, n_docs=n_docs, depth=depth, min_relevant=1, max_relevant=30)
 
 
 @pytest.mark.parametrize("seed", range(3))
