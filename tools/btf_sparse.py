@@ -67,10 +67,11 @@ def fit_basis(
     from cgstore.btfstore.factorize.compress import parse_ranks
     from cgstore.btfstore.factorize.distributed import connect
     from cgstore.btfstore.sparse.linear_models import fit_cluster, write_model
-    from cgstore.btfstore.synthesis.database import Database, scan
+    from cgstore.btfstore.sparse.sources import scan_materials
+    from cgstore.btfstore.synthesis.database import Database
     from cgstore.formats.progress import progress_bar
 
-    database = scan(db, default=cluster if unlabelled else None)
+    database = scan_materials(db, cluster=cluster, unlabelled=unlabelled)
     members = database.cluster(cluster)
     if holdout:
         members = list(Database(members).split(holdout)[0].entries)

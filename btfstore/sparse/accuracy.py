@@ -24,6 +24,7 @@ import numpy as np
 from cgstore.btfstore.factorize.matrix import BTFMatrix
 
 from .patches import PatchGrid, blend_patches, extract_patches, halo_rows
+from .sources import material_matrix
 
 
 def relative_error(estimate: np.ndarray, reference: np.ndarray) -> float:
@@ -110,7 +111,7 @@ def model_projection_error(
     dtype: Any = np.float64,
 ) -> float:
     """Table 1: projection error of a stored test material on a model's channel basis."""
-    matrix = BTFMatrix(os.fspath(path), group, channels=(channel,), color_model=model.color_model)
+    matrix = material_matrix(path, group, channels=(channel,), color_model=model.color_model)
     return abtf_projection_error(
         matrix, model.basis(channel, rank), model.patch_size, scheduler=scheduler, dtype=dtype
     )
@@ -184,7 +185,7 @@ def reconstruction_error(
             else coded
         )
         measurement = ArrayMeasurement(np.asarray(noise(linear)), model.color_model)
-    matrix = BTFMatrix(os.fspath(path), group, channels=(channel,), color_model=model.color_model)
+    matrix = material_matrix(path, group, channels=(channel,), color_model=model.color_model)
     r2, b2 = get_runner(scheduler).map_reduce(
         _reconstruction_block, matrix, matrix.block_ranges(), measurement, recon, channel
     )

@@ -135,7 +135,7 @@ def _aligned_ranges(
 
 
 def fit_patch_block(
-    matrix: BTFMatrix, y0: int, y1: int, p: int, q: int, stride: int | None = None
+    matrix: BTFMatrix | Any, y0: int, y1: int, p: int, q: int, stride: int | None = None
 ) -> EigenModel:
     """Eigenspace model (at most ``q`` components) of the patches of one block (stride ``s``)."""
     B = matrix.read(y0, y1)
@@ -172,7 +172,8 @@ def material_model(
     Parameters
     ----------
     entry
-        The material (or ``(path, group)``).
+        The material (or ``(path, group)``): a ``btf`` or a ``btf_factors``
+        store (decoded block by block, see :mod:`.sources`).
     channel
         Coded channel index (0 = log Y with ``yuv_log``).
     rank
@@ -197,9 +198,9 @@ def material_model(
     from cgstore.btfstore.factorize.distributed import get_runner
 
     path, group = entry.ref if isinstance(entry, MaterialEntry) else entry
-    matrix = BTFMatrix(
-        os.fspath(path), group, channels=(channel,), color_model=color_model, rows_per_block=None
-    )
+    from .sources import material_matrix
+
+    matrix = material_matrix(path, group, channels=(channel,), color_model=color_model)
     nl, nv, _, ny, nx = matrix.shape5
     p = int(patch_size)
     if p > ny or p > nx:
@@ -456,6 +457,18 @@ def model_groups(path: str | os.PathLike) -> dict[str, list[str]]:
     return {k: [g for _, g in sorted(v)] for k, v in out.items()}
 
 
+def _no_basis_hint(path: str | os.PathLike) -> str:
+    from cgstore.formats import store
+
+    found = [i for i in store.list_datasets(path) if i.kind in ("btf", "btf_factors")]
+    if found:
+        return (
+            f"; it holds the material {found[0].group} ({found[0].kind}): fit a basis with "
+            f"`cgstore btf fit-basis {os.fspath(path)} --cluster NAME --unlabelled -o BASIS.h5`"
+        )
+    return "; fit one with `cgstore btf fit-basis`"
+
+
 def read_model(path: str | os.PathLike, prefix: str | None = None) -> LinearModel:
     """Read a model written by :func:`write_model` (and its plan, if stored).
 
@@ -478,6 +491,8 @@ def read_model(path: str | os.PathLike, prefix: str | None = None) -> LinearMode
     from .sampling_plans import Plan
 
     groups = model_groups(path)
+    if not groups:
+        raise ParameterError(f"{path}: holds no basis (btf_basis){_no_basis_hint(path)}")
     if prefix is None:
         if len(groups) != 1:
             raise ParameterError(

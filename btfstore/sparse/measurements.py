@@ -19,12 +19,15 @@ from .sampling_plans import Plan
 
 @dataclass(frozen=True)
 class StoredMeasurement:
-    """The plan's images read from a stored ``btf`` (a full BTF or one holding those directions).
+    """The plan's images read from any stored BTF (a full BTF or one holding those directions).
+
+    ``btf`` and ``btf_factors`` stores (e.g. a converted Bonn DFMF file) are
+    both read block by block (:func:`formats.factor_blocks.read_pairs`).
 
     Attributes
     ----------
     path, group
-        The store and its ``btf`` group.
+        The store and its ``btf`` or ``btf_factors`` group.
     light, view
         (n_s,) indices into the stored light and view dims, in plan order.
     color_model
@@ -40,31 +43,18 @@ class StoredMeasurement:
     color_space: str = "linear_rgb"
 
     def read(self, y0: int, y1: int) -> np.ndarray:
-        """(n_s, channels, y1 - y0, nx) coded float64 images of texel rows ``y0:y1``."""
-        from cgstore.formats.store import open_h5
+        """(n_s, channels, y1 - y0, nx) coded float64 images of texel rows ``y0:y1``.
 
-        light = np.asarray(self.light)
-        view = np.asarray(self.view)
-        with open_h5(self.path) as f:
-            dset = f[self.group]["reflectance"]
-            nc, nx = dset.shape[2], dset.shape[4]
-            out = np.empty((light.size, nc, y1 - y0, nx), np.float64)
-            for li in np.unique(light):
-                idx = np.nonzero(light == li)[0]
-                views = view[idx]
-                order = np.argsort(views)
-                block = dset[int(li), views[order].tolist(), :, y0:y1, :]
-                out[idx[order]] = block
-        if not np.all(np.isfinite(out)):
-            raise NumericalError(
-                f"{where(self.path, self.group, 'reflectance')}: measured images of rows "
-                f"{y0}:{y1} hold NaN or Inf"
-            )
-        if self.color_model is not None:
-            from cgstore.formats.color_models import color_model_from_config
+        A ``btf`` is read at the plan's directions; a ``btf_factors`` store is
+        decoded at them (only their rows of ``U`` and one tile of ``V``).
+        """
+        from cgstore.formats.factor_blocks import read_pairs, stored_btf
 
-            out = color_model_from_config(self.color_model).encode(out, axis=1)
-        return out
+        info = stored_btf(self.path, self.group)
+        coding = self.color_model if self.color_model is not None else info.coding
+        return read_pairs(
+            info, np.asarray(self.light), np.asarray(self.view), y0, y1, color_model=coding
+        )
 
 
 @dataclass(frozen=True)

@@ -42,3 +42,28 @@ def tiny_models(tiny_db):
         1: fit_cluster(members, patch_size=1, rank=40, material_ranks=[30, 15, 15]),
         3: fit_cluster(members, patch_size=3, rank=8, material_ranks=[4]),
     }
+
+
+@pytest.fixture(scope="session")
+def tiny_dfmf(tmp_path_factory, tiny_db):
+    """The leather materials of ``tiny_db`` as Bonn DFMF files (the project's own writer),
+    converted back into ``btf_factors`` stores: ``[(store, group), ...]``, plus the decoded
+    ``btf`` of each factor store (the reference a full decode gives)."""
+    from cgstore.btfstore.factorize.compress import compress_btf
+    from cgstore.formats.btf_decode import decoded_btf
+    from cgstore.formats.convert import convert
+    from cgstore.formats.store import write_dataset
+
+    folder = tmp_path_factory.mktemp("dfmf")
+    factors, decoded = [], []
+    for i, e in enumerate(tiny_db.cluster("leather")):
+        packed = folder / f"f{i}.h5"
+        compress_btf(e.path, e.group, packed, "btf_factors/m", ranks=(12, 6, 6))
+        convert(packed, folder / f"m{i}.btf", to_format="ubo2014")
+        store = folder / f"m{i}.h5"
+        convert(folder / f"m{i}.btf", store)
+        factors.append((str(store), f"/btf/m{i}"))
+        full = folder / f"d{i}.h5"
+        write_dataset(full, "btf/d", decoded_btf(store, f"/btf/m{i}", dtype="float64"))
+        decoded.append((str(full), "/btf/d"))
+    return factors, decoded
