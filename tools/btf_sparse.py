@@ -118,7 +118,23 @@ def fit_basis(
     type=click.Choice(["free", "dome", "pmap7"]),
     default="free",
     show_default=True,
-    help="free: any pair; dome: whole views with their lights; pmap7: the paper's baseline.",
+    help="free: any pair; dome: whole acquisition units (see --unit); pmap7: the paper's baseline.",
+)
+@click.option(
+    "--unit",
+    type=click.Choice(["light", "view"]),
+    default="light",
+    show_default=True,
+    help="dome: what one shot records. light: one flash seen by every camera (the parallel "
+    "camera dome of den Brok et al., Dome I); view: one camera under every flash.",
+)
+@click.option(
+    "--condition",
+    default=None,
+    metavar="CHANNEL|max",
+    help="What Algorithm 1 minimises: kappa(M U) of one channel's basis (default the first, "
+    "logY, as the paper's Algorithm 1 tests one basis), or max: the largest kappa over all "
+    "channels (the joint system one plan measures). kappa is reported for every channel.",
 )
 @click.option("--group", default=None, help="Basis group prefix (default: the only one).")
 @click.option("--rank", default=None, type=int, help="Use the first RANK basis vectors.")
@@ -132,6 +148,8 @@ def plan(
     basis: str,
     samples: int,
     device: str,
+    unit: str,
+    condition: str | None,
     group: str | None,
     rank: int | None,
     steps: int,
@@ -148,6 +166,8 @@ def plan(
     from cgstore.formats.progress import progress_bar
 
     model = read_model(basis, group)
+    if device != "dome" and unit != "light":
+        raise CgstoreError(f"--unit {unit} applies to --device dome, not {device}")
     if rank is not None:
         if out is None:
             raise CgstoreError("--rank truncates the basis: give --out for the planned copy")
@@ -157,9 +177,11 @@ def plan(
             model,
             samples,
             device=device,
+            condition=condition,
             steps=steps,
             seed=seed,
             progress=lambda event: bar.update(event.advance),
+            **({"unit": unit} if device == "dome" else {}),
         )
     model.plan = made
     target = out or basis
@@ -174,19 +196,25 @@ def plan(
     info = {
         "output": target,
         "device": made.device,
+        "unit": made.unit or None,
+        "condition": made.condition or None,
         "samples": made.n_samples,
         "shots": made.shots,
         "kappa": dict(zip(model.channels, made.kappa, strict=True)),
+        "kappa_max": max(made.kappa),
         "report": made.report.to_dict() if made.report else None,
     }
     if as_json:
         _echo_json(info)
         return
+    unit_text = f", one {made.unit} a shot" if made.unit else ""
     click.echo(
-        f"wrote plan ({made.device}, {made.n_samples} samples, {made.shots} shots) to {target}"
+        f"wrote plan ({made.device}{unit_text}, {made.n_samples} samples, {made.shots} shots) "
+        f"to {target}"
     )
     for name, kappa in info["kappa"].items():
-        click.echo(f"  kappa(M U) {name}: {kappa:.4g}")
+        mark = " (minimised)" if made.condition in (name, "max") else ""
+        click.echo(f"  kappa(M U) {name}: {kappa:.4g}{mark}")
     if made.report is not None:
         r = made.report
         click.echo(

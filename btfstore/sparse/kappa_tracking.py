@@ -224,6 +224,46 @@ class SpectralKappa:
         self.score, self._pending = score, None
 
 
+class JointKappa:
+    """kappa of the joint system: one plan measuring several channels' bases, scored by the worst.
+
+    A plan's samples are images holding every channel, so one ``M`` serves each
+    channel's basis ``U_c``; this tracker scores a plan by the largest
+    ``(n_zero, kappa(M U_c))`` over the channels (lexicographic). A proposal
+    stops at the first channel whose score exceeds ``bound`` (then the joint
+    score does too, and the swap is rejected).
+
+    Parameters
+    ----------
+    trackers
+        One tracker per channel (any of the classes above).
+    """
+
+    def __init__(self, trackers: list) -> None:
+        self.trackers = list(trackers)
+        self.name = "joint max of " + "/".join(sorted({t.name for t in self.trackers}))
+        self.score = max(t.score for t in self.trackers)
+
+    def propose(self, old_rows: list, new_rows: list, bound: Score | None = None) -> Score:
+        """Worst channel's score of the swap (rows per channel); may stop early above ``bound``."""
+        worst: Score = (0, 0.0)
+        self._scores: list[Score] = []
+        for tracker, old, new in zip(self.trackers, old_rows, new_rows, strict=True):
+            s = tracker.propose(old, new, bound=bound)
+            self._scores.append(s)
+            worst = max(worst, s)
+            if bound is not None and s > bound:
+                break
+        return worst
+
+    def accept(self, score: Score) -> None:
+        if len(self._scores) != len(self.trackers):
+            raise RuntimeError("JointKappa.accept: the last proposal stopped early")
+        for tracker, s in zip(self.trackers, self._scores, strict=True):
+            tracker.accept(s)
+        self.score = score
+
+
 def make_tracker(
     G: np.ndarray,
     method: str = "auto",

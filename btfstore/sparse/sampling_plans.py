@@ -19,9 +19,14 @@ reported kappa of the final plan is recomputed exactly (SVD of ``M U``).
 Devices:
 
 - ``free``: any (light, view) pair costs the same (a gonioreflectometer);
-- ``dome``: a camera dome records a view with all of its lights (or a given
-  light subset) at once — the plan chooses whole views, its cost is the
-  number of views (shots) and it holds ``views x lights`` samples;
+- ``dome``: a camera dome whose cameras all record each flash at once (Dome
+  I: 151 cameras whose flashes are the lights). The acquisition unit is
+  ``unit="light"`` (the default): one flash seen by every camera (or a given
+  camera subset), so the plan chooses whole lights, its cost is the number
+  of lights (shots) and it holds ``lights x views`` samples.
+  ``unit="view"`` chooses whole views with all of their lights instead (a
+  camera that records a series of flashes, e.g. a turntable dome with one
+  camera arm);
 - ``pmap7``: the paper's baseline, a 7 x 7 parabolic map (37 directions in
   the disc) mapped to the nearest measured lights and views: ``37^2 = 1369``
   samples on Dome I (fewer where two map directions share a nearest one).
@@ -40,7 +45,7 @@ import numpy as np
 from cgstore.formats.errors import NumericalError, ParameterError
 from cgstore.formats.progress import Progress, notify
 
-from .kappa_tracking import make_tracker
+from .kappa_tracking import JointKappa, make_tracker
 
 #: kappa above which a plan is reported as (numerically) rank-deficient.
 MAX_KAPPA = 1e8
@@ -104,6 +109,12 @@ class Plan:
         kappa(M U) per channel of the basis it was made for (``nan`` unknown).
     report
         Convergence report (optimised plans).
+    unit
+        ``dome``: the acquisition unit, ``"light"`` (one flash, every camera)
+        or ``"view"`` (one camera, every flash).
+    condition
+        What Algorithm 1 minimised: a channel name (its kappa) or ``"max"``
+        (the largest kappa over the channels).
     """
 
     light: np.ndarray
@@ -111,8 +122,12 @@ class Plan:
     device: str = "free"
     kappa: list[float] = field(default_factory=list)
     report: PlanReport | None = None
+    unit: str = ""
+    condition: str = ""
 
     def __post_init__(self) -> None:
+        if self.device == "dome" and not self.unit:
+            self.unit = "view"  # plans stored before the light unit existed
         self.light = np.asarray(self.light, np.int64).ravel()
         self.view = np.asarray(self.view, np.int64).ravel()
         if self.light.shape != self.view.shape:
@@ -126,8 +141,10 @@ class Plan:
 
     @property
     def shots(self) -> int:
-        """Acquisition steps: distinct views on a dome, samples otherwise."""
-        return int(np.unique(self.view).size) if self.device == "dome" else self.n_samples
+        """Shots: distinct lights (views with ``unit="view"``) on a dome, else samples."""
+        if self.device != "dome":
+            return self.n_samples
+        return int(np.unique(self.light if self.unit == "light" else self.view).size)
 
     @property
     def condition_number(self) -> float:
@@ -146,6 +163,10 @@ class Plan:
             "plan_device": self.device,
             "plan_kappa": np.asarray(self.kappa or [np.nan], np.float64),
         }
+        if self.unit:
+            out["plan_unit"] = self.unit
+        if self.condition:
+            out["plan_condition"] = self.condition
         if self.report is not None:
             r = self.report
             out.update(
@@ -181,6 +202,8 @@ class Plan:
             str(a.get("plan_device", "free")),
             kappa,
             report,
+            unit=str(a.get("plan_unit", "")),
+            condition=str(a.get("plan_condition", "")),
         )
 
     def angles_deg(
@@ -280,14 +303,16 @@ def check_sample_count(n_samples: int, rank: int, patch_size: int = 1) -> None:
 
 
 def optimise_plan(
-    U: np.ndarray,
+    U: np.ndarray | Sequence[np.ndarray],
     n_samples: int,
     *,
     n_light: int,
     n_view: int,
     patch_size: int = 1,
     device: str = "free",
+    unit: str = "light",
     lights: Sequence[int] | None = None,
+    views: Sequence[int] | None = None,
     steps: int = 2000,
     patience: int | None = None,
     tol: float = 1e-9,
@@ -304,17 +329,25 @@ def optimise_plan(
     ----------
     U
         (n_light * n_view * p**2, k) basis (orthonormal columns), rows
-        ``(light, view, py, px)``.
+        ``(light, view, py, px)``; or a sequence of such bases (one per
+        channel, any k each): the plan then minimises the largest kappa over
+        them (the joint system, :class:`~.kappa_tracking.JointKappa`).
     n_samples
-        Direction pairs to measure (``dome``: rounded up to whole views).
+        Direction pairs to measure (``dome``: rounded up to whole units).
     n_light, n_view
         Directions of the sampling.
     patch_size
         p of an ABTF basis (1: ABRDFs).
     device
-        ``"free"`` (any pair) or ``"dome"`` (whole views with ``lights``).
+        ``"free"`` (any pair) or ``"dome"`` (whole acquisition units).
+    unit
+        ``dome``: ``"light"`` (one flash recorded by the cameras ``views``; the
+        parallel dome of den Brok et al.) or ``"view"`` (one camera recording
+        the flashes ``lights``).
     lights
-        Light indices recorded with each view on a dome (default all).
+        Light indices recorded with each view (``unit="view"``; default all).
+    views
+        View indices recording each light (``unit="light"``; default all).
     steps
         Step budget (swaps tried).
     patience
@@ -361,39 +394,35 @@ def optimise_plan(
     """
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
-    U = np.asarray(U, np.float64)
-    k = U.shape[1]
-    A = row_groups(U, patch_size)  # (n_dir, p^2, k)
+    joint = not isinstance(U, np.ndarray)
+    bases = [np.asarray(u, np.float64) for u in (U if joint else [U])]
+    k = max(u.shape[1] for u in bases)
+    As = [row_groups(u, patch_size) for u in bases]  # (n_dir, p^2, k_c) each
     n_dir = n_light * n_view
-    if A.shape[0] != n_dir:
+    if any(A.shape[0] != n_dir for A in As):
         raise ParameterError(
-            f"basis has {A.shape[0]} direction pairs, expected {n_light} x {n_view}"
+            f"basis has {As[0].shape[0]} direction pairs, expected {n_light} x {n_view}"
         )
     if init is not None and device != "free":
         raise ParameterError("a start plan (init) is only supported for the free device")
-    if device == "free":
-        units = np.arange(n_dir)[:, None]  # (n_units, directions per unit)
-        n_units = int(n_samples) if init is None else init.n_samples
-    elif device == "dome":
-        li = np.arange(n_light) if lights is None else np.asarray(lights, np.int64)
-        units = li[None, :] * n_view + np.arange(n_view)[:, None]  # view v -> its lights
-        n_units = -(-int(n_samples) // li.size)
-    else:
-        raise ParameterError(f"unknown device {device!r}; use 'free', 'dome' (or pmap7_plan)")
+    units, n_units, what = acquisition_units(
+        device, unit, n_light, n_view, n_samples if init is None else init.n_samples, lights, views
+    )
     per_unit = units.shape[1]
     check_sample_count(n_units * per_unit, k, patch_size)
     if n_units > units.shape[0]:
-        raise ParameterError(
-            f"{n_units} {'views' if device == 'dome' else 'samples'} requested but only "
-            f"{units.shape[0]} exist"
-        )
+        raise ParameterError(f"{n_units} {what} requested but only {units.shape[0]} exist")
 
-    def unit_rows(u: int) -> np.ndarray:
-        return A[units[u]].reshape(-1, k)
+    def unit_rows(u: int) -> Any:
+        rows = [A[units[u]].reshape(-1, A.shape[2]) for A in As]
+        return rows if joint else rows[0]
 
-    def gram(chosen: np.ndarray) -> np.ndarray:
-        R = A[units[chosen].ravel()].reshape(-1, k)
+    def gram(chosen: np.ndarray, A: np.ndarray) -> np.ndarray:
+        R = A[units[chosen].ravel()].reshape(-1, A.shape[2])
         return R.T @ R
+
+    def exact_kappa(dirs: np.ndarray) -> float:
+        return max(kappa_exact(measured_rows(u, dirs, patch_size)) for u in bases)
 
     if init is None:
         chosen = rng.choice(units.shape[0], size=n_units, replace=False)
@@ -405,15 +434,16 @@ def optimise_plan(
     in_plan[chosen] = True
 
     def new_tracker():
-        return make_tracker(
-            gram(chosen), kappa_method, rows_per_swap=per_unit * A.shape[1], dense_max=dense_max
-        )
+        r = per_unit * As[0].shape[1]
+        made = [
+            make_tracker(gram(chosen, A), kappa_method, rows_per_swap=r, dense_max=dense_max)
+            for A in As
+        ]
+        return JointKappa(made) if joint else made[0]
 
     tracker = new_tracker()
     score = tracker.score
-    report = PlanReport(
-        initial_kappa=kappa_exact(measured_rows(U, units[chosen].ravel(), patch_size))
-    )
+    report = PlanReport(initial_kappa=exact_kappa(units[chosen].ravel()))
     report.budget = int(steps)
     patience = int(patience or max(200, 2 * n_units))
     since = 0
@@ -454,9 +484,67 @@ def optimise_plan(
     report.steps = step
     report.kappa_method = tracker.name
     dirs = units[np.sort(chosen)].ravel()
-    report.final_kappa = kappa_exact(measured_rows(U, dirs, patch_size))
+    report.final_kappa = exact_kappa(dirs)
     report.seconds = time.perf_counter() - t0
-    return Plan(dirs // n_view, dirs % n_view, device, [report.final_kappa], report)
+    return Plan(
+        dirs // n_view,
+        dirs % n_view,
+        device,
+        [report.final_kappa],
+        report,
+        unit=unit if device == "dome" else "",
+        condition="max" if joint else "",
+    )
+
+
+def acquisition_units(
+    device: str,
+    unit: str,
+    n_light: int,
+    n_view: int,
+    n_samples: int,
+    lights: Sequence[int] | None = None,
+    views: Sequence[int] | None = None,
+) -> tuple[np.ndarray, int, str]:
+    """The units a device acquires at once, as direction-pair indices ``light * n_view + view``.
+
+    Returns
+    -------
+    units
+        (n_units, pairs per unit) int64: ``free``: every pair alone; ``dome``
+        with ``unit="light"``: row ``l`` holds light ``l`` with each of
+        ``views``; with ``unit="view"``: row ``v`` holds view ``v`` with each
+        of ``lights``.
+    n_units
+        Units needed for ``n_samples`` pairs (rounded up to whole units).
+    what
+        Their name (``"samples"``, ``"lights"`` or ``"views"``), for messages.
+
+    Examples
+    --------
+    >>> units, n, what = acquisition_units("dome", "light", 3, 4, 5)
+    >>> units[1].tolist(), n, what
+    ([4, 5, 6, 7], 2, 'lights')
+    """
+    if device == "free":
+        return np.arange(n_light * n_view)[:, None], int(n_samples), "samples"
+    if device != "dome":
+        raise ParameterError(f"unknown device {device!r}; use 'free', 'dome' (or pmap7_plan)")
+    if unit == "light":
+        if lights is not None:
+            raise ParameterError("lights= selects the flashes of a view (unit='view'); use views=")
+        vi = np.arange(n_view) if views is None else np.asarray(views, np.int64)
+        units = np.arange(n_light)[:, None] * n_view + vi[None, :]  # light l -> its views
+        return units, -(-int(n_samples) // vi.size), "lights"
+    if unit == "view":
+        if views is not None:
+            raise ParameterError(
+                "views= selects the cameras of a flash (unit='light'); use lights="
+            )
+        li = np.arange(n_light) if lights is None else np.asarray(lights, np.int64)
+        units = li[None, :] * n_view + np.arange(n_view)[:, None]  # view v -> its lights
+        return units, -(-int(n_samples) // li.size), "views"
+    raise ParameterError(f"unknown acquisition unit {unit!r}; use 'light' or 'view'")
 
 
 def random_plan(n_samples: int, *, n_light: int, n_view: int, seed: int = 0) -> Plan:
@@ -518,14 +606,47 @@ def plan_for_model(
     *,
     device: str = "free",
     channel: int = 0,
+    condition: str | int | None = None,
     rank: int | None = None,
     **options: Any,
 ) -> Plan:
     """Make a plan for a :class:`~.linear_models.LinearModel` and report kappa per channel.
 
     ``device="pmap7"`` builds the baseline (``n_samples`` ignored); ``"free"``
-    and ``"dome"`` run :func:`optimise_plan` on channel ``channel``.
+    and ``"dome"`` run :func:`optimise_plan` (``unit``, ``steps`` ... in
+    ``options``).
+
+    Parameters
+    ----------
+    condition
+        What Algorithm 1 minimises: a channel (name such as ``"logY"`` or
+        index) — kappa of that channel's ``M U``, as den Brok et al.'s
+        Algorithm 1 tests ``kappa(M U)`` of one basis (their errors are all
+        log Y) — or ``"max"``: the largest kappa over every channel (the
+        joint system one plan measures). Default: ``channel`` (0 = log Y).
+
+    Examples
+    --------
+    >>> from cgstore.btfstore.sparse.linear_models import LinearModel
+    >>> from cgstore.btfstore.factorize.merge import EigenModel
+    >>> rng = np.random.default_rng(0)
+    >>> bases = [EigenModel(np.linalg.qr(rng.standard_normal((36, 5)))[0], np.ones(5), 1, 1.0)
+    ...          for _ in range(2)]
+    >>> d = np.linspace(0.1, 1.0, 6)
+    >>> m = LinearModel("c", 1, ["a", "b"], bases, [], None, d, d, d, d)
+    >>> plan = plan_for_model(m, 12, device="dome", condition="max", steps=100)
+    >>> plan.unit, plan.shots, plan.condition, len(plan.kappa)
+    ('light', 2, 'max', 2)
     """
+    names = list(model.channels)
+    if condition is None:
+        condition = int(channel)
+    if isinstance(condition, str) and condition != "max":
+        if condition not in names:
+            raise ParameterError(
+                f"unknown --condition {condition!r}; use one of {', '.join(names)} or max"
+            )
+        condition = names.index(condition)
     if device.startswith("pmap"):
         grid = int(device[4:] or 7)
         plan = pmap_plan(
@@ -534,8 +655,13 @@ def plan_for_model(
     else:
         if n_samples is None:
             raise ParameterError("an optimised plan needs a sample count (--samples)")
+        U = (
+            [model.basis(c, rank) for c in range(len(names))]
+            if condition == "max"
+            else model.basis(int(condition), rank)
+        )
         plan = optimise_plan(
-            model.basis(channel, rank),
+            U,
             int(n_samples),
             n_light=model.n_light,
             n_view=model.n_view,
@@ -543,6 +669,7 @@ def plan_for_model(
             device=device,
             **options,
         )
+        plan.condition = "max" if condition == "max" else names[int(condition)]
     plan.kappa = model_kappa(model, plan, rank=rank)
     return plan
 

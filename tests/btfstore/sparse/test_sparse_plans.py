@@ -73,11 +73,77 @@ def test_too_few_samples_names_the_minimum():
 
 def test_dome_plan_chooses_whole_views():
     U = orthonormal(36, 6, seed=7)
-    plan = optimise_plan(U, 10, n_light=6, n_view=6, device="dome", lights=[0, 2, 4], steps=200)
+    plan = optimise_plan(
+        U, 10, n_light=6, n_view=6, device="dome", unit="view", lights=[0, 2, 4], steps=200
+    )
     views = np.unique(plan.view)
-    assert views.size == 4 and plan.n_samples == 12 and plan.shots == 4
+    assert views.size == 4 and plan.n_samples == 12 and plan.shots == 4 and plan.unit == "view"
     for v in views:
         assert sorted(plan.light[plan.view == v].tolist()) == [0, 2, 4]
+    assert np.isclose(plan.kappa[0], np.linalg.cond(U[plan.direction_index(6)]))
+
+
+@pytest.mark.parametrize("views", [None, [1, 3, 4, 5]])
+def test_dome_plan_chooses_whole_lights_by_default(views):
+    """A flash is seen by every camera at once: the unit is a light with all (given) views."""
+    U = orthonormal(6 * 7, 8, seed=8)
+    plan = optimise_plan(U, 9, n_light=6, n_view=7, device="dome", views=views, steps=300)
+    cams = list(range(7)) if views is None else views
+    lights = np.unique(plan.light)
+    assert plan.unit == "light" and plan.shots == lights.size == -(-9 // len(cams))
+    assert plan.n_samples == lights.size * len(cams)
+    for li in lights:
+        assert sorted(plan.view[plan.light == li].tolist()) == cams
+    # the reported kappa is that of the selected rows of U
+    assert np.isclose(plan.kappa[0], np.linalg.cond(U[plan.direction_index(7)]), rtol=1e-10)
+    assert plan.report.final_kappa <= plan.report.initial_kappa
+
+
+def test_dome_unit_options_are_checked():
+    U = orthonormal(36, 4)
+    with pytest.raises(ParameterError, match="unknown acquisition unit 'camera'"):
+        optimise_plan(U, 12, n_light=6, n_view=6, device="dome", unit="camera")
+    with pytest.raises(ParameterError, match="use views="):
+        optimise_plan(U, 12, n_light=6, n_view=6, device="dome", lights=[0, 1])
+
+
+def _joint_algorithm1(bases, n_samples, n_light, n_view, steps, seed):
+    """Algorithm 1 on max_c kappa(M U_c) with numpy's cond, drawing as optimise_plan does."""
+    rng = np.random.default_rng(seed)
+    n_dir = n_light * n_view
+    chosen = rng.choice(n_dir, size=n_samples, replace=False)
+
+    def score(c):
+        return max(np.linalg.cond(U[np.sort(c)]) for U in bases)
+
+    best = score(chosen)
+    for _ in range(steps):
+        i = int(rng.integers(n_samples))
+        new = int(rng.integers(n_dir))
+        while new in chosen:
+            new = int(rng.integers(n_dir))
+        trial = chosen.copy()
+        trial[i] = new
+        s = score(trial)
+        if s <= best:
+            chosen, best = trial, s
+    return np.sort(chosen), best
+
+
+@pytest.mark.parametrize("method", ["dense", "spectral"])
+def test_joint_conditioning_minimises_the_worst_channel_as_numpy_does(method):
+    bases = [orthonormal(8 * 8, k, seed=s) for k, s in ((10, 11), (6, 12), (6, 13))]
+    plan = optimise_plan(
+        bases, 14, n_light=8, n_view=8, steps=120, seed=5, patience=10**6, kappa_method=method
+    )
+    ref, ref_kappa = _joint_algorithm1(bases, 14, 8, 8, 120, 5)
+    np.testing.assert_array_equal(np.sort(plan.direction_index(8)), ref)
+    assert plan.condition == "max"
+    assert np.isclose(plan.report.final_kappa, ref_kappa, rtol=1e-9)
+    # the joint plan's worst channel is no worse than that of a plan conditioned on one channel
+    one = optimise_plan(bases[0], 14, n_light=8, n_view=8, steps=120, seed=5, patience=10**6)
+    worst_one = max(np.linalg.cond(U[one.direction_index(8)]) for U in bases)
+    assert plan.report.final_kappa <= worst_one
 
 
 def test_pmap7_has_37_directions_and_1369_samples_on_dome1():
@@ -164,3 +230,27 @@ def test_plan_progress_events_follow_the_progress_protocol():
     kappas = [e.value for e in events]
     assert kappas == sorted(kappas, reverse=True)  # kappa never rises along accepted swaps
     assert kappas[-1] == pytest.approx(plan.report.history[-1][1])
+
+
+def test_per_channel_kappa_and_joint_conditioning_on_a_model(tiny_models, tmp_path):
+    """Every channel's kappa is reported and stored; --condition max bounds the worst one."""
+    from cgstore.btfstore.sparse.linear_models import read_model, write_model
+
+    model = tiny_models[3]  # p = 3, 8 vectors per channel, 10 x 10 directions
+    by_y = plan_for_model(model, 2, device="dome", steps=40, seed=2)
+    joint = plan_for_model(model, 2, device="dome", condition="max", steps=40, seed=2)
+    assert by_y.condition == "logY" and joint.condition == "max"
+    for plan in (by_y, joint):
+        d = plan.direction_index(model.n_view)
+        cond = [np.linalg.cond(measured_rows(model.basis(c), d, 3)) for c in range(3)]
+        np.testing.assert_allclose(plan.kappa, cond, rtol=1e-9)
+        assert plan.unit == "light" and plan.shots == 1 and plan.n_samples == 10
+    assert max(joint.kappa) <= max(by_y.kappa)
+    model.plan = joint
+    write_model(tmp_path / "p.h5", model, prefix="btf_basis/j")
+    model.plan = None
+    back = read_model(tmp_path / "p.h5").plan
+    assert (back.unit, back.condition, back.shots) == ("light", "max", 1)
+    assert back.kappa == pytest.approx(joint.kappa)
+    with pytest.raises(ParameterError, match="unknown --condition 'Y'; use one of logY, U/Y"):
+        plan_for_model(model, 2, condition="Y")
