@@ -110,6 +110,57 @@ def fit_basis(
     click.echo(f"cluster {cluster}, p = {patch}, ranks {model.ranks}, {len(members)} materials")
 
 
+@click.command("merge-basis")
+@click.argument(
+    "bases",
+    metavar="BASIS...",
+    nargs=-1,
+    required=True,
+    type=click.Path(exists=True, dir_okay=False),
+)
+@click.option("-o", "--out", required=True, help="Store for the global basis.")
+@click.option(
+    "--rank", default=2048, show_default=True, help="Basis vectors per channel (paper: 2048)."
+)
+@click.option(
+    "--name",
+    default="global",
+    show_default=True,
+    help="Name of the merged model (its groups: btf_basis/NAME/<channel>).",
+)
+@force_option
+@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
+def merge_basis(
+    bases: tuple[str, ...], out: str, rank: int, name: str, force: bool, as_json: bool
+) -> None:
+    """Merge the cluster bases stored in BASIS... into one global basis (den Brok et al. 4.1.1:
+    per-material eigenspaces merged per cluster, then globally), for materials of no known
+    cluster. Every basis of every store is merged; they must share the direction sampling,
+    patch size and colour model."""
+    from cgstore.btfstore.sparse.global_model import global_model, stored_cluster_models
+    from cgstore.btfstore.sparse.linear_models import write_model
+
+    models = stored_cluster_models(bases)
+    merged = global_model(models, rank, cluster=name)
+    groups = write_model(out, merged, overwrite=force)
+    info = {
+        "output": out,
+        "groups": groups,
+        "clusters": [m.cluster for m in models],
+        "patch_size": merged.patch_size,
+        "ranks": merged.ranks,
+        "training_materials": merged.training,
+    }
+    if as_json:
+        _echo_json(info)
+        return
+    click.echo(f"wrote {out}: {', '.join(groups)}")
+    click.echo(
+        f"global model of {len(models)} clusters ({', '.join(info['clusters'])}), "
+        f"p = {merged.patch_size}, ranks {merged.ranks}, {len(merged.training)} materials"
+    )
+
+
 @click.command("plan")
 @click.argument("basis", type=click.Path(exists=True, dir_okay=False))
 @click.option("--samples", default=1369, show_default=True, help="Direction pairs to measure.")
@@ -318,4 +369,4 @@ def reconstruct(
 
 
 #: The commands to attach to the ``btf`` group.
-commands = [fit_basis, plan, reconstruct]
+commands = [fit_basis, merge_basis, plan, reconstruct]

@@ -89,3 +89,25 @@ def global_model(
         sampling=first.sampling,
         fit_stride=first.fit_stride,
     )
+
+
+def stored_cluster_models(paths: Sequence[str]) -> list[LinearModel]:
+    """Every basis stored in the given stores (each cluster prefix once, plans dropped).
+
+    Raises
+    ------
+    ParameterError
+        A store holds no basis (the message says how to fit one).
+    """
+    from .linear_models import model_groups, read_model
+
+    models = []
+    for path in paths:
+        prefixes = list(model_groups(path))
+        if not prefixes:
+            read_model(path)  # raises the no-basis error with its hint
+        for prefix in prefixes:
+            model = read_model(path, prefix)
+            model.plan = None
+            models.append(model)
+    return models

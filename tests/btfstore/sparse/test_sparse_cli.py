@@ -144,3 +144,35 @@ def test_errors(cli, tiny_db, tmp_path):
         1.0,
     )
     assert isinstance(r.exception, NumericalError) and "exceeds" in str(r.exception)
+
+
+def test_merge_basis_is_the_global_model_of_the_cluster_bases(cli, tiny_db, tmp_path):
+    """fit-basis per cluster, then merge-basis: the SVD of every training material stacked."""
+    from cgstore.btfstore.sparse.linear_models import read_model
+    from cgstore.formats.color_models import get_color_model
+
+    db = tiny_db.entries[0].path
+    for cls in ("leather", "wood"):
+        r = cli("fit-basis", db, "--cluster", cls, "--rank", 100, "--material-ranks", 64,
+                "-o", tmp_path / f"{cls}.h5")  # fmt: skip
+        assert r.exit_code == 0, r.output
+    r = cli("merge-basis", tmp_path / "leather.h5", tmp_path / "wood.h5", "-o",
+            tmp_path / "g.h5", "--rank", 30, "--json")  # fmt: skip
+    assert r.exit_code == 0, r.output
+    info = json.loads(r.output)
+    assert info["clusters"] == ["leather", "wood"] and info["ranks"] == [30, 30, 30]
+    assert len(info["training_materials"]) == 6
+    glob = read_model(tmp_path / "g.h5", "btf_basis/global")
+    yuv = get_color_model("yuv_log")
+    for c in range(3):
+        cols = []
+        for e in tiny_db.entries:
+            ds = store.open_dataset(*e.ref)
+            coded = yuv.encode(ds.reflectance.values.astype(np.float64), axis=2)[:, :, c]
+            ds.close()
+            cols.append(coded.reshape(100, -1))
+        s = np.linalg.svd(np.hstack(cols), compute_uv=False)
+        # material ranks 64 = all texels, cluster ranks 100 = all rows: the merges lose nothing
+        np.testing.assert_allclose(glob.bases[c].S, s[:30], rtol=2e-5)
+    r = cli("merge-basis", db, "-o", tmp_path / "x.h5")
+    assert isinstance(r.exception, ParameterError) and "fit a basis with" in str(r.exception)
