@@ -8,12 +8,16 @@ in the log Y channel:
 - **Table 1**: relative projection error of each test material on its
   cluster's basis for 128 ... 2048 basis ABRDFs and 1024 / 2048 ABTFs (capped
   by what the data supports, the actual rank is printed), with the FMF
-  reference (the test material's own 128 eigen-ABRDFs);
+  reference (the test material's own 128 eigen-ABRDFs), and rows "(global)":
+  the same ABRDF columns on the global model (every cluster's ABRDF basis
+  merged, sec. 4.1.1; ``cgstore btf merge-basis``);
 - **Table 2**: relative reconstruction error from ``n_s`` samples (the pmap7
   count) with the pmap7 baseline, random samples and Algorithm 1
   ("optimised"), for ABRDF (``k = 0.75 n_s``, as the paper's 1024 of 1369)
   and ABTF (``k = 1.5 n_s``, as 2048) models, next to the projection error
-  at that rank (the lower bound);
+  at that rank (the lower bound); "optimised max" is Algorithm 1 on the worst
+  channel's kappa (``plan --condition max``), and kappa(M U) of every plan is
+  reported per channel (log Y, U/Y, V/Y);
 - run time and peak RSS of fitting, planning and reconstruction;
 - the performance target: reconstruction time against one GEMM of the same
   shapes (``U @ C``), ABRDF- and ABTF-wise, on synthetic data of the given
@@ -32,6 +36,8 @@ reconstructions, 20x absolute difference) for one (light, view) pair.
 from __future__ import annotations
 
 import argparse
+import os
+import resource
 import sys
 import tempfile
 import time
@@ -43,9 +49,15 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from _memory import PeakRSS  # noqa: E402
-from _report import RESULTS, markdown_table, save  # noqa: E402
+from _report import RESULTS, bench_lock, markdown_table, measured, save  # noqa: E402
 
 NAME = "btf_sparse"
+
+
+def _cpu_seconds() -> float:
+    """CPU seconds of this process and its children so far."""
+    me, kids = (resource.getrusage(w) for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 def _pct(x: float | None) -> str | float:
@@ -96,6 +108,17 @@ def table1_row(cls, entry, abrdf, abtf, ranks, abtf_ranks, fmf_rank) -> dict[str
     return row
 
 
+def table1_global_row(cls, entry, glob, ranks) -> dict[str, Any]:
+    """Table 1's ABRDF columns on the global model (every cluster merged; paper sec. 4.1.1)."""
+    row: dict[str, Any] = {"class": f"{cls} (global)"}
+    for k in ranks:
+        ok = k <= glob.ranks[0]
+        row[f"ABRDF {k}"] = _pct(projection_error(glob, entry, k) if ok else None)
+    row["ABRDF max rank"] = glob.ranks[0]
+    row["ABRDF max"] = _pct(projection_error(glob, entry))
+    return row
+
+
 def table2_row(cls, entry, models, ns, steps, seed, timings) -> tuple[dict[str, Any], dict]:
     from cgstore.btfstore.sparse.accuracy import reconstruction_error
     from cgstore.btfstore.sparse.sampling_plans import plan_for_model, random_plan
@@ -122,11 +145,14 @@ def table2_row(cls, entry, models, ns, steps, seed, timings) -> tuple[dict[str, 
             }
         )
         opt_pm = plan_for_model(m, pm.n_samples, steps=steps, seed=seed, init=pm)
+        # the joint system: Algorithm 1 on the worst channel's kappa (plan --condition max)
+        opt_max = plan_for_model(m, pm.n_samples, steps=steps, seed=seed, condition="max")
         for name, plan in (
             ("pmap7", pm),
             ("random", rnd),
             ("optimised", opt),
             ("optimised from pmap7", opt_pm),
+            ("optimised max", opt_max),
         ):
             from cgstore.btfstore.sparse.sampling_plans import model_kappa
 
@@ -149,6 +175,8 @@ def table2_row(cls, entry, models, ns, steps, seed, timings) -> tuple[dict[str, 
             except Exception as exc:  # noqa: BLE001 - a rank-deficient plan is a result here
                 row[f"{label} {name}"] = f"fails ({type(exc).__name__})"
             row[f"{label} {name} kappa"] = plan.kappa[0]
+            for channel, kappa in zip(m.channels, plan.kappa, strict=True):
+                row[f"{label} {name} kappa {channel}"] = kappa
         plans[label] = (m, pm, opt, rnd)
     return row, plans
 
@@ -408,6 +436,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--perf-samples", type=int, default=None)
     ap.add_argument("--perf-rank", type=int, default=None)
     args = ap.parse_args(argv)
+    with bench_lock(), measured() as total:  # one benchmark measures at a time
+        return _experiment(args, total)
+
+
+def _experiment(args: argparse.Namespace, total: Any) -> int:
     q = args.quick
     size = args.size or (16 if q else 32)
     step = args.direction_step or (2 if q else 1)
@@ -468,6 +501,7 @@ def main(argv: list[str] | None = None) -> int:
     entry_s = models_s = None
     kappa_rows: list[dict[str, Any]] = []
     table1_ranks = [128, 256, 512, 1024, 2048]
+    glob = None  # the global ABRDF model, merged cluster by cluster (two models in memory)
     for cls in classes:
         members = train.cluster(cls)
         models = []
@@ -492,6 +526,20 @@ def main(argv: list[str] | None = None) -> int:
                     "note": f"ranks {models[-1].ranks}",
                 }
             )
+        from cgstore.btfstore.sparse.global_model import global_model
+
+        with PeakRSS() as ph:
+            glob = global_model([models[0]] if glob is None else [glob, models[0]], 2048)
+        timings.append(
+            {
+                "class": cls,
+                "model": "ABRDF",
+                "phase": "merge into the global model",
+                "s": ph.seconds,
+                "peak MB": ph.peak,
+                "note": f"ranks {glob.ranks}",
+            }
+        )
         entry = test.cluster(cls)[0]
         t1_rows.append(
             table1_row(
@@ -538,6 +586,10 @@ def main(argv: list[str] | None = None) -> int:
         del models, plans
         print(f"  {cls}: done ({time.strftime('%H:%M:%S')})", flush=True)
 
+    # Table 1 on the global model: every class's test material, the same ranks
+    for cls in classes:
+        t1_rows.append(table1_global_row(cls, test.cluster(cls)[0], glob, table1_ranks))
+    del glob
     # figures
     RESULTS.mkdir(parents=True, exist_ok=True)
     counts = sorted({int(pm_count * f) for f in (0.25, 0.5, 1.0, 2.0)})
@@ -573,7 +625,7 @@ def main(argv: list[str] | None = None) -> int:
     def write_report(perf_rows: list[dict[str, Any]]) -> None:
         report(
             name, args, q, size, sampling, ranks_m, steps, perf, classes, pm_count, structured,
-            t1_rows, t2_rows, timings, kappa_rows, budget_rows, samples_series, perf_rows,
+            t1_rows, t2_rows, timings, kappa_rows, budget_rows, samples_series, perf_rows, total,
         )  # fmt: skip
 
     write_report([])  # the tables and figures, before the long GEMM comparison
@@ -594,7 +646,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def report(
     name, args, q, size, sampling, ranks_m, steps, perf, classes, pm_count, structured,
-    t1_rows, t2_rows, timings, kappa_rows, budget_rows, samples_series, perf_rows,
+    t1_rows, t2_rows, timings, kappa_rows, budget_rows, samples_series, perf_rows, total,
 ) -> None:  # fmt: skip
     """Print the tables, write ``results/<name>.json`` and ``.md``."""
     table1_ranks = [128, 256, 512, 1024, 2048]
@@ -610,17 +662,31 @@ def report(
         + ["ABRDF max", "ABRDF max rank"]
         + ["ABTF 1024", "ABTF 1024 rank", "ABTF 2048", "ABTF 2048 rank"]
     )
-    names = ["pmap7", "random", "optimised", "optimised from pmap7"]
+    names = ["pmap7", "random", "optimised", "optimised from pmap7", "optimised max"]
     t2_cols = ["class", "samples"] + [
         f"{m} {c}" for m in ("ABRDF", "ABTF") for c in ["k", "proj"] + names
     ]
     k_cols = ["class"] + [f"{m} {c} kappa" for m in ("ABRDF", "ABTF") for c in names]
-    out("\n## Table 1: log Y relative projection errors [%] (FMF: own 128 eigen-ABRDFs)\n")
+    out(
+        "\n## Table 1: log Y relative projection errors [%] (FMF: own 128 eigen-ABRDFs; "
+        "rows '(global)': the global ABRDF model, every cluster merged)\n"
+    )
     out(markdown_table(t1_rows, t1_cols))
     out(f"\n## Table 2: log Y relative reconstruction errors [%] from {pm_count} samples\n")
     out(markdown_table(t2_rows, t2_cols))
     out("\n## kappa(M U) of the plans (log Y basis)\n")
     out(markdown_table(t2_rows, k_cols))
+    out(
+        "\n## kappa(M U) per channel (optimised: Algorithm 1 on log Y, as the paper; "
+        "optimised max: on the worst channel, `plan --condition max`)\n"
+    )
+    ch_cols = ["class"] + [
+        f"{m} {c} kappa {ch}"
+        for m in ("ABRDF", "ABTF")
+        for c in ("pmap7", "optimised", "optimised max")
+        for ch in ("logY", "U/Y", "V/Y")
+    ]
+    out(markdown_table(t2_rows, ch_cols))
     out("\n## Run time and peak RSS\n")
     out(markdown_table(timings, ["class", "model", "phase", "s", "peak MB", "note"]))
     out("\n## kappa tracking in Algorithm 1 (same basis, seed and steps per model)\n")
@@ -674,6 +740,12 @@ def report(
             r["class"] for r in t2_rows if better(r, "ABTF optimised", "ABTF pmap7")
         ],
     }
+    load_now = tuple(round(v, 2) for v in os.getloadavg())
+    load_then = tuple(round(v, 2) for v in total.load_start)
+    out(
+        f"\nLoad average (1, 5, 15 min) at the start {load_then}, now {load_now}; "
+        f"{_cpu_seconds():.0f} CPU s so far."
+    )
     out("\n## Claims\n")
     for claim, where_true in verdict.items():
         out(f"- {claim}: {len(where_true)}/{len(t2_rows)} classes ({', '.join(where_true)})")
@@ -699,6 +771,11 @@ def report(
         "samples_series": samples_series,
         "perf": perf_rows,
         "claims": verdict,
+        "run": {
+            "load_start": list(total.load_start),
+            "load_now": list(os.getloadavg()),
+            "cpu_s_so_far": _cpu_seconds(),
+        },
     }
     path = save(name, payload)
     (RESULTS / f"{name}.md").write_text("\n".join(md) + "\n")
