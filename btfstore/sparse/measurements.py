@@ -93,8 +93,10 @@ def stored_measurement(
     from cgstore.btfstore.sampling import Sampling, angular_distance, nearest_directions
     from cgstore.formats import store
 
+    from .sources import btf_group
+
     path = os.fspath(path)
-    group = store.resolve_group(path, group)
+    group = btf_group(path, group, "measure")
     ds = store.open_dataset(path, group)
     try:
         space = str(ds.attrs.get("color_space"))

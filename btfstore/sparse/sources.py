@@ -150,10 +150,38 @@ def _hint(path: str | os.PathLike) -> str:
     kinds = {i.kind for i in store.list_datasets(path)}
     if "btf_basis" in kinds:
         return (
-            "; it holds a basis (btf_basis): give it to `cgstore btf plan` / `reconstruct`, "
-            "and the materials to `fit-basis`"
+            "; it holds a basis (btf_basis), not a material: bases go to `cgstore btf plan` "
+            "and to reconstruct's BASIS and PLAN, materials to `fit-basis` and to "
+            "reconstruct's MEASUREMENT"
         )
     return "; make one with `cgstore convert` (Bonn files) or `cgstore btf generate`"
+
+
+def btf_group(path: str | os.PathLike, group: str | None, what: str = "measure") -> str:
+    """The BTF group of a store to ``what`` (``None``: its only ``btf``/``btf_factors``).
+
+    Raises
+    ------
+    ParameterError
+        Not a store, no BTF in it, several and no ``group``, or ``group`` not
+        a BTF; the message names the command that makes the input usable.
+    """
+    from cgstore.formats import store
+
+    path = os.fspath(path)
+    if not store.is_hdf5(path):
+        raise ParameterError(f"{path}: not a cgstore store{_hint(path)}")
+    if group is not None:
+        return _stored(path, group, what).group
+    found = [i.group for i in store.list_datasets(path) if i.kind in BTF_KINDS]
+    if not found:
+        raise ParameterError(f"{path}: holds no btf or btf_factors dataset to {what}{_hint(path)}")
+    if len(found) > 1:
+        raise ParameterError(
+            f"{path}: holds {len(found)} BTFs ({', '.join(found)}); choose one with the group "
+            "option (--measurement-group)"
+        )
+    return found[0]
 
 
 def scan_materials(

@@ -128,3 +128,12 @@ def test_unusable_inputs_name_the_command_that_makes_them_usable(tiny_dfmf, tmp_
     assert scan_materials([path], cluster="leather", unlabelled=True).classes() == ["leather"]
     with pytest.raises(ParameterError, match=r"fit a basis with `cgstore btf fit-basis"):
         read_model(path)
+    # a measurement must be a material: a Bonn file or a basis store say what to do
+    factors, _ = tiny_dfmf
+    model = fit_cluster([MaterialEntry(*factors[0], "leather")], rank=4, material_ranks=[4])
+    model.plan = plan_for_model(model, 6, steps=5)
+    write_model(tmp_path / "b.h5", model)
+    with pytest.raises(ParameterError, match=r"m0\.btf: not a cgstore store; .*cgstore convert"):
+        stored_measurement(bonn, None, model, model.plan)
+    with pytest.raises(ParameterError, match="materials to `fit-basis` and to reconstruct's MEAS"):
+        stored_measurement(tmp_path / "b.h5", None, model, model.plan)
