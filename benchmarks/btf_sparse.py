@@ -257,6 +257,51 @@ def kappa_methods(label, model, ns, steps, seed) -> list[dict[str, Any]]:
     return rows
 
 
+#: The real Dome I angle table (``../shared/data`` next to the checkout).
+REAL_SAMPLING = Path(__file__).resolve().parents[2] / "shared/data/btf/bonn_dome1_angles.bin"
+
+
+def real_sampling_conditioning(table, workdir, size, ranks_m, steps, seed) -> list[dict[str, Any]]:
+    """kappa per channel of dome plans (whole lights) on the real Dome I angle table.
+
+    Three generated leather materials on the 151 measured directions of the
+    table, one ABRDF cluster basis (k = 0.75 x 1369 capped by the data),
+    1369 samples rounded up to whole lights; Algorithm 1 on log Y (the
+    paper's one-basis kappa) and on the worst channel (``--condition max``).
+    """
+    from cgstore.btfstore.sampling import load_bonn_angles
+    from cgstore.btfstore.sparse.linear_models import fit_cluster
+    from cgstore.btfstore.sparse.sampling_plans import plan_for_model
+    from cgstore.btfstore.synthesis.database import generate_database
+
+    dirs = load_bonn_angles(table)
+    db = generate_database(
+        workdir / "real_dome1.h5", ["leather"], 3, dirs, dirs, size=size, seed=seed,
+        overwrite=True, compression="none",
+    )  # fmt: skip
+    model = fit_cluster(db.entries, rank=2048, material_ranks=ranks_m)
+    k = int(min(model.ranks[0], 0.75 * 1369))
+    m = model.truncated(k)
+    rows = []
+    for condition in ("logY", "max"):
+        with PeakRSS() as ph:
+            plan = plan_for_model(
+                m, 1369, device="dome", condition=condition, steps=steps, seed=seed
+            )
+        row: dict[str, Any] = {
+            "condition": condition,
+            "unit": plan.unit,
+            "lights": plan.shots,
+            "samples": plan.n_samples,
+            "k": m.ranks,
+            "plan s": ph.seconds,
+        }
+        for channel, kappa in zip(m.channels, plan.kappa, strict=True):
+            row[f"kappa {channel}"] = kappa
+        rows.append(row)
+    return rows
+
+
 # --------------------------------------------------------------------------- figures
 
 
@@ -626,8 +671,14 @@ def _experiment(args: argparse.Namespace, total: Any) -> int:
         report(
             name, args, q, size, sampling, ranks_m, steps, perf, classes, pm_count, structured,
             t1_rows, t2_rows, timings, kappa_rows, budget_rows, samples_series, perf_rows, total,
+            real_rows,
         )  # fmt: skip
 
+    real_rows = (
+        real_sampling_conditioning(REAL_SAMPLING, work, size, ranks_m, steps, args.seed)
+        if REAL_SAMPLING.exists()
+        else []
+    )
     write_report([])  # the tables and figures, before the long GEMM comparison
     # performance: reconstruction vs GEMM of the same shapes
     perf_rows = []
@@ -647,6 +698,7 @@ def _experiment(args: argparse.Namespace, total: Any) -> int:
 def report(
     name, args, q, size, sampling, ranks_m, steps, perf, classes, pm_count, structured,
     t1_rows, t2_rows, timings, kappa_rows, budget_rows, samples_series, perf_rows, total,
+    real_rows,
 ) -> None:  # fmt: skip
     """Print the tables, write ``results/<name>.json`` and ``.md``."""
     table1_ranks = [128, 256, 512, 1024, 2048]
@@ -687,6 +739,18 @@ def report(
         for ch in ("logY", "U/Y", "V/Y")
     ]
     out(markdown_table(t2_rows, ch_cols))
+    if real_rows:
+        out(
+            "\n## Dome plans (whole lights) on the real Dome I sampling "
+            "(`bonn_dome1_angles.bin`, 3 generated leather materials): kappa per channel\n"
+        )
+        out(
+            markdown_table(
+                real_rows,
+                ["condition", "unit", "lights", "samples", "k", "plan s"]
+                + ["kappa logY", "kappa U/Y", "kappa V/Y"],
+            )
+        )
     out("\n## Run time and peak RSS\n")
     out(markdown_table(timings, ["class", "model", "phase", "s", "peak MB", "note"]))
     out("\n## kappa tracking in Algorithm 1 (same basis, seed and steps per model)\n")
@@ -771,6 +835,7 @@ def report(
         "samples_series": samples_series,
         "perf": perf_rows,
         "claims": verdict,
+        "real_sampling_plans": real_rows,
         "run": {
             "load_start": list(total.load_start),
             "load_now": list(os.getloadavg()),
