@@ -176,3 +176,37 @@ def test_merge_basis_is_the_global_model_of_the_cluster_bases(cli, tiny_db, tmp_
         np.testing.assert_allclose(glob.bases[c].S, s[:30], rtol=2e-5)
     r = cli("merge-basis", db, "-o", tmp_path / "x.h5")
     assert isinstance(r.exception, ParameterError) and "fit a basis with" in str(r.exception)
+
+
+def test_plan_units_and_conditioning_on_the_command_line(cli, tiny_db, tmp_path):
+    from cgstore.formats.errors import CgstoreError
+
+    db = tiny_db.entries[0].path
+    basis = tmp_path / "b.h5"
+    r = cli("fit-basis", db, "--cluster", "wood", "--rank", 12, "--material-ranks", 8, "-o", basis)
+    assert r.exit_code == 0, r.output
+    r = cli("plan", basis, "--device", "dome", "--samples", 15, "--steps", 50, "--json")
+    assert r.exit_code == 0, r.output
+    by_light = json.loads(r.output)
+    assert (by_light["unit"], by_light["condition"], by_light["shots"]) == ("light", "logY", 2)
+    assert by_light["samples"] == 20 and set(by_light["kappa"]) == {"logY", "U/Y", "V/Y"}
+    # every channel's kappa is stored with its basis group
+    for name, group in (("logY", "logY"), ("U/Y", "U_Y"), ("V/Y", "V_Y")):
+        ds = store.open_dataset(basis, f"btf_basis/wood/{group}")
+        assert float(ds.attrs["condition_number"]) == pytest.approx(by_light["kappa"][name])
+        assert ds.attrs["plan_unit"] == "light" and ds.attrs["plan_condition"] == "logY"
+        ds.close()
+    r = cli("plan", basis, "--device", "dome", "--unit", "view", "--condition", "max",
+            "--samples", 15, "--steps", 50, "--json")  # fmt: skip
+    assert r.exit_code == 0, r.output
+    by_view = json.loads(r.output)
+    assert (by_view["unit"], by_view["condition"], by_view["shots"]) == ("view", "max", 2)
+    assert by_view["kappa_max"] == max(by_view["kappa"].values())
+    r = cli("plan", basis, "--samples", 15, "--steps", 10)
+    assert r.exit_code == 0 and "kappa(M U) logY" in r.output and "(minimised)" in r.output
+    r = cli("plan", basis, "--unit", "view", "--samples", 15)
+    assert isinstance(r.exception, CgstoreError) and "applies to --device dome" in str(r.exception)
+    r = cli("plan", basis, "--condition", "Q", "--samples", 15)
+    assert isinstance(r.exception, ParameterError) and "use one of logY, U/Y, V/Y or max" in str(
+        r.exception
+    )
