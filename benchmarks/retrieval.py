@@ -50,7 +50,7 @@ import numpy as np
 _HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(_HERE))
 from _memory import peak_rss_mb  # noqa: E402
-from _report import RESULTS, markdown_table, save  # noqa: E402
+from _report import RESULTS, bench_lock, markdown_table, save  # noqa: E402
 from _retrieval_protocol import evaluation_tables, faithfulness  # noqa: E402
 
 # this script is called retrieval.py: keep its folder off sys.path so that
@@ -206,8 +206,31 @@ def _faiss():
     return faiss
 
 
-def _latency_at(n: int, path: Path, q: dict, w: dict, repeats: int) -> list[dict]:
-    """Latency rows at ``n`` images of one synthetic store: streamed, packed, FAISS."""
+def brute_force_canberra(path: Path, q: np.ndarray, w: np.ndarray, k: int) -> np.ndarray:
+    """Top-k image indices of the weighted Canberra distance in float64 numpy, block by block.
+
+    The independent reference of the latency rows: no numba, no packing, the
+    distance written as Eq. 2 (0/0 -> 0), ties by image index (stable sort).
+    """
+    from cgstore.formats.blocks import iter_blocks
+
+    q64 = q.astype(np.float64)[None]
+    scores = []
+    for b in iter_blocks(path, "descriptors", "nhog", "image", max_bytes=8 * 2**20):
+        x = np.asarray(b.data, dtype=np.float64)
+        num, den = np.abs(q64 - x), np.abs(q64) + np.abs(x)
+        term = np.divide(num, den, out=np.zeros_like(num), where=den > 0)
+        scores.append(term.sum(-1) @ w[0])
+    return np.argsort(np.concatenate(scores), kind="stable")[:k]
+
+
+def _latency_at(n: int, path: Path, q: dict, w: dict, repeats: int, nhog_only: bool) -> list[dict]:
+    """Latency rows at ``n`` images of one synthetic store: streamed, packed, FAISS.
+
+    Every NHOG row says whether its top-10 equals the float64 brute force
+    (VA rows, :func:`brute_force_canberra`) or FAISS's (plain rows), and its
+    ratio to FAISS's Canberra search in the same run.
+    """
     import gc
 
     from cgstore.retrieval.search import PackedIndex, search_store
@@ -217,7 +240,7 @@ def _latency_at(n: int, path: Path, q: dict, w: dict, repeats: int) -> list[dict
     slow = max(3, repeats // 4) if n > 20_000 else repeats  # streamed and FAISS at 100k
     rows, ours = [], {}
 
-    def row(method: str, layout: str, timing: tuple, check: str = "") -> None:
+    def row(method: str, layout: str, timing: tuple, check: str = "") -> dict:
         med, p95, cpu, _ = timing
         rows.append(
             {
@@ -227,12 +250,26 @@ def _latency_at(n: int, path: Path, q: dict, w: dict, repeats: int) -> list[dict
                 "median_ms": med,
                 "p95_ms": p95,
                 "cpu_ms": cpu,
+                "load_1min": round(os.getloadavg()[0], 2),
                 "check": check,
             }
         )
-        print(f"  {n:>7} {method} [{layout}]: {med:.1f} ms median, {p95:.1f} p95", flush=True)
+        print(
+            f"  {n:>7} {method} [{layout}]: {med:.1f} ms median, {p95:.1f} p95, "
+            f"{cpu:.1f} ms CPU, load {rows[-1]['load_1min']}",
+            flush=True,
+        )
+        return rows[-1]
 
-    nhog_cases = {"NHOG canberra": None, "VA-NHOG canberra (T=0.3)": w["nhog"]}
+    va = "VA-NHOG canberra (T=0.3)"
+    nhog_cases = {"NHOG canberra": None, va: w["nhog"]}
+    reference = brute_force_canberra(path, q["nhog"], w["nhog"], 10)
+
+    def check(name: str, indices: np.ndarray) -> str:
+        if name != va:
+            return ""
+        return f"top-10 = float64 brute force: {bool((indices[0] == reference).all())}"
+
     for name, wt in nhog_cases.items():
 
         def streamed(wt=wt) -> object:
@@ -240,7 +277,8 @@ def _latency_at(n: int, path: Path, q: dict, w: dict, repeats: int) -> list[dict
                 path, "descriptors", "nhog", q["nhog"], metric="canberra", k=10, weights=wt
             )
 
-        row(name, "streamed from the store", _timeit(streamed, slow))
+        timing = _timeit(streamed, slow)
+        row(name, "streamed from the store", timing, check(name, timing[3].indices))
     for dtype in ("float32", "float16"):
         t0 = time.perf_counter()
         packed = PackedIndex.from_store(path, "descriptors", "nhog", dtype=dtype)
@@ -250,19 +288,27 @@ def _latency_at(n: int, path: Path, q: dict, w: dict, repeats: int) -> list[dict
                 lambda p=packed, wt=wt: p.search(q["nhog"], metric="canberra", k=10, weights=wt),
                 repeats,
             )
-            ours[(name, dtype)] = timing[3]
-            row(
+            ours[(name, dtype)] = row(
                 name,
                 f"in memory, packed {dtype} ({packed.nbytes / 2**30:.2f} GiB, "
                 f"read in {load_s:.1f} s)",
                 timing,
+                # float16 rounds the descriptors: compared to the float32 brute force, near ties
+                # may swap (the tests check float16 against a brute force on the same values)
+                check(name, timing[3].indices) if dtype == "float32" else "",
             )
+            ours[(name, dtype)]["result"] = timing[3]
         del packed
         gc.collect()
-    for var, metric, method, wt in (
-        ("gist", "sqeuclidean", "VA-GIST sqeuclidean", w["gist"]),
-        ("spsift", "intersection", "SP-SIFT intersection", None),
-    ):
+    cases = (
+        ()
+        if nhog_only
+        else (
+            ("gist", "sqeuclidean", "VA-GIST sqeuclidean", w["gist"]),
+            ("spsift", "intersection", "SP-SIFT intersection", None),
+        )
+    )
+    for var, metric, method, wt in cases:
         packed = PackedIndex.from_store(path, "descriptors", var)
         row(
             method,
@@ -274,30 +320,37 @@ def _latency_at(n: int, path: Path, q: dict, w: dict, repeats: int) -> list[dict
         )
         del packed
         gc.collect()
+    results = {key: r.pop("result") for key, r in ours.items()}
     if faiss is None:
         print(f"  {n:>7} FAISS rows skipped: {FAISS_NOTE}", flush=True)
         return rows
     canberra = _faiss_from_store(path, "nhog", lambda d: faiss.IndexFlat(d, faiss.METRIC_Canberra))
     timing = _timeit(partial(canberra.search, q["nhog"].reshape(1, -1), 10), slow)
     ids = timing[3][1]
-    mine = ours[("NHOG canberra", "float32")].indices[0]
+    mine = results[("NHOG canberra", "float32")].indices[0]
     overlap = len(set(ids[0].tolist()) & set(mine.tolist())) / 10
-    check = f"top-1 equal: {ids[0, 0] == mine[0]}, top-10 overlap {overlap:.1f}"
-    row("FAISS IndexFlat METRIC_Canberra (NHOG)", "in memory, float32", timing, check)
+    check_faiss = f"top-1 equal: {ids[0, 0] == mine[0]}, top-10 overlap {overlap:.1f}"
+    peer = row("FAISS IndexFlat METRIC_Canberra (NHOG)", "in memory, float32", timing, check_faiss)
+    for r in rows:
+        if r["method"].startswith(("NHOG", "VA-NHOG")):
+            r["ratio_to_faiss"] = r["median_ms"] / peer["median_ms"]
     del canberra
     gc.collect()
-    ip = _faiss_from_store(path, "gist", faiss.IndexFlatIP)
-    row(
-        "FAISS IndexFlatIP (GIST)",
-        "in memory, float32",
-        _timeit(partial(ip.search, q["gist"].reshape(1, -1), 10), repeats),
-    )
-    del ip
-    gc.collect()
+    if not nhog_only:
+        ip = _faiss_from_store(path, "gist", faiss.IndexFlatIP)
+        row(
+            "FAISS IndexFlatIP (GIST)",
+            "in memory, float32",
+            _timeit(partial(ip.search, q["gist"].reshape(1, -1), 10), repeats),
+        )
+        del ip
+        gc.collect()
     return rows
 
 
-def latency(index: Path, tmp: Path, sizes: list[int], repeats: int, seed: int) -> dict:
+def latency(
+    index: Path, tmp: Path, sizes: list[int], repeats: int, seed: int, nhog_only: bool = False
+) -> dict:
     """Query latency of cgstore's search and FAISS at each size, on synthetic stores."""
     from cgstore.retrieval.describe import query_weights
     from cgstore.retrieval.index import read_index
@@ -334,7 +387,7 @@ def latency(index: Path, tmp: Path, sizes: list[int], repeats: int, seed: int) -
             }
         )
         print(f"  wrote {path.name}: {size / 2**30:.2f} GiB in {write_s:.1f} s", flush=True)
-        rows += _latency_at(n, path, q, w, repeats)
+        rows += _latency_at(n, path, q, w, repeats, nhog_only)
         path.unlink()
     return {
         "rows": rows,
@@ -343,6 +396,34 @@ def latency(index: Path, tmp: Path, sizes: list[int], repeats: int, seed: int) -
         "faiss": "present" if faiss is not None else f"rows skipped: {FAISS_NOTE}",
         "peak_rss_GiB": peak_rss_mb() / 1024.0,
     }
+
+
+def summary_rows(lat: dict | None) -> list[dict]:
+    """The headline rows for ``benchmarks/RESULTS.md``: NHOG queries beside FAISS, every size."""
+    if not lat:
+        return []
+    peers = {
+        r["images"]: r for r in lat["rows"] if r["method"].startswith("FAISS IndexFlat METRIC_")
+    }
+    out = []
+    for r in lat["rows"]:
+        if not r["method"].startswith(("NHOG", "VA-NHOG")) or "packed" not in r["search"]:
+            continue
+        peer = peers.get(r["images"])
+        out.append(
+            {
+                "method": f"{r['method']}, {r['search'].split(' (')[0]}",
+                "size": f"{r['images']} images",
+                "peer": "FAISS IndexFlat METRIC_Canberra, unweighted" if peer else FAISS_NOTE,
+                "wall_s": r["median_ms"] / 1e3,
+                "peer_wall_s": peer["median_ms"] / 1e3 if peer else None,
+                "cpu_s": r["cpu_ms"] / 1e3,
+                "error": r["check"] or "-",
+                "ratio": r.get("ratio_to_faiss"),
+                "load": r["load_1min"],
+            }
+        )
+    return out
 
 
 def plot(rows: list[dict], path: Path) -> None:
@@ -453,7 +534,17 @@ def report(proto: dict, lat: dict | None, faith: list | None, args, load: tuple)
             "",
             markdown_table(
                 lat["rows"],
-                ["method", "search", "images", "median_ms", "p95_ms", "cpu_ms", "check"],
+                [
+                    "method",
+                    "search",
+                    "images",
+                    "median_ms",
+                    "p95_ms",
+                    "cpu_ms",
+                    "load_1min",
+                    "ratio_to_faiss",
+                    "check",
+                ],
             ),
         ]
     return "\n".join(md) + "\n"
@@ -475,11 +566,19 @@ def main(argv: list[str] | None = None) -> None:
         "--faithfulness", action="store_true", help="measure each faithful choice's P@10 effect"
     )
     ap.add_argument("--tmp", type=Path, help="folder of the synthetic stores (default: $TMPDIR)")
+    ap.add_argument(
+        "--nhog-only", action="store_true", help="latency: only the NHOG rows and their FAISS peer"
+    )
     args = ap.parse_args(argv)
     args.words = 50 if args.quick else 400
     args.vocab_images = 40 if args.quick else 200
     sizes = args.sizes or ([1_000, 10_000] if args.quick else [1_000, 10_000, 100_000])
     repeats = args.repeats or (5 if args.quick else 20)
+    with bench_lock():  # one benchmark measures at a time on this machine
+        _run(args, sizes, repeats)
+
+
+def _run(args, sizes: list[int], repeats: int) -> None:
     load_before = " ".join(f"{x:.2f}" for x in os.getloadavg())
     lat = faith = None
     with tempfile.TemporaryDirectory(dir=args.tmp) as tmp:
@@ -500,13 +599,22 @@ def main(argv: list[str] | None = None) -> None:
         if args.faithfulness:
             faith = faithfulness(out, Path(tmp), args.seed)
         if not args.no_latency:
-            lat = latency(out, Path(tmp), sizes, repeats, args.seed)
+            lat = latency(out, Path(tmp), sizes, repeats, args.seed, args.nhog_only)
     load_after = " ".join(f"{x:.2f}" for x in os.getloadavg())
     md = report(proto, lat, faith, args, (load_before, load_after))
     print(md)
     name = "retrieval_quick" if args.quick else "retrieval"
+    if args.sizes:  # a run at other sizes does not overwrite the default run's results
+        name += "_" + "_".join(str(n) for n in sizes) + ("_nhog" if args.nhog_only else "")
     path = save(
-        name, {"protocol": proto, "latency": lat, "faithfulness": faith, "quick": args.quick}
+        name,
+        {
+            "summary": summary_rows(lat),
+            "protocol": proto,
+            "latency": lat,
+            "faithfulness": faith,
+            "quick": args.quick,
+        },
     )
     (RESULTS / f"{name}.md").write_text(md)
     if lat:

@@ -16,9 +16,11 @@ One kernel factory, :func:`_make_kernels`, writes every kernel from one source:
   store (:data:`RUN_SCORES`, what the streamed search uses), or the cell-major
   blocks of :func:`pack_cells` (:data:`CELL_SCORES`, what
   :class:`retrieval.search.PackedIndex` keeps in memory): ``B`` images per
-  block, a cell's bins contiguous per image and padded to ``P`` (a multiple of
-  8), so skipping a cell skips ``B * P`` contiguous values and the memory
-  traffic, the bottleneck, falls with the fraction of active cells.
+  block, each bin of a cell ``B`` contiguous values (one per image), so the
+  inner loop runs across images in SIMD lanes with no horizontal sums, a
+  Canberra query bin of 0 needs no division, and skipping a cell skips
+  ``bins * B`` contiguous values: the work and the memory traffic fall with
+  the fraction of active cells.
 
 Sums are float32 within a run or a cell of one image and float64 across them
 (intersection: float64 throughout).
@@ -34,6 +36,8 @@ from numba import njit, prange, types
 from numba.extending import intrinsic, overload
 
 _TINY = np.float32(np.finfo(np.float32).tiny)
+_INV_TINY = np.float32(1.0 / np.finfo(np.float32).tiny)  # 2**126, exact
+_ONE = np.float32(1.0)
 
 #: Metric codes of :func:`cell_scores`.
 CANBERRA, SQEUCLIDEAN, INTERSECTION = 0, 1, 2
@@ -89,6 +93,7 @@ def _make_kernels(metric: int) -> tuple[Any, Any]:
     # distinct values, so exact ties are common and must stay ties (broken by image index),
     # not be decided by float32 rounding order
     zero = np.float64(0.0) if metric == INTERSECTION else np.float32(0.0)
+    cell_dtype = np.float64 if metric == INTERSECTION else np.float32
 
     @njit(fastmath=True, cache=True)
     def run(xs, qs, ws):  # pragma: no cover - compiled
@@ -102,22 +107,35 @@ def _make_kernels(metric: int) -> tuple[Any, Any]:
                 s += ws[i] * _term(qs[i], as_float32(xs[i]), metric)
         return s
 
-    @njit(parallel=True, fastmath=True, cache=True)
-    def cell_scores(x, q, cells, cell_w, n_active, n_images, out):  # pragma: no cover
-        n_blocks, _, b_len, _ = x.shape
+    @njit(nogil=True, fastmath=True, cache=True)
+    def cell_scores(x, q, cells, cell_w, n_active, n_images, out, blk0, blk1):  # pragma: no cover
+        # serial over blocks [blk0, blk1) and without the GIL: the caller's threads split the blocks
+        _, _, n_bins, b_len = x.shape
         nq = q.shape[0]
-        for blk in prange(n_blocks):
-            acc = np.zeros((nq, b_len))
-            for j in range(nq):
-                for t in range(n_active[j]):
-                    c = cells[j, t]
-                    xc, qc, wc = x[blk, c], q[j, c], cell_w[j, t]
-                    for i in range(b_len):
-                        acc[j, i] += wc * run(xc[i], qc, None)
+        for blk in range(blk0, blk1):
+            acc = np.empty(b_len)  # float64 across cells
+            cell = np.empty(b_len, dtype=cell_dtype)  # one cell's sum per image
             base = blk * b_len
             for j in range(nq):
+                acc[:] = 0.0
+                for t in range(n_active[j]):
+                    c = cells[j, t]
+                    cell[:] = 0.0
+                    for f in range(n_bins):
+                        # one bin of B images: contiguous, vectorised across the images
+                        a, xf = q[j, c, f], x[blk, c, f]
+                        if metric == CANBERRA and a == 0:
+                            # |0 - v| / max(|v|, tiny) is 1, or |v| / tiny below tiny: no division
+                            for i in range(b_len):
+                                cell[i] += min(abs(as_float32(xf[i])) * _INV_TINY, _ONE)
+                        else:
+                            for i in range(b_len):
+                                cell[i] += _term(a, as_float32(xf[i]), metric)
+                    wc = cell_w[j, t]
+                    for i in range(b_len):
+                        acc[i] += wc * cell[i]
                 for i in range(min(b_len, n_images - base)):
-                    out[j, base + i] = acc[j, i]
+                    out[j, base + i] = acc[i]
 
     @njit(parallel=True, fastmath=True, cache=True)
     def run_scores(x, q, wf, starts, stops, n_runs, out):  # pragma: no cover
@@ -135,16 +153,18 @@ def _make_kernels(metric: int) -> tuple[Any, Any]:
 
 _KERNELS = {code: _make_kernels(code) for code in METRIC_CODES.values()}
 
-#: ``CELL_SCORES[metric](x, q, cells, cell_w, n_active, n_images, out)``: packed layout.
+#: ``CELL_SCORES[metric](x, q, cells, cell_w, n_active, n_images, out, blk0, blk1)``: packed layout.
 #:
 #: out[j, b] = sum over the active cells c of query j of w[j, c] * term(q[j, c], x[b, c]),
-#: with ``x`` (blocks, cells, B, P) float32 or ``uint16`` (float16 bits) of
-#: :func:`pack_cells` (image ``block * B + i`` in ``x[block, :, i]``), ``q``
-#: (queries, cells, P) float32, ``cells``/``cell_w`` (queries, m) the active
+#: with ``x`` (blocks, cells, bins, B) float32 or ``uint16`` (float16 bits) of
+#: :func:`pack_cells` (image ``block * B + i`` in ``x[block, :, :, i]``), ``q``
+#: (queries, cells, bins) float32, ``cells``/``cell_w`` (queries, m) the active
 #: cells of each query and their weights and ``n_active`` (queries,) how many
-#: (:func:`active_cells`); the first ``n_images`` images are written to ``out``
-#: (queries, n_images) float64. Term: Canberra ``|q-x|/(|q|+|x|)`` (0/0 -> 0),
-#: squared difference, or ``min(q, x)``.
+#: (:func:`active_cells`); the images of blocks ``blk0 <= block < blk1`` among
+#: the first ``n_images`` are written to ``out`` (queries, n_images) float64.
+#: One call runs on one thread and releases the GIL (``nogil``): callers split
+#: the blocks over their own threads (:func:`retrieval.search.PackedIndex.search`).
+#: Term: Canberra ``|q-x|/(|q|+|x|)`` (0/0 -> 0), squared difference, or ``min(q, x)``.
 CELL_SCORES = {name: _KERNELS[code][0] for name, code in METRIC_CODES.items()}
 
 #: ``RUN_SCORES[metric](x, q, wf, starts, stops, n_runs, out)``: stored layout.
@@ -245,40 +265,30 @@ def active_cells(weights: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return cells, cell_w, n_active
 
 
-def padded_bins(n_bins: int) -> int:
-    """Bins per cell in the packed layout: ``n_bins`` rounded up to a multiple of 8 (one AVX lane).
-
-    Examples
-    --------
-    >>> padded_bins(31), padded_bins(32), padded_bins(8400)
-    (32, 32, 8400)
-    """
-    return -(-n_bins // 8) * 8
-
-
 def pack_cells(x: np.ndarray, block: int, out: np.ndarray | None = None, start: int = 0):
-    """Cell-major blocks ``(blocks, cells, block, P)`` of ``(images, cells, bins)`` rows.
+    """Bin-major blocks ``(blocks, cells, bins, block)`` of ``(images, cells, bins)`` rows.
 
-    Zero padding (extra bins, images past the end) contributes nothing to any
-    metric (Canberra's 0/0 is 0). With ``out`` given, ``x`` is written into it
-    as images ``start, start + 1, ...``, so a store can be packed chunk by
-    chunk.
+    Within a block, one bin of one cell is ``block`` contiguous values (one per
+    image), so the kernels vectorise across images and skipping a cell skips
+    ``bins * block`` contiguous values. Images past the end are zero (their
+    scores are never written). With ``out`` given, ``x`` is written into it as
+    images ``start, start + 1, ...``, so a store can be packed chunk by chunk.
 
     Examples
     --------
     >>> x = np.arange(2 * 3 * 2, dtype=np.float32).reshape(2, 3, 2)
     >>> p = pack_cells(x, block=4)
-    >>> p.shape, p[0, 1, 1, :3].tolist(), p[0, 1, 2:].any()
-    ((1, 3, 4, 8), [8.0, 9.0, 0.0], np.False_)
+    >>> p.shape, p[0, 1, 0].tolist(), p[0, 1, 1].tolist()
+    ((1, 3, 2, 4), [2.0, 8.0, 0.0, 0.0], [3.0, 9.0, 0.0, 0.0])
     """
     n, n_cells, n_bins = x.shape
     if out is None:
-        out = np.zeros((-(-n // block), n_cells, block, padded_bins(n_bins)), dtype=x.dtype)
+        out = np.zeros((-(-n // block), n_cells, n_bins, block), dtype=x.dtype)
     off = 0
     while off < n:
         blk, pos = divmod(start + off, block)
         m = min(block - pos, n - off)
-        out[blk, :, pos : pos + m, :n_bins] = x[off : off + m].transpose(1, 0, 2)
+        out[blk, :, :, pos : pos + m] = x[off : off + m].transpose(1, 2, 0)
         off += m
     return out
 

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .blockpool import default_threads, run_blocks
 from .kernels import (
     CELL_SCORES,
     RUN_SCORES,
@@ -36,7 +37,6 @@ from .kernels import (
     active_runs,
     half_to_float32,
     pack_cells,
-    padded_bins,
 )
 
 
@@ -346,7 +346,7 @@ def search_store(
     return _finish(s, i, metric)
 
 
-#: Images per block of :class:`PackedIndex` (one cell of a block: 256 x 32 float32 = 32 KiB).
+#: Images per block of :class:`PackedIndex` (one NHOG cell of a block: 31 x 256 float32 = 31 KiB).
 PACK_BLOCK = 256
 
 
@@ -354,8 +354,8 @@ class PackedIndex:
     """Descriptors kept in memory in the cell-major layout, for many fast queries.
 
     The store (or array) is read once, chunk by chunk, into
-    ``(blocks, cells, PACK_BLOCK, P)`` blocks (:func:`retrieval.kernels.pack_cells`):
-    a query then reads only its cells of non-zero weight, each a contiguous
+    ``(blocks, cells, bins, PACK_BLOCK)`` blocks (:func:`retrieval.kernels.pack_cells`):
+    a query then reads only its cells of non-zero weight, each bin a contiguous
     run of ``PACK_BLOCK`` images, so a VA query with threshold T costs the
     salient fraction of an unweighted one. Results equal :func:`search` on the
     same data (scores to float32 rounding, ties by image index).
@@ -365,7 +365,7 @@ class PackedIndex:
     packed
         The packed blocks (float32, or float16 as stored).
     n_images, n_bins
-        Number of images and of bins per cell before padding.
+        Number of images and of bins per cell.
     flat
         Whether the descriptor is one vector per image (SP-SIFT: one "cell").
 
@@ -401,7 +401,7 @@ class PackedIndex:
         """Bytes a :class:`PackedIndex` of stored ``shape`` (images, cells[, bins]) takes."""
         n, cells, bins = (shape[0], 1, shape[1]) if len(shape) == 2 else shape[:3]
         blocks = -(-n // PACK_BLOCK)
-        return blocks * cells * PACK_BLOCK * padded_bins(bins) * np.dtype(dtype).itemsize
+        return blocks * cells * bins * PACK_BLOCK * np.dtype(dtype).itemsize
 
     @classmethod
     def from_array(cls, database: np.ndarray, *, dtype: str | None = None) -> PackedIndex:
@@ -446,7 +446,7 @@ class PackedIndex:
         flat = len(shape) == 2
         cells, bins = (1, shape[1]) if flat else (shape[1], int(np.prod(shape[2:])))
         blocks = -(-shape[0] // PACK_BLOCK)
-        packed = np.zeros((blocks, cells, PACK_BLOCK, padded_bins(bins)), dtype=dt)
+        packed = np.zeros((blocks, cells, bins, PACK_BLOCK), dtype=dt)
         for b in iter_blocks(path, group, variable, "image", max_bytes=max_bytes):
             x = np.asarray(b.data).reshape(-1, cells, bins).astype(dt, copy=False)
             pack_cells(x, PACK_BLOCK, out=packed, start=b.start)
@@ -460,22 +460,34 @@ class PackedIndex:
         k: int = 10,
         weights: np.ndarray | None = None,
         exclude: np.ndarray | None = None,
+        threads: int | None = None,
     ) -> TopK:
-        """Exact top-k, as :func:`search` (same arguments, same results)."""
+        """Exact top-k, as :func:`search` (same arguments, same results).
+
+        The blocks are split over ``threads`` threads (default: numba's
+        thread count, at most the CPUs; one below :data:`SERIAL_BELOW`
+        terms) that take chunks of blocks as they go and sleep when idle
+        (:func:`retrieval.blockpool.run_blocks`).
+        """
         _check_metric(metric)
         if self.flat:
             q3 = np.asarray(queries, dtype=np.float32).reshape(-1, 1, self.n_bins)
             w = np.ones((q3.shape[0], 1))
         else:
             q3, w = _prepare(queries, weights, self.n_cells)
-        qp = np.zeros(q3.shape[:2] + (self.packed.shape[3],), dtype=np.float32)
-        qp[:, :, : q3.shape[2]] = q3.reshape(q3.shape[0], q3.shape[1], -1)
+        qp = np.ascontiguousarray(q3.reshape(q3.shape[0], q3.shape[1], -1))
         x = self.packed.view(np.uint16) if self.packed.dtype == np.float16 else self.packed
         cells, cell_w, n_active = active_cells(_kernel_weights(w, metric))
         out = np.empty((qp.shape[0], self.n_images))
         work = int(n_active.sum()) * self.n_images * qp.shape[2]
-        with _threads_for(work):
-            CELL_SCORES[metric](x, qp, cells, cell_w, n_active, self.n_images, out)
+        if threads is None:
+            threads = 1 if work < SERIAL_BELOW else default_threads()
+        kernel = CELL_SCORES[metric]
+        run_blocks(
+            lambda b0, b1: kernel(x, qp, cells, cell_w, n_active, self.n_images, out, b0, b1),
+            x.shape[0],
+            threads,
+        )
         if exclude is not None:
             ex = np.asarray(exclude, dtype=np.int64).reshape(-1)
             rows = np.flatnonzero((ex >= 0) & (ex < self.n_images))

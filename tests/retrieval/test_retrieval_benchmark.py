@@ -33,6 +33,13 @@ def test_latency_without_faiss_skips_its_rows(bench, tiny_index, tmp_path, monke
     assert lat["faiss"].startswith("rows skipped: faiss is not installed")
     methods = {r["method"] for r in lat["rows"]}
     assert "NHOG canberra" in methods and not any("FAISS" in m for m in methods)
+    # the VA rows (streamed and packed float32) are checked against the float64 brute force
+    checks = [r["check"] for r in lat["rows"] if r["method"].startswith("VA-NHOG")]
+    assert checks.count("top-10 = float64 brute force: True") == 2, checks
+    summary = bench.summary_rows(lat)
+    assert len(summary) == 4  # (plain, VA) x (packed float32, packed float16)
+    assert all(r["peer"] == bench.FAISS_NOTE and r["ratio"] is None for r in summary)
+    assert summary[1]["error"] == "top-10 = float64 brute force: True"
 
 
 def test_protocol_tables_intervals_and_ap_fit(proto, tiny_index):

@@ -247,7 +247,7 @@ def test_sparse_weights_packed_and_streamed_equal_brute_force(kind, metric, dtyp
     w = sparse_weights(kind, 4, 16, np.random.default_rng(3))
     ref_s, ref_i = brute(q, db, w, metric)
     packed = PackedIndex.from_array(db)
-    assert packed.packed.dtype == dtype and packed.packed.shape == (3, 16, 256, 32)
+    assert packed.packed.dtype == dtype and packed.packed.shape == (3, 16, 31, 256)
     for res in (
         packed.search(q, metric=metric, k=9, weights=w),
         search(q, db, metric=metric, k=9, weights=w, block_images=128, method="numba"),
@@ -299,3 +299,37 @@ def test_active_runs_split_at_zero_cells_and_at_the_cap():
     assert n_runs.tolist() == [4, 0]
     assert list(zip(starts[0], stops[0], strict=True)) == [(4, 12), (12, 16), (20, 24), (32, 40)]
     assert wf.shape == (2, 40) and wf[0, 20:24].tolist() == [2.0] * 4
+
+
+@pytest.mark.parametrize("threads", [2, 3])
+@pytest.mark.parametrize("metric", ["canberra", "sqeuclidean", "intersection"])
+def test_packed_search_split_over_threads_equals_brute_force(threads, metric):
+    # 1100 images: 5 blocks (the last one partial) split into chunks over 2 or 3 threads
+    q, db, w = data(21, n=1100, cells=6, feats=31, nq=3)
+    if metric == "intersection":
+        q, db, w = np.abs(q.reshape(3, -1)), np.abs(db.reshape(1100, -1)), None
+    res = PackedIndex.from_array(db).search(q, metric=metric, k=12, weights=w, threads=threads)
+    ref_s, ref_i = brute(q, db, w, metric)
+    ref_s = -ref_s if metric == "intersection" else ref_s
+    np.testing.assert_array_equal(res.indices, ref_i[:, :12])
+    np.testing.assert_allclose(res.scores, ref_s[:, :12], rtol=2e-5, atol=1e-4)
+
+
+def test_block_pool_covers_every_block_once_and_reraises():
+    from cgstore.retrieval.blockpool import run_blocks
+
+    for n_blocks, threads in [(1, 2), (5, 2), (7, 3), (40, 2), (3, 8)]:
+        hits = np.zeros(n_blocks, dtype=int)
+
+        def count(a, b, hits=hits):
+            hits[a:b] += 1
+
+        run_blocks(count, n_blocks, threads)
+        assert hits.tolist() == [1] * n_blocks
+
+    def fail(a, b):
+        if a > 0:
+            raise ValueError(f"block {a}")
+
+    with pytest.raises(ValueError, match="block"):
+        run_blocks(fail, 8, 2)
