@@ -7,6 +7,7 @@ import json
 import os
 import platform
 import resource
+import subprocess
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -24,6 +25,12 @@ def machine() -> dict[str, Any]:
         "cpus": os.cpu_count(),
         "date": time.strftime("%Y-%m-%d %H:%M:%S"),
         "load_average": [round(v, 2) for v in os.getloadavg()],
+        "git_commit": subprocess.run(
+            ["git", "-C", str(RESULTS.parent), "describe", "--always", "--dirty"],
+            capture_output=True,
+            text=True,
+        ).stdout.strip()
+        or "unknown",
     }
 
 

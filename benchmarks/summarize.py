@@ -1,0 +1,146 @@
+"""Regenerate ``benchmarks/RESULTS.md``: the headline rows of every ``benchmarks/results/*.json``.
+
+``results/`` is git-ignored (each machine writes its own); ``RESULTS.md`` is
+committed, so README's figures can be checked against a file in the
+repository. Run it after the benchmarks whose rows should be current:
+
+    python benchmarks/summarize.py                  # results/*.json -> RESULTS.md
+    python benchmarks/summarize.py --results DIR --out FILE
+
+The convention every benchmark follows. The JSON that ``_report.save(name,
+payload)`` writes carries ``machine`` (python, cpus, date, load average,
+``git_commit``) and, where the benchmark has headline rows, a top-level
+``"summary"`` list in ``payload``: one dict per row, each key optional except
+``method``:
+
+============  ==========================================================
+key           meaning
+============  ==========================================================
+method        what was measured (with its setting), e.g. "VA-NHOG canberra, packed float16"
+size          the problem size, e.g. "10000 images"
+peer          the anchor run in the same process, e.g. "FAISS IndexFlat METRIC_Canberra"
+wall_s        our wall time [s]
+peer_wall_s   the peer's wall time [s]
+cpu_s         our CPU time, all threads and children [s]
+error         accuracy against the reference (a number or a short text)
+ratio         ours / peer's (of ``ratio_of``; < 1: ours is faster or smaller)
+ratio_of      what ``ratio`` divides (default "wall")
+load          1-minute load average while measuring (or the [1, 5, 15] list)
+date          when (default: the file's ``machine.date``)
+git_commit    which code (default: the file's ``machine.git_commit``)
+============  ==========================================================
+
+A JSON without ``summary`` is listed with its top-level keys, so nothing a
+benchmark wrote is hidden, and a malformed one is listed with its error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+HERE = Path(__file__).resolve().parent
+
+#: Columns of every table, in order, with their headers.
+COLUMNS = {
+    "method": "method",
+    "size": "size",
+    "peer": "peer",
+    "wall_s": "wall [s]",
+    "peer_wall_s": "peer wall [s]",
+    "cpu_s": "CPU [s]",
+    "error": "error",
+    "ratio": "ratio",
+    "load": "load",
+    "date": "date",
+    "git_commit": "commit",
+}
+
+
+def _cell(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return str(value)
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    if isinstance(value, list | tuple):
+        return " / ".join(_cell(v) for v in value)
+    return str(value).replace("|", "\\|").replace("\n", " ")
+
+
+def _row(entry: dict[str, Any], machine: dict[str, Any]) -> list[str]:
+    row = dict(entry)
+    row.setdefault("date", machine.get("date"))
+    row.setdefault("git_commit", machine.get("git_commit"))
+    if "load" not in row and machine.get("load_average"):
+        row["load"] = machine["load_average"][0]
+    if row.get("ratio") is not None and row.get("ratio_of", "wall") != "wall":
+        row["ratio"] = f"{_cell(row['ratio'])} ({row['ratio_of']})"
+    return [_cell(row.get(key)) for key in COLUMNS]
+
+
+def section(path: Path) -> list[str]:
+    """The markdown lines of one results file: its summary table, or what it holds."""
+    lines = [f"## {path.stem}", ""]
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        return [*lines, f"`{path.name}`: not readable as JSON ({exc}).", ""]
+    if not isinstance(data, dict):
+        return [*lines, f"`{path.name}`: a JSON {type(data).__name__}, not an object.", ""]
+    machine = data.get("machine") if isinstance(data.get("machine"), dict) else {}
+    summary = data.get("summary")
+    rows = [r for r in summary if isinstance(r, dict)] if isinstance(summary, list) else []
+    if not rows:
+        keys = ", ".join(f"`{k}`" for k in data) or "none"
+        return [*lines, f"`{path.name}` has no summary rows; top-level keys: {keys}.", ""]
+    lines += [
+        "| " + " | ".join(COLUMNS.values()) + " |",
+        "|" + "---|" * len(COLUMNS),
+        *("| " + " | ".join(_row(r, machine)) + " |" for r in rows),
+        "",
+    ]
+    if machine:
+        lines += [
+            f"Machine: {machine.get('cpus', '?')} CPUs, {machine.get('machine', '?')}, "
+            f"Python {machine.get('python', '?')}; load average at the end "
+            f"{_cell(machine.get('load_average'))}.",
+            "",
+        ]
+    return lines
+
+
+def summarize(results: Path, out: Path) -> str:
+    """Write ``out`` from every ``results/*.json`` (sorted by name); return the markdown."""
+    files = sorted(results.glob("*.json")) if results.is_dir() else []
+    md = [
+        "# Benchmark results",
+        "",
+        "Generated by `python benchmarks/summarize.py` from `benchmarks/results/*.json` "
+        "(git-ignored, written by each benchmark); do not edit by hand. The convention "
+        "for the rows is at the top of `benchmarks/summarize.py`.",
+        "",
+    ]
+    if not files:
+        md += [f"No results in `{results.name}/` yet: run a benchmark first.", ""]
+    for path in files:
+        md += section(path)
+    text = "\n".join(md).rstrip("\n") + "\n"
+    out.write_text(text, encoding="utf-8")
+    return text
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--results", type=Path, default=HERE / "results", help="folder of the JSONs")
+    ap.add_argument("--out", type=Path, default=HERE / "RESULTS.md", help="markdown to write")
+    args = ap.parse_args(argv)
+    summarize(args.results, args.out)
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
