@@ -224,7 +224,9 @@ def brute_force_canberra(path: Path, q: np.ndarray, w: np.ndarray, k: int) -> np
     return np.argsort(np.concatenate(scores), kind="stable")[:k]
 
 
-def _latency_at(n: int, path: Path, q: dict, w: dict, repeats: int, nhog_only: bool) -> list[dict]:
+def _latency_at(
+    n: int, path: Path, q: dict, w: dict, repeats: int, nhog_only: bool, streamed_rows: bool
+) -> list[dict]:
     """Latency rows at ``n`` images of one synthetic store: streamed, packed, FAISS.
 
     Every NHOG row says whether its top-10 equals the float64 brute force
@@ -270,7 +272,7 @@ def _latency_at(n: int, path: Path, q: dict, w: dict, repeats: int, nhog_only: b
             return ""
         return f"top-10 = float64 brute force: {bool((indices[0] == reference).all())}"
 
-    for name, wt in nhog_cases.items():
+    for name, wt in nhog_cases.items() if streamed_rows else ():
 
         def streamed(wt=wt) -> object:
             return search_store(
@@ -349,7 +351,13 @@ def _latency_at(n: int, path: Path, q: dict, w: dict, repeats: int, nhog_only: b
 
 
 def latency(
-    index: Path, tmp: Path, sizes: list[int], repeats: int, seed: int, nhog_only: bool = False
+    index: Path,
+    tmp: Path,
+    sizes: list[int],
+    repeats: int,
+    seed: int,
+    nhog_only: bool = False,
+    streamed_rows: bool = True,
 ) -> dict:
     """Query latency of cgstore's search and FAISS at each size, on synthetic stores."""
     from cgstore.retrieval.describe import query_weights
@@ -387,7 +395,7 @@ def latency(
             }
         )
         print(f"  wrote {path.name}: {size / 2**30:.2f} GiB in {write_s:.1f} s", flush=True)
-        rows += _latency_at(n, path, q, w, repeats, nhog_only)
+        rows += _latency_at(n, path, q, w, repeats, nhog_only, streamed_rows)
         path.unlink()
     return {
         "rows": rows,
@@ -569,6 +577,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument(
         "--nhog-only", action="store_true", help="latency: only the NHOG rows and their FAISS peer"
     )
+    ap.add_argument(
+        "--no-streamed", action="store_true", help="latency: skip the rows streamed from the store"
+    )
     args = ap.parse_args(argv)
     args.words = 50 if args.quick else 400
     args.vocab_images = 40 if args.quick else 200
@@ -599,7 +610,9 @@ def _run(args, sizes: list[int], repeats: int) -> None:
         if args.faithfulness:
             faith = faithfulness(out, Path(tmp), args.seed)
         if not args.no_latency:
-            lat = latency(out, Path(tmp), sizes, repeats, args.seed, args.nhog_only)
+            lat = latency(
+                out, Path(tmp), sizes, repeats, args.seed, args.nhog_only, not args.no_streamed
+            )
     load_after = " ".join(f"{x:.2f}" for x in os.getloadavg())
     md = report(proto, lat, faith, args, (load_before, load_after))
     print(md)
