@@ -538,6 +538,41 @@ def _frames_to_vtkhdf(
     return out
 
 
+def pyvista_vtkhdf_steps(path: str | os.PathLike) -> Iterator[tuple[float, Any]]:
+    """Every time step of a ``.vtkhdf`` file as ``(time, pyvista mesh)``, read through pyvista.
+
+    pyvista (0.49) opens ``.vtkhdf`` with its ``HDFReader``, which has no time
+    API: ``pv.get_reader(path).read()`` returns the first step only (upstream:
+    pyvista issue #7089, temporal VTKHDF). The ``vtkHDFReader`` it wraps,
+    ``reader.reader``, sees every step; this drives it as a pyvista user can:
+    ``UpdateInformation()``, the ``TIME_STEPS`` of its output information,
+    ``UpdateTimeStep(t)`` and ``pv.wrap`` of the output (copied, so the meshes
+    stay valid after the next step). Needs pyvista, which cgstore itself
+    does not install; ``.pvd`` and ``.xdmf`` exports need no helper (pyvista's
+    ``PVDReader`` and ``XdmfReader`` have ``time_values``).
+
+    Examples
+    --------
+    >>> from cgstore.formats import store
+    >>> from cgstore.formats.samples import sample_particles
+    >>> import tempfile, pathlib
+    >>> tmp = pathlib.Path(tempfile.mkdtemp())
+    >>> _ = store.write_dataset(tmp / "run.h5", "particles/run", sample_particles(n_frames=3))
+    >>> _ = export_paraview(tmp / "run.h5", tmp / "run.vtkhdf", fmt="vtkhdf")
+    >>> [(round(t, 2), mesh.n_points) for t, mesh in pyvista_vtkhdf_steps(tmp / "run.vtkhdf")]
+    [(0.0, 512), (0.05, 512), (0.1, 512)]
+    """
+    import pyvista as pv
+    from vtkmodules.vtkCommonExecutionModel import vtkStreamingDemandDrivenPipeline as sddp
+
+    vtk_reader = pv.get_reader(str(path)).reader  # the vtkHDFReader behind pyvista's HDFReader
+    vtk_reader.UpdateInformation()
+    times = vtk_reader.GetOutputInformation(0).Get(sddp.TIME_STEPS()) or (0.0,)
+    for t in times:
+        vtk_reader.UpdateTimeStep(t)
+        yield float(t), pv.wrap(vtk_reader.GetOutputDataObject(0)).copy(deep=True)
+
+
 def _repack_vtkhdf(src: Path, dst: Path, times: list[float], rows: int = 1 << 20) -> None:
     """Copy ``src`` compressed throughout, with the exact float64 times.
 

@@ -224,6 +224,10 @@ def read_vtk_xdmf3(path: Path, fmt: str) -> Cell:
     return Cell(out.GetNumberOfPoints() > 0, _vtk_arrays(out), len(times))
 
 
+#: pyvista 0.49's HDFReader has no time API; its wrapped vtkHDFReader is driven instead.
+PYVISTA_VTKHDF = "through reader.reader (HDFReader has no time API)"
+
+
 def read_pyvista(path: Path, fmt: str) -> Cell:
     import pyvista as pv
 
@@ -231,10 +235,14 @@ def read_pyvista(path: Path, fmt: str) -> Cell:
     mesh = reader.read()
     if isinstance(mesh, pv.MultiBlock):
         mesh = mesh[0]
-    steps = len(reader.time_values) if hasattr(reader, "time_values") else None
     names = [n for n in mesh.point_data if n != "position"]
-    note = "" if steps is not None else "first step (HDFReader has no time API)"
-    return Cell(mesh.n_points > 0, len(names), steps, note)
+    if hasattr(reader, "time_values"):
+        return Cell(mesh.n_points > 0, len(names), len(reader.time_values))
+    from cgstore.formats.paraview import pyvista_vtkhdf_steps
+
+    steps = list(pyvista_vtkhdf_steps(path))  # README: the calls a pyvista user makes
+    opens = all(m.n_points > 0 for _, m in steps)
+    return Cell(mesh.n_points > 0 and opens, len(names), len(steps), PYVISTA_VTKHDF)
 
 
 def read_meshio(path: Path, fmt: str) -> Cell:
@@ -431,6 +439,7 @@ def main(argv: list[str]) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         table = render_table(build_matrix(Path(tmp)))
     if "--write-readme" in argv:
+        table = merge_absent(table, readme_table())  # keep the cells of readers absent here
         text = README.read_text(encoding="utf-8")
         head, _, rest = text.partition(START)
         _, _, tail = rest.partition(END)

@@ -9,6 +9,7 @@ from matrix import (
     KINDS,
     NO_VTKHDF,
     NOT_INSTALLED,
+    PYVISTA_VTKHDF,
     STORE_READERS,
     build_matrix,
     merge_absent,
@@ -45,9 +46,9 @@ def test_every_export_opens_with_every_step(matrix):
         fmt = writer.split()[1]
         vtk, pv = cells["VTK"], cells["pyvista"]
         assert vtk.opens and pv.opens, writer
-        assert vtk.arrays == pv.arrays, writer
-        if fmt != "vtkhdf":  # pyvista's HDFReader has no time API
-            assert pv.steps == vtk.steps, writer
+        assert vtk.arrays == pv.arrays and pv.steps == vtk.steps, writer
+        if fmt == "vtkhdf":  # pyvista's HDFReader has no time API: its vtkHDFReader is driven
+            assert pv.note == PYVISTA_VTKHDF, writer
         if fmt == "xdmf":
             assert cells["meshio"].opens and cells["meshio"].steps == vtk.steps, writer
         if fmt == "vtkhdf":

@@ -111,6 +111,25 @@ def test_vtkhdf_read_back_by_vtkhdfreader(run2d, tmp_path):
         _check_values(_np(o.GetPoints().GetData()), lambda n, pd=pd: _np(pd.GetArray(n)), ref, k)
 
 
+def test_vtkhdf_every_step_through_pyvista(run2d, tmp_path):
+    import pyvista as pv
+    from cgstore.formats.paraview import pyvista_vtkhdf_steps
+
+    path, ref = run2d
+    out = tmp_path / "out.vtkhdf"
+    export_paraview(path, out, fmt="vtkhdf")
+    steps = list(pyvista_vtkhdf_steps(out))  # all kept: each mesh is its own copy
+    assert not np.array_equal(ref["position"].values[0], ref["position"].values[-1])  # moving
+    np.testing.assert_array_equal([t for t, _ in steps], ref["time"].values)
+    for k, (_, mesh) in enumerate(steps):
+        assert isinstance(mesh, pv.PolyData) and mesh.n_points == ref.sizes["particle"]
+        _check_values(mesh.points, lambda n, m=mesh: m.point_data[n], ref, k)
+    # the upstream gap the helper covers: pyvista's own reader has no time API and reads step 0
+    reader = pv.get_reader(str(out))
+    assert not hasattr(reader, "time_values"), "pyvista's HDFReader has time now: use it"
+    np.testing.assert_array_equal(reader.read().points, ref["position"].values[0])
+
+
 def test_xdmf_read_back_by_vtkxdmfreader(run2d, tmp_path):
     from vtkmodules.vtkCommonExecutionModel import vtkStreamingDemandDrivenPipeline as sddp
     from vtkmodules.vtkIOXdmf2 import vtkXdmfReader
