@@ -47,10 +47,11 @@ def _executor(threads: int) -> ThreadPoolExecutor:
     global _pool, _pool_size
     with _lock:
         if _pool is None or _pool_size < threads:
-            if _pool is not None:
-                _pool.shutdown(wait=False)
-            _pool = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="cgstore-search")
-            _pool_size = threads
+            # a smaller pool is dropped, not shut down: a concurrent caller may still submit
+            # to it; its threads end once it is garbage-collected
+            size = max(threads, (os.cpu_count() or 1) - 1)
+            _pool = ThreadPoolExecutor(max_workers=size, thread_name_prefix="cgstore-search")
+            _pool_size = size
         return _pool
 
 

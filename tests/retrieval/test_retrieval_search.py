@@ -333,3 +333,20 @@ def test_block_pool_covers_every_block_once_and_reraises():
 
     with pytest.raises(ValueError, match="block"):
         run_blocks(fail, 8, 2)
+
+
+def test_packed_searches_from_concurrent_threads_equal_brute_force():
+    from concurrent.futures import ThreadPoolExecutor
+
+    q, db, w = data(22, n=1300, cells=6, feats=31, nq=2)
+    index = PackedIndex.from_array(db)
+    ref_s, ref_i = brute(q, db, w, "canberra")
+    with ThreadPoolExecutor(3) as callers:  # callers asking for different thread counts
+        results = list(
+            callers.map(
+                lambda t: index.search(q, metric="canberra", k=5, weights=w, threads=t),
+                [2, 3, 4, 2, 3, 4],
+            )
+        )
+    for res in results:
+        np.testing.assert_array_equal(res.indices, ref_i[:, :5])
