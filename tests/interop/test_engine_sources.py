@@ -34,14 +34,14 @@ def test_datatree_written_back_by_xarray_stays_a_valid_store(sample_store, tmp_p
 def test_decoded_factors_follow_the_stored_layout(tmp_path, sample_datasets):
     path = tmp_path / "f.h5"
     f = sample_datasets["btf_factors/sample"]
-    store.write_datasets(path, {"btf_factors/sample": f}, chunks={"y": 8, "x": 8})
+    store.write_datasets(path, {"btf_factors/sample": f}, chunks={"y": 16, "x": 16})
     with xr.open_dataset(path, group="btf_factors/sample", engine="cgstore", chunks={}) as ds:
         refl = ds.reflectance
         n_blocks = int(np.prod(refl.data.numblocks))
         assert n_blocks > 1, "decoded as one giant chunk"
-        assert refl.chunksizes["y"][0] == 8 and refl.chunksizes["x"][0] == 8
+        assert refl.chunksizes["y"][0] == 16 and refl.chunksizes["x"][0] == 16
         assert refl.chunksizes["light"][0] == 1
-        assert refl.encoding["preferred_chunks"]["y"] == 8
+        assert refl.encoding["preferred_chunks"]["y"] == 16
         eager = xr.open_dataset(path, group="btf_factors/sample", engine="cgstore")
         np.testing.assert_allclose(refl.values, eager.reflectance.values, rtol=1e-6)
 
