@@ -23,16 +23,26 @@
    are skipped with a note). Target: one weighted-Canberra NHOG query over 10k
    images < 50 ms on 2 cores.
 
-Measured (2026-12-16, under the benchmark lock, other jobs loading the 2 cores):
-full run 10 min 14 s (load 5-7.5, 100k store 10 GiB written in 87 s); quick run at
-10k (load 2.6-3.3, wall = CPU time, i.e. about one core free): VA-NHOG (69% of the
-cells active) 56.0 ms median packed float32 and 47.4 ms packed float16, against
-96.0 ms for the previous kernels in the same run; FAISS Canberra 557 ms.
+Every NHOG row reports wall and CPU time, the 1-minute load and its ratio to FAISS's
+Canberra search at the same size; the VA rows' top-10 is checked against a float64 numpy
+brute force (:func:`brute_force_canberra`). Summary rows go to ``benchmarks/RESULTS.md``
+(``summarize.py``).
+
+Measured (2026-12-25, under the benchmark lock, 2 cores shared with other jobs,
+``--index`` of the quick subset, ``--nhog-only``; VA query with 50 % of the cells
+active): 10k images, packed float32 21.7 ms wall / 21.7 ms CPU, float16 28.0 / 13.6 ms
+(load 8.3-8.7), FAISS Canberra 2.2 s; 100k images, float32 208 / 201 ms, float16
+196 / 126 ms (load 4.6-5.1), FAISS 5.8 s. Against the previous kernels (numba
+``parallel=True``, image-major cells), once in one process at load 8 (not a row of this
+script): single-thread CPU 20-22 -> 16-17 ms (float32) and 20-21 -> 10-12 ms (float16);
+two threads 26-29 -> 20-21 ms CPU (float32) and 25-32 -> 12-15 ms (float16), the old CPU
+including OpenMP's spinning workers.
 
     python benchmarks/retrieval.py            # full PACS subset, 400 words, 1k/10k/100k
     python benchmarks/retrieval.py --quick    # 3 images per class, 50 words, 1k/10k
     python benchmarks/retrieval.py --quick --sizes 1000 --repeats 2   # smoke test
     python benchmarks/retrieval.py --index pacs.h5 --no-latency --faithfulness
+    python benchmarks/retrieval.py --index pacs.h5 --sizes 10000 100000 --nhog-only --no-streamed
 """
 
 from __future__ import annotations
