@@ -25,8 +25,8 @@
 
 Every NHOG row reports wall and CPU time, the 1-minute load and its ratio to FAISS's
 Canberra search at the same size; the VA rows' top-10 is checked against a float64 numpy
-brute force (:func:`brute_force_canberra`). Summary rows go to ``benchmarks/RESULTS.md``
-(``summarize.py``).
+brute force (:func:`brute_force_canberra`, on the float16-rounded values for float16).
+Summary rows go to ``benchmarks/RESULTS.md`` (``summarize.py``).
 
 Measured (2026-12-25, under the benchmark lock, 2 cores shared with other jobs,
 ``--index`` of the quick subset, ``--nhog-only``; VA query with 50 % of the cells
@@ -216,18 +216,21 @@ def _faiss():
     return faiss
 
 
-def brute_force_canberra(path: Path, q: np.ndarray, w: np.ndarray, k: int) -> np.ndarray:
+def brute_force_canberra(
+    path: Path, q: np.ndarray, w: np.ndarray, k: int, dtype: str = "float32"
+) -> np.ndarray:
     """Top-k image indices of the weighted Canberra distance in float64 numpy, block by block.
 
     The independent reference of the latency rows: no numba, no packing, the
-    distance written as Eq. 2 (0/0 -> 0), ties by image index (stable sort).
+    distance written as Eq. 2 (0/0 -> 0), ties by image index (stable sort),
+    on the stored descriptors rounded to ``dtype`` (what a packed index holds).
     """
     from cgstore.formats.blocks import iter_blocks
 
     q64 = q.astype(np.float64)[None]
     scores = []
     for b in iter_blocks(path, "descriptors", "nhog", "image", max_bytes=8 * 2**20):
-        x = np.asarray(b.data, dtype=np.float64)
+        x = np.asarray(b.data).astype(dtype).astype(np.float64)
         num, den = np.abs(q64 - x), np.abs(q64) + np.abs(x)
         term = np.divide(num, den, out=np.zeros_like(num), where=den > 0)
         scores.append(term.sum(-1) @ w[0])
@@ -275,12 +278,16 @@ def _latency_at(
 
     va = "VA-NHOG canberra (T=0.3)"
     nhog_cases = {"NHOG canberra": None, va: w["nhog"]}
-    reference = brute_force_canberra(path, q["nhog"], w["nhog"], 10)
+    reference = {
+        dt: brute_force_canberra(path, q["nhog"], w["nhog"], 10, dt)
+        for dt in ("float32", "float16")
+    }
 
-    def check(name: str, indices: np.ndarray) -> str:
+    def check(name: str, indices: np.ndarray, dtype: str = "float32") -> str:
         if name != va:
             return ""
-        return f"top-10 = float64 brute force: {bool((indices[0] == reference).all())}"
+        same = bool((indices[0] == reference[dtype]).all())
+        return f"top-10 = float64 brute force{' on float16 values' * (dtype == 'float16')}: {same}"
 
     for name, wt in nhog_cases.items() if streamed_rows else ():
 
@@ -305,9 +312,7 @@ def _latency_at(
                 f"in memory, packed {dtype} ({packed.nbytes / 2**30:.2f} GiB, "
                 f"read in {load_s:.1f} s)",
                 timing,
-                # float16 rounds the descriptors: compared to the float32 brute force, near ties
-                # may swap (the tests check float16 against a brute force on the same values)
-                check(name, timing[3].indices) if dtype == "float32" else "",
+                check(name, timing[3].indices, dtype),
             )
             ours[(name, dtype)]["result"] = timing[3]
         del packed

@@ -35,7 +35,11 @@ def test_latency_without_faiss_skips_its_rows(bench, tiny_index, tmp_path, monke
     assert "NHOG canberra" in methods and not any("FAISS" in m for m in methods)
     # the VA rows (streamed and packed float32) are checked against the float64 brute force
     checks = [r["check"] for r in lat["rows"] if r["method"].startswith("VA-NHOG")]
-    assert checks.count("top-10 = float64 brute force: True") == 2, checks
+    assert checks == [
+        "top-10 = float64 brute force: True",  # streamed
+        "top-10 = float64 brute force: True",  # packed float32
+        "top-10 = float64 brute force on float16 values: True",
+    ], checks
     summary = bench.summary_rows(lat)
     assert len(summary) == 4  # (plain, VA) x (packed float32, packed float16)
     assert all(r["peer"] == bench.FAISS_NOTE and r["ratio"] is None for r in summary)
