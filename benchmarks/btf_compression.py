@@ -1,48 +1,62 @@
 """Truncated SVD of a stored BTF matrix: cgstore EM-PCA and merging against the usual tools.
 
 On a generated BTF stored on disk (default: Dome I, 151 x 151 directions,
-128 x 128 texels, one luminance channel: 22801 rows x 16384 texels float32,
-~1.5 GB; ``--quick``: UBO2003 81 x 81 directions, 32 x 32 texels, 6561 x 1024),
-for each rank k it measures wall time, peak RSS, passes over the data and
-relative error ``||B - U U^T B||_F / ||B||_F`` divided by the Eckart-Young
-optimum of:
+32 x 32 texels, one luminance channel: 22801 rows x 1024 texels float32, 93 MB,
+a few minutes on 2 loaded cores; ``--size 128``: 22801 x 16384, ~1.5 GB, the
+paper's scale, long; ``--quick``: UBO2003 81 x 81 directions, 32 x 32 texels,
+6561 x 1024), for each rank k (default 64, 128, 200: the paper's ranks) it
+measures CPU seconds (of the method's own child process) beside wall time, the
+load average, peak RSS, passes over the data and relative error
+``||B - U U^T B||_F / ||B||_F`` divided by the Eckart-Young optimum of:
 
+- cgstore EM-PCA and merging with the **CLI defaults** (what ``cgstore btf
+  compress`` does without options: EM-PCA 2 iterations, float32 block
+  products; merging in Gram form, 20 extra components), and EM-PCA with the
+  old defaults (``--tol 1e-4 --max-iter 30``, float64 products) for comparison,
 - cgstore EM-PCA (range-finder pass + fixed EM iteration counts, float32 block
-  products, and the default tolerance),
-- cgstore eigenspace merging (several block widths),
+  products),
+- cgstore eigenspace merging (Gram form, several block widths; the QR/SVD form),
 - ``sklearn.utils.extmath.randomized_svd`` and
   ``sklearn.decomposition.IncrementalPCA`` (centred: its error includes the
   mean, i.e. it is a rank k+1 model; fed column blocks with ``partial_fit``),
-- ``dask.array.linalg.svd_compressed`` with ``iterator="power"`` and ``"QR"``,
+- ``dask.array.linalg.svd_compressed`` with ``iterator="power"`` and ``"QR"``
+  (``n_oversamples=10``, float32 data; each run checks its graph: ``2q + 2``
+  products with the data and a float32 result, else the row is marked failed),
 - the I/O floor (one read of the dataset) and one GEMM pass (``C^T B`` and
   ``B X^T`` for k columns, i.e. one streamed EM-PCA pass).
 
-The optimum (``--reference``): ``svd`` is numpy's full SVD (default with
-``--quick``); ``krylov`` (default at full size, where a 22801 x 16384 float64
-SVD or a full eigendecomposition of its 16384^2 Gram matrix takes far too long
-on 2 cores) is a float64 reference fit in its own child: cgstore EM-PCA in
-float64 with 64 extra columns, a 3-iterate Rayleigh-Ritz window and 5 EM
-passes at the largest k, its basis evaluated by an independent pass
-(``||B||^2 - ||U_k^T B||^2`` per prefix k). Being a real basis, it can only
-overestimate the optimum error, so ratios against it are never pessimistic;
-its own convergence (change over its last pass) is reported, and
-``--reference krylov,svd`` runs both (the first gives the ratios) to check it
-where the SVD fits. Errors of every method are evaluated the same way
-(``||B||^2 - ||Q^T B||^2`` with Q an orthonormal basis of its U, float64).
+The optimum (``--reference``): ``svd`` is numpy's full SVD (default up to 4096
+texels, where it takes seconds); ``krylov`` (default above, where a 22801 x 16384
+float64 SVD or a full eigendecomposition of its 16384^2 Gram matrix takes far
+too long on 2 cores) is a reference fit in its own child: cgstore EM-PCA with
+float64 block products, 64 extra columns, a 3-iterate Rayleigh-Ritz window and
+5 EM passes at the largest k (float64 and the wide oversampling because a
+reference that misses energy makes every ratio against it look better), its
+basis evaluated by an independent pass (``||B||^2 - ||U_k^T B||^2`` per prefix
+k). Being a real basis, it can only overestimate the optimum error, so ratios
+against it are never pessimistic; its own convergence (change over its last
+pass) is reported, and ``--reference krylov,svd`` runs both (the first gives
+the ratios) to check it where the SVD fits. Errors of every method are
+evaluated the same way (``||B||^2 - ||Q^T B||^2`` with Q an orthonormal basis
+of its U, float64).
 
 EM-PCA keeps the decoded matrix in memory when it fits its budget
-(``cache_bytes``, 512 MiB: the quick size does, the full 1.5 GB file does not
-and streams every pass); "EM-PCA streamed" rows force streaming. dask's
+(``cache_bytes``, 512 MiB: the default and quick sizes do, the 1.5 GB file does
+not and streams every pass); "EM-PCA streamed" rows force streaming. dask's
 ``svd_compressed`` likewise holds every chunk it read for the whole graph.
 
 Every method runs in its own child process so that peak RSS is its own
 (``rss_delta_mb`` = peak minus the RSS after imports, sampled every 5 ms;
 ``beyond_factors_mb`` subtracts U and V in float64, ``(n + m) k 8`` bytes). In-memory methods
-(numpy, sklearn randomized) include loading the matrix in their time.
-Writes ``results/btf_compression.json``, ``.md`` and ``.png`` (time vs error).
+(numpy, sklearn randomized) include loading the matrix in their time. The run
+holds the machine's benchmark lock. Writes ``results/btf_compression_<tag>.json``,
+``.md`` and ``.png`` (time vs error), ``<tag>`` naming the size or the data file
+(``quick``, ``size32``, ``size128``, ``data-<file stem>``), so runs at different
+sizes keep their own results.
 
     python benchmarks/btf_compression.py --quick
-    python benchmarks/btf_compression.py            # ~1.5 GB file, ~13 min on 2 cores
+    python benchmarks/btf_compression.py            # 22801 x 1024, a few minutes
+    python benchmarks/btf_compression.py --size 128 # ~1.5 GB file, long
     python benchmarks/btf_compression.py --data /work/bigstore/x.h5   # keep the input
 """
 
@@ -62,7 +76,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from _memory import PeakRSS, peak_rss_mb, rss_mb  # noqa: E402
-from _report import RESULTS, markdown_table, save  # noqa: E402
+from _report import RESULTS, bench_lock, markdown_table, measured, save  # noqa: E402
 
 GROUP = "btf/bench"
 #: BLAS and dask threads per method (set by --threads; children read CGSTORE_BENCH_THREADS).
@@ -153,7 +167,8 @@ def _run_once(path: str, method: str, k: int, params: dict[str, Any]) -> dict[st
     gc.collect()
     base = rss_mb()
     sampler = PeakRSS().__enter__()
-    t0 = time.perf_counter()
+    timer = measured()
+    clock = timer.__enter__()
     U = None
     passes: Any = 1
     extra: dict[str, Any] = {}
@@ -169,11 +184,11 @@ def _run_once(path: str, method: str, k: int, params: dict[str, Any]) -> dict[st
         res = empca(
             matrix,
             k,
-            oversample=params.get("oversample", 32),
+            oversample=params.get("oversample", 64),
             window=3,
-            max_iter=params.get("iterations", 4),
+            max_iter=params.get("iterations", 5),
             tol=0.0,
-            compute_dtype=params.get("dtype", "float32"),
+            compute_dtype=params.get("dtype", "float64"),
             cache_bytes=4 * 2**30,
         )
         U, passes = None, res.passes
@@ -185,12 +200,16 @@ def _run_once(path: str, method: str, k: int, params: dict[str, Any]) -> dict[st
         extra["singular_values"] = S.tolist()
     elif method == "empca":
         options = dict(params.get("options", {}))
-        options.setdefault("compute_dtype", "float32")
+        if not params.get("defaults"):
+            options.setdefault("compute_dtype", "float32")
         res = empca(matrix, k, **options)
         U, passes = res.U, res.passes
         extra["iterations"] = res.iterations
     elif method == "merge":
-        res = merged_svd(matrix, k, block_texels=params.get("block_texels"))
+        options = dict(params.get("options", {}))
+        if not params.get("defaults"):
+            options.setdefault("block_texels", params.get("block_texels"))
+        res = merged_svd(matrix, k, **options)
         U, passes = res.U, res.passes
     elif method == "randomized_svd":
         from sklearn.utils.extmath import randomized_svd
@@ -216,26 +235,35 @@ def _run_once(path: str, method: str, k: int, params: dict[str, Any]) -> dict[st
         dset = f[GROUP]["reflectance"]
         nl, nv, nc, ny, nx = dset.shape
         A = da.from_array(dset, chunks=(nl, nv, nc, rows or 4, nx)).reshape(nl * nv * nc, ny * nx)
+        q = params["n_power_iter"]
         u, s, v = da.linalg.svd_compressed(
             A,
             k,
-            n_power_iter=params["n_power_iter"],
+            n_power_iter=q,
+            n_oversamples=10,
             iterator="power" if method == "dask_power" else "QR",
             seed=0,
         )
+        extra["dask_setup"] = _dask_setup(u, A, q)
         (U,) = dask.compute(u, scheduler="threads", num_workers=THREADS)
+        extra["dask_setup"]["result_dtype"] = str(U.dtype)
+        if extra["dask_setup"]["products"] != 2 * q + 2 or U.dtype != np.float32:
+            raise RuntimeError(f"dask did not run the stated setup: {extra['dask_setup']}")
         U = np.asarray(U, dtype=np.float64)
         f.close()
         # dask keeps the chunks it read for the whole graph: one read, 2q+2 in-memory products
         passes = f"1 read, {2 * params['n_power_iter'] + 2} products"
     else:
         raise ValueError(method)
-    seconds = time.perf_counter() - t0
+    timer.__exit__(None, None, None)
+    seconds = clock.wall_s
     sampler.__exit__()
     peak = sampler.peak
     n, m = matrix.shape
     out = {
         "seconds": seconds,
+        "cpu_s": clock.cpu_s,
+        "load": f"{clock.load_start[0]:.1f}-{clock.load_end[0]:.1f}",
         "rss_peak_mb": peak,
         "rss_delta_mb": peak - base,
         "beyond_factors_mb": peak - base - (n + m) * k * 8 / 2**20,
@@ -253,6 +281,27 @@ def _run_once(path: str, method: str, k: int, params: dict[str, Any]) -> dict[st
         out["rel_error"] = _error_centred(matrix, P, ipca.mean_.astype(np.float64))
     out.update(extra)
     return out
+
+
+def _dask_setup(u: Any, A: Any, q: int) -> dict[str, Any]:
+    """What dask's graph does: products with the data ``A`` (direct or transposed), the dtypes.
+
+    ``svd_compressed`` with ``n_power_iter=q`` multiplies by ``A`` or ``A^T``
+    ``2 q + 2`` times (sketch, q round trips, the final projection).
+    """
+    deps = u.dask.dependencies
+    transposed = {n for n, d in deps.items() if A.name in d and n.startswith("transpose")}
+    products = sum(
+        1
+        for n, d in deps.items()
+        if n.startswith(("tensordot", "dot", "matmul")) and (A.name in d or d & transposed)
+    )
+    return {
+        "n_power_iter": q,
+        "n_oversamples": 10,
+        "data_dtype": str(A.dtype),
+        "products": products,
+    }
 
 
 # ----------------------------------------------------------------------------- parent side
@@ -291,6 +340,20 @@ def _plan(
     for k in ks:
         small, mid = quick or k <= 16, quick or k <= 64
         plan.append((f"GEMM pass k={k} (float32)", "gemm_pass", k, {}))
+        plan.append(("cgstore EM-PCA CLI defaults", "empca", k, {"defaults": True}))
+        plan.append(("cgstore merge CLI defaults", "merge", k, {"defaults": True}))
+        old = {"tol": 1e-4, "max_iter": 30, "compute_dtype": "float64"}
+        plan.append(
+            ("cgstore EM-PCA old defaults (tol 1e-4, float64)", "empca", k, {"options": old})
+        )
+        plan.append(
+            (
+                "cgstore merge QR/SVD form (before Gram form)",
+                "merge",
+                k,
+                {"options": {"form": "svd", "oversample": 10}, "block_texels": "auto"},
+            )
+        )
         for it in (1, 2, 3, 4) if quick else (1, 2, 3) if small else (2, 3):
             plan.append(
                 (f"cgstore EM-PCA {it} it", "empca", k, {"options": {"max_iter": it, "tol": 0}})
@@ -350,8 +413,10 @@ def _plan(
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="small size (6561 x 1024)")
-    parser.add_argument("--size", type=int, default=None, help="texels per side")
-    parser.add_argument("--ks", default=None, help="ranks, e.g. 16,64,128")
+    parser.add_argument(
+        "--size", type=int, default=None, help="texels per side (default 32; 128: ~1.5 GB)"
+    )
+    parser.add_argument("--ks", default=None, help="ranks (default 64,128,200; quick: 16,64)")
     parser.add_argument("--data", default=None, help="stored BTF to use/create")
     parser.add_argument(
         "--repeat", type=int, default=None, help="runs per method, fastest kept (quick: 3)"
@@ -385,14 +450,35 @@ def main(argv: list[str] | None = None) -> int:
     repeat = args.repeat or (3 if args.quick else 1)
     global THREADS
     THREADS = args.threads or (1 if args.quick else (os.cpu_count() or 1))
-    ks = [int(v) for v in (args.ks or ("16,64" if args.quick else "16,64,128")).split(",")]
+    ks = [int(v) for v in (args.ks or ("16,64" if args.quick else "64,128,200")).split(",")]
     RESULTS.mkdir(parents=True, exist_ok=True)
-    tag = "quick" if args.quick else "full"
-    path = Path(args.data or RESULTS / f"btf_compression_{tag}_{args.size or 'default'}.h5")
+    size = args.size or 32
+    tag = output_tag(args.quick, size, args.data)
+    path = Path(args.data or RESULTS / f"btf_compression_{tag}.h5")
     if not path.exists():
         t0 = time.perf_counter()
-        make_data(path, quick=args.quick, size=args.size)
+        make_data(path, quick=args.quick, size=size)
         print(f"generated {path} in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    with bench_lock():
+        return _measure(args, path, tag, ks, repeat, load_start)
+
+
+def output_tag(quick: bool, size: int | None, data: str | None) -> str:
+    """Name of a run's outputs: the data file's stem, else the size (runs never overwrite others).
+
+    Examples
+    --------
+    >>> output_tag(False, 128, None), output_tag(True, None, None), output_tag(False, 32, "/x/a.h5")
+    ('size128', 'quick', 'data-a')
+    """
+    if data:
+        return "data-" + Path(data).stem
+    if quick:
+        return "quick" if size in (None, 32) else f"quick{size}"
+    return f"size{size or 32}"
+
+
+def _measure(args: Any, path: Path, tag: str, ks: list[int], repeat: int, load_start) -> int:
     try:
         import sklearn  # noqa: F401
 
@@ -405,7 +491,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"matrix {n} x {m} float32, {n * m * 4 / 1e6:.0f} MB on disk", file=sys.stderr)
     rows: list[dict[str, Any]] = []
     optima: dict[str, np.ndarray] = {}
-    refs = (args.reference or ("svd" if args.quick else "krylov")).split(",")
+    refs = (args.reference or ("svd" if args.quick or m <= 4096 else "krylov")).split(",")
     for ref in refs:
         if ref == "svd":
             full = _child(path, "numpy_svd", 0, {})
@@ -449,7 +535,9 @@ def main(argv: list[str] | None = None) -> int:
     columns = [
         "method",
         "k",
+        "cpu_s",
         "seconds",
+        "load",
         "passes",
         "rss_delta_mb",
         "beyond_factors_mb",
@@ -470,6 +558,7 @@ def main(argv: list[str] | None = None) -> int:
         "rows": rows,
     }
     json_path = save(f"btf_compression_{tag}", payload)
+    print(f"load average {load_start} at the start, {os.getloadavg()} at the end", file=sys.stderr)
     (RESULTS / f"btf_compression_{tag}.md").write_text(table + "\n")
     _plot(rows, ks, RESULTS / f"btf_compression_{tag}.png")
     print(f"wrote {json_path}", file=sys.stderr)

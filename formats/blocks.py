@@ -176,7 +176,11 @@ def _dim_names(dset: Any) -> list[str]:
 
 
 def variable_info(path: str | os.PathLike, group: str, variable: str) -> dict[str, Any]:
-    """Dims, shape, dtype (float16 for float16 bits) and chunks of a stored variable."""
+    """Dims, shape, dtype (float16 for float16 bits), chunks and filter of a stored variable.
+
+    ``compression`` is the chunks' compression filter (e.g. ``"gzip"``), ``None`` when
+    they are stored raw (see :func:`formats.layout.plan_reads`).
+    """
     from .store import is_half_bits, open_h5
 
     group = "/" + group.strip("/")
@@ -190,4 +194,5 @@ def variable_info(path: str | os.PathLike, group: str, variable: str) -> dict[st
             "shape": tuple(dset.shape),
             "dtype": np.dtype(np.float16) if is_half_bits(dset.dtype, dset.attrs) else dset.dtype,
             "chunks": dset.chunks,
+            "compression": dset.compression,
         }

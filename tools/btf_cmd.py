@@ -119,15 +119,33 @@ def generate(
 @click.option(
     "--connect-timeout", default=10.0, show_default=True, help="Seconds to wait for the scheduler."
 )
-@click.option("--tol", default=1e-4, show_default=True, help="EM-PCA stopping tolerance.")
-@click.option("--max-iter", default=30, show_default=True, help="Most EM-PCA passes.")
 @click.option(
-    "--float32",
+    "--tol",
+    default=1e-4,
+    show_default=True,
+    help="EM-PCA: stop early when a pass improves the squared error by less than this.",
+)
+@click.option(
+    "--max-iter",
+    default=2,
+    show_default=True,
+    help="Most EM-PCA iterations (2: <= 1.005x the optimum at the paper's ranks in 4 passes).",
+)
+@click.option(
+    "--float32/--float64",
     "use_float32",
-    is_flag=True,
-    help="float32 block products (about 2x faster; sums stay float64).",
+    default=True,
+    show_default=True,
+    help="dtype of the EM-PCA block products (float32 about 2x faster; sums stay float64).",
 )
 @click.option("--rows-per-block", default=None, type=int, help="Texel rows per column block.")
+@click.option(
+    "--scratch-dir",
+    default=None,
+    type=click.Path(file_okay=False),
+    help="Folder for a one-time rechunk when the stored layout calls for one "
+    "(default: the temporary folder; on a cluster, IN's folder).",
+)
 @force_option
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 def compress(
@@ -145,10 +163,15 @@ def compress(
     max_iter: int,
     use_float32: bool,
     rows_per_block: int | None,
+    scratch_dir: str | None,
     force: bool,
     as_json: bool,
 ) -> None:
-    """Compress the BTF in IN into truncated SVD factors (btf_factors) in OUT."""
+    """Compress the BTF in IN into truncated SVD factors (btf_factors) in OUT.
+
+    Any stored layout is read without re-decompressing chunks: in chunk-aligned
+    blocks or bands, or after one rechunk into a scratch copy, whichever is
+    cheaper (the output says which)."""
     import json
     import sys
 
@@ -156,8 +179,10 @@ def compress(
     from cgstore.btfstore.factorize.distributed import connect
 
     options: dict = {"tol": tol, "max_iter": max_iter} if method == "empca" else {}
-    if use_float32 and method == "empca":
-        options["compute_dtype"] = "float32"
+    if method == "empca":
+        options["compute_dtype"] = "float32" if use_float32 else "float64"
+    if scratch_dir is not None:
+        options["scratch_dir"] = scratch_dir
 
     def on_pass(event: str) -> None:
         if sys.stderr.isatty():
@@ -185,6 +210,8 @@ def compress(
         click.echo(json.dumps(report.as_dict(), indent=2))
         return
     click.echo(f"wrote {report.output}:{report.group} ({method}, {layout})")
+    plan = report.read_plan or {}
+    click.echo(f"read plan: {plan.get('mode', '?')} ({plan.get('reason', '')})")
     click.echo("| channels | rank | rel. projection error | passes | converged | s |")
     click.echo("|---|---|---|---|---|---|")
     for g in report.groups:

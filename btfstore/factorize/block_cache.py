@@ -14,9 +14,14 @@ import numpy as np
 _BLOCK_CACHE: dict[tuple, np.ndarray] = {}
 
 
+#: The last chunk-aligned band of stored values read by a matrix view, per process (one entry).
+_BAND_CACHE: dict[tuple, np.ndarray] = {}
+
+
 def clear_block_cache() -> None:
-    """Drop every cached block of this process."""
+    """Drop every cached block (and the kept band) of this process."""
     _BLOCK_CACHE.clear()
+    _BAND_CACHE.clear()
 
 
 def cache_fits(matrix: Any, budget_bytes: int, dtype: Any = np.float64) -> bool:

@@ -61,6 +61,8 @@ class CompressionReport:
     groups: list[GroupReport] = field(default_factory=list)
     output: str = ""
     group: str = ""
+    #: How the stored layout was read (aligned blocks, chunk-aligned bands or a scratch rechunk).
+    read_plan: dict[str, Any] | None = None
 
     def as_dict(self) -> dict[str, Any]:
         from dataclasses import asdict
@@ -145,13 +147,24 @@ def fit_groups(
             **options,
         )
     if method == "merge":
-        allowed = {
-            k: v for k, v in options.items() if k in ("oversample", "center", "block_texels")
-        }
         return merged_svd_groups(
-            matrix, groups, list(ranks), compute_v=True, scheduler=scheduler, **allowed
+            matrix,
+            groups,
+            list(ranks),
+            compute_v=True,
+            scheduler=scheduler,
+            progress=on_pass,
+            **_merge_options(options),
         )
     raise ParameterError(f"unknown method {method!r}; use 'empca' or 'merge'")
+
+
+#: Options of :func:`fit_groups` that eigenspace merging takes (the rest are EM-PCA's).
+MERGE_OPTIONS = ("oversample", "center", "block_texels", "form", "scratch_dir")
+
+
+def _merge_options(options: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in options.items() if k in MERGE_OPTIONS}
 
 
 def fit_group(
@@ -161,10 +174,9 @@ def fit_group(
     if method == "empca":
         return empca(matrix, rank, compute_v=True, scheduler=scheduler, **options)
     if method == "merge":
-        allowed = {
-            k: v for k, v in options.items() if k in ("oversample", "center", "block_texels")
-        }
-        return merged_svd(matrix, rank, compute_v=True, scheduler=scheduler, **allowed)
+        return merged_svd(
+            matrix, rank, compute_v=True, scheduler=scheduler, **_merge_options(options)
+        )
     raise ParameterError(f"unknown method {method!r}; use 'empca' or 'merge'")
 
 
@@ -221,9 +233,13 @@ def compress_btf(
         Optional :class:`~formats.progress.Progress`: an event after each group.
     on_pass
         Optional :class:`~formats.progress.Progress`: an event after every EM-PCA
-        pass, e.g. ``"logY: pass 3, rel. error 1.2e-02"`` (``value`` the error).
+        pass, e.g. ``"logY: pass 3, rel. error 1.2e-02"`` (``value`` the error),
+        and one (``part`` ``None``) naming how the stored layout is read,
+        ``"read plan: bands (...)"`` (also in ``report.read_plan``).
     **options
-        Passed to the fitting method (``tol``, ``max_iter``, ``oversample``, ``seed``).
+        Passed to the fitting method (``tol``, ``max_iter``, ``oversample``, ``seed``,
+        ``compute_dtype``, ``scratch_dir``; merging: ``oversample``, ``center``,
+        ``block_texels``, ``form``, ``scratch_dir``).
 
     Returns
     -------
@@ -283,6 +299,7 @@ def compress_btf(
         **options,
     )
     seconds = time.perf_counter() - t0
+    report.read_plan = results[0].read_plan
     for channels, res in zip(group_channels, results, strict=True):
         label = [coded_names[c] for c in channels]
         report.groups.append(

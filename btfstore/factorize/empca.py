@@ -49,7 +49,15 @@ import numpy as np
 from cgstore.formats.errors import NumericalError, where
 from cgstore.formats.progress import Progress, notify
 
-from .matrix import BTFMatrix
+from .matrix import BTFMatrix, prepared
+
+#: Default EM iterations: with the range-finder start and the 2-iterate Rayleigh-Ritz window,
+#: 2 iterations (4 passes with V) reach 1.0019-1.0034x the Eckart-Young optimum at k = 64, 128
+#: and 200 on a 22801 x 1024 Dome I BTF (3: 1.0001-1.0004x in 5 passes; 1: 1.03-1.04x; the old
+#: default ``tol=1e-4, max_iter=30`` took 7 passes for 1.0000x); see benchmarks/btf_compression.py.
+DEFAULT_MAX_ITER = 2
+#: Default dtype of the block products: float32 halves their cost, the sums stay float64.
+DEFAULT_COMPUTE_DTYPE = "float32"
 
 #: Channel groups: channel indices per group, or ``None`` for one group of all rows.
 Groups = tuple[tuple[int, ...], ...] | None
@@ -82,6 +90,11 @@ class SVDResult:
         Whether the stopping tolerance was met (merging: always ``True``).
     history
         Relative error after each pass.
+    squared_norm
+        ``||B||_F^2`` (of the centred data when centred).
+    read_plan
+        How the stored layout was read (:class:`formats.layout.ReadPlan` as a
+        dict: aligned blocks, chunk-aligned bands or a scratch rechunk).
     """
 
     U: np.ndarray
@@ -94,6 +107,7 @@ class SVDResult:
     converged: bool = True
     history: list[float] = field(default_factory=list)
     squared_norm: float = float("nan")
+    read_plan: dict[str, Any] | None = None
 
 
 def t_matmul(A: np.ndarray, B: np.ndarray) -> np.ndarray:
@@ -348,7 +362,7 @@ def empca(
     k: int,
     *,
     oversample: int = 10,
-    max_iter: int = 30,
+    max_iter: int = DEFAULT_MAX_ITER,
     tol: float = 1e-4,
     seed: int = 0,
     init: str = "range",
@@ -356,9 +370,10 @@ def empca(
     compute_v: bool = False,
     center: bool = False,
     scheduler: Any = None,
-    compute_dtype: Any = np.float64,
+    compute_dtype: Any = DEFAULT_COMPUTE_DTYPE,
     progress: Progress | None = None,
     cache_bytes: int = 512 * 2**20,
+    scratch_dir: str | None = None,
 ) -> SVDResult:
     """Rank-``k`` truncated SVD of a stored BTF matrix by streaming EM-PCA.
 
@@ -371,7 +386,9 @@ def empca(
     oversample
         Extra basis columns carried during the iteration.
     max_iter
-        Most EM iterations (= passes over the data).
+        Most EM iterations (= passes over the data); default
+        :data:`DEFAULT_MAX_ITER` (<= 1.005x the optimum at the paper's ranks in
+        the fewest passes; raise it, with ``tol``, for a converged fit).
     tol
         Stop when the rank-k squared residual improves by less than this
         fraction in one pass (see the module docstring).
@@ -392,14 +409,18 @@ def empca(
         ``None`` (in-process), a :class:`distributed.Client` or a runner from
         :mod:`btfstore.factorize.distributed`.
     compute_dtype
-        dtype of the block products (float64 default; float32 halves the cost,
-        sums are still accumulated in float64).
+        dtype of the block products (default float32, half the cost of float64;
+        sums are accumulated in float64 either way).
     progress
         Optional :class:`~formats.progress.Progress`: an event per EM pass
         (``advance`` 1, ``value`` the relative error).
     cache_bytes
         Memory budget for keeping the decoded matrix between passes (see
         :func:`empca_groups`); 0 streams every pass from the file.
+    scratch_dir
+        Folder for a scratch rechunk when the stored layout calls for one (see
+        :func:`btfstore.factorize.matrix.prepared`; ``result.read_plan`` says
+        what was done).
 
     Returns
     -------
@@ -451,6 +472,7 @@ def empca(
         compute_dtype=compute_dtype,
         progress=progress,
         cache_bytes=cache_bytes,
+        scratch_dir=scratch_dir,
     )
     result.mean = mean
     result.passes += passes
@@ -463,16 +485,17 @@ def empca_groups(
     ranks: list[int] | tuple[int, ...],
     *,
     oversample: int = 10,
-    max_iter: int = 30,
+    max_iter: int = DEFAULT_MAX_ITER,
     tol: float = 1e-4,
     seed: int = 0,
     init: str = "range",
     window: int = 2,
     compute_v: bool = False,
     scheduler: Any = None,
-    compute_dtype: Any = np.float64,
+    compute_dtype: Any = DEFAULT_COMPUTE_DTYPE,
     progress: Progress | None = None,
     cache_bytes: int = 512 * 2**20,
+    scratch_dir: str | None = None,
 ) -> list[SVDResult]:
     """EM-PCA of several channel groups of one matrix, sharing every pass over the data.
 
@@ -501,27 +524,36 @@ def empca_groups(
         raise ValueError(f"init must be 'range' or 'random', got {init!r}")
     if window < 1:
         raise ValueError(f"window must be >= 1, got {window}")
-    if cache_bytes > 0 and max_iter > 1 and cache_fits(matrix, cache_bytes, compute_dtype):
+    cached = cache_bytes > 0 and max_iter > 1 and cache_fits(matrix, cache_bytes, compute_dtype)
+    if cached:
         matrix = matrix.with_(cache=True)
-    try:
-        return _empca_groups(
-            matrix,
-            groups,
-            ranks,
-            oversample=oversample,
-            max_iter=max_iter,
-            tol=tol,
-            seed=seed,
-            init=init,
-            window=window,
-            compute_v=compute_v,
-            runner=runner,
-            compute_dtype=compute_dtype,
-            progress=progress,
-        )
-    finally:
-        if matrix.cache:
+    # passes that read the file: the first (then the cache) and the V pass, or every one
+    reads = (1 if cached else max_iter + (init == "range")) + bool(compute_v)
+    with prepared(matrix, reads, scratch_dir=scratch_dir, runner=runner, progress=progress) as (
+        matrix,
+        plan,
+    ):
+        try:
+            results = _empca_groups(
+                matrix,
+                groups,
+                ranks,
+                oversample=oversample,
+                max_iter=max_iter,
+                tol=tol,
+                seed=seed,
+                init=init,
+                window=window,
+                compute_v=compute_v,
+                runner=runner,
+                compute_dtype=compute_dtype,
+                progress=progress,
+            )
+        finally:
             runner.clear_cache()
+    for res in results:
+        res.read_plan = plan.as_dict()
+    return results
 
 
 def _empca_groups(
@@ -616,15 +648,19 @@ def _empca_groups(
     if compute_v:
         Vs = v_pass(matrix, [r.U for r in results], [r.S for r in results], runner, groups)
         for res, V in zip(results, Vs, strict=True):
-            res.V = V
-            res.passes += 1
-            # the V pass gives U^T B = diag(S) V, hence the exact projection error of U
-            captured = float(np.sum((res.S[:, None] * V) ** 2))
-            if res.squared_norm > 0:
-                res.relative_error = float(
-                    np.sqrt(max(res.squared_norm - captured, 0.0) / res.squared_norm)
-                )
+            set_v(res, V)
     return results
+
+
+def set_v(res: SVDResult, V: np.ndarray) -> None:
+    """Attach ``V`` from a V pass; its ``U^T B = diag(S) V`` gives the exact projection error."""
+    res.V = V
+    res.passes += 1
+    captured = float(np.sum((res.S[:, None] * V) ** 2))
+    if res.squared_norm > 0:
+        res.relative_error = float(
+            np.sqrt(max(res.squared_norm - captured, 0.0) / res.squared_norm)
+        )
 
 
 def _check_finite(location: str, what: str, *arrays: np.ndarray) -> None:

@@ -8,19 +8,31 @@ whole texel rows ``y0:y1``, read with :func:`formats.blocks.iter_blocks`.
 A :class:`BTFMatrix` is a small, picklable description (path, group,
 channels, colour model): every block function takes it and opens the file
 itself, so the same code runs in-process and on Dask workers.
+
+Any stored layout reads without pathological re-decompression
+(:mod:`formats.layout`): a block that starts and stops on the storage chunks
+along ``y`` is read as it is; one that cuts across them (a BTF stored one chunk
+per image, read a few texel rows at a time) is cut out of its chunk-aligned
+*band*, the last band being kept per process (at most ``band_bytes``), so every
+chunk is decompressed once per pass. Where no band fits,
+:func:`prepared` rechunks the data once into a texel-row-major scratch copy
+(``scratch``) when the cost model says that is cheaper.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from cgstore.formats.blocks import iter_blocks, variable_info
 from cgstore.formats.errors import NumericalError, ParameterError, where
+from cgstore.formats.layout import DEFAULT_BAND_BYTES, ReadPlan, chunk_span
 
-from .block_cache import _BLOCK_CACHE
+from .block_cache import _BAND_CACHE, _BLOCK_CACHE
 
 
 @dataclass(frozen=True)
@@ -51,6 +63,12 @@ class BTFMatrix:
         Keep decoded blocks in this process between passes (see
         :func:`.block_cache.cache_fits`); iterative fits turn it on when the whole
         matrix fits their memory budget, so the data is read only once.
+    band_bytes
+        Most memory of a kept chunk-aligned band (stored dtype; see the module
+        docstring); 0 reads blocks across chunks as they are.
+    scratch
+        A texel-row-major raw copy of the variable (``.npy``, from
+        :func:`formats.layout.rechunk_to_scratch`) to read instead of the store.
     """
 
     path: str
@@ -63,6 +81,8 @@ class BTFMatrix:
     center: bool = False
     row_mean: np.ndarray | None = field(default=None, compare=False, repr=False)
     cache: bool = False
+    band_bytes: int = DEFAULT_BAND_BYTES
+    scratch: str | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "path", os.fspath(self.path))
@@ -75,6 +95,9 @@ class BTFMatrix:
                 f"{expected}, found {tuple(info['dims'])}"
             )
         object.__setattr__(self, "_shape5", tuple(int(s) for s in info["shape"]))
+        object.__setattr__(self, "_chunks", info["chunks"])
+        object.__setattr__(self, "_itemsize", np.dtype(info["dtype"]).itemsize)
+        object.__setattr__(self, "_compression", info.get("compression"))
         nc = self._shape5[2]
         if self.channels is not None:
             bad = [c for c in self.channels if not 0 <= c < nc]
@@ -86,6 +109,9 @@ class BTFMatrix:
         if self.rows_per_block is None:
             per_row = 4 * int(np.prod(self._shape5)) // max(self._shape5[3], 1)
             rows = max(1, self.max_bytes // max(per_row, 1))
+            cy = self.y_chunk
+            if cy and rows >= cy:
+                rows = (rows // cy) * cy  # blocks on chunk boundaries
             object.__setattr__(self, "rows_per_block", int(min(rows, self._shape5[3])))
 
     # ------------------------------------------------------------------ shape
@@ -93,6 +119,26 @@ class BTFMatrix:
     def shape5(self) -> tuple[int, int, int, int, int]:
         """Stored (light, view, channel, y, x)."""
         return self._shape5  # type: ignore[attr-defined]
+
+    @property
+    def chunks(self) -> tuple[int, ...] | None:
+        """Storage chunks of the variable (``None``: contiguous)."""
+        return self._chunks  # type: ignore[attr-defined]
+
+    @property
+    def y_chunk(self) -> int | None:
+        """Chunk length along ``y`` (``None``: contiguous)."""
+        return int(self.chunks[3]) if self.chunks else None
+
+    @property
+    def stored_itemsize(self) -> int:
+        """Bytes per stored value."""
+        return self._itemsize  # type: ignore[attr-defined]
+
+    @property
+    def compressed(self) -> bool:
+        """Whether the stored chunks are compressed."""
+        return self._compression is not None  # type: ignore[attr-defined]
 
     @property
     def n_channels(self) -> int:
@@ -136,14 +182,9 @@ class BTFMatrix:
         return block
 
     def _cache_key(self) -> tuple:
-        st = os.stat(self.path)
         mean = None if self.row_mean is None else hash(self.row_mean.tobytes())
         return (
-            self.path,
-            st.st_mtime_ns,
-            st.st_size,
-            self.group,
-            self.variable,
+            *self._file_key(),
             self.channels,
             repr(self.color_model),
             self.center,
@@ -159,19 +200,7 @@ class BTFMatrix:
             The block (after range reduction) holds NaN or Inf; the message
             names the file, group, variable and the texel rows.
         """
-        parts = [
-            b.data
-            for b in iter_blocks(
-                self.path,
-                self.group,
-                self.variable,
-                "y",
-                start=y0,
-                stop=y1,
-                length=max(1, y1 - y0),
-            )
-        ]
-        data = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=3)
+        data = self._stored(y0, y1)
         if self.color_model is not None:
             from cgstore.formats.color_models import color_model_from_config
 
@@ -196,6 +225,47 @@ class BTFMatrix:
                 )
             block = block - self.row_mean[:, None]
         return block
+
+    def _stored(self, y0: int, y1: int) -> np.ndarray:
+        """Stored values of texel rows ``y0:y1``, (light, view, channel, y1 - y0, x)."""
+        if self.scratch is not None:
+            copy = np.load(self.scratch, mmap_mode="r")  # (y, light, view, channel, x)
+            return np.moveaxis(np.asarray(copy[y0:y1]), 0, 3)
+        ny, cy = self.shape5[3], self.y_chunk
+        a, b = chunk_span(y0, y1, cy, ny) if cy else (y0, y1)
+        if (a, b) == (y0, y1) or not self.band_bytes or self._band_nbytes(a, b) > self.band_bytes:
+            return self._slab(y0, y1)
+        key = (self._file_key(), a, b)
+        band = _BAND_CACHE.get(key)
+        if band is None:
+            _BAND_CACHE.clear()  # one band per process: blocks are visited in order
+            band = self._slab(a, b)
+            band.setflags(write=False)
+            _BAND_CACHE[key] = band
+        return band[:, :, :, y0 - a : y1 - a]
+
+    def _band_nbytes(self, a: int, b: int) -> int:
+        nl, nv, nc, _, nx = self.shape5
+        return nl * nv * nc * (b - a) * nx * self.stored_itemsize
+
+    def _slab(self, y0: int, y1: int) -> np.ndarray:
+        parts = [
+            b.data
+            for b in iter_blocks(
+                self.path,
+                self.group,
+                self.variable,
+                "y",
+                start=y0,
+                stop=y1,
+                length=max(1, y1 - y0),
+            )
+        ]
+        return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=3)
+
+    def _file_key(self) -> tuple:
+        st = os.stat(self.path)
+        return (self.path, st.st_mtime_ns, st.st_size, self.group, self.variable)
 
     def _say_negatives(self, model: Any, data: np.ndarray, y0: int, y1: int) -> None:
         """Warn (once per variable and process) when a log model will lose negative values."""
@@ -233,3 +303,69 @@ def row_means(matrix: BTFMatrix, runner: Any = None) -> np.ndarray:
     runner = runner or get_runner()
     sums, _, count = runner.map_reduce(block_sums, matrix, matrix.block_ranges())
     return sums / max(count, 1)
+
+
+@contextlib.contextmanager
+def prepared(
+    matrix: BTFMatrix,
+    passes: int,
+    *,
+    scratch_dir: str | os.PathLike | None = None,
+    runner: Any = None,
+    progress: Any = None,
+) -> Iterator[tuple[BTFMatrix, ReadPlan]]:
+    """The matrix to read ``passes`` times in its blocks, and the read plan chosen for it.
+
+    The cost model (:func:`formats.layout.plan_reads`) picks chunk-aligned
+    blocks, chunk-aligned bands (the matrix view's default when a band fits
+    ``matrix.band_bytes``) or a one-time rechunk into a texel-row-major scratch
+    copy in ``scratch_dir`` (default: the system's temporary folder in-process,
+    the source's folder on a Dask cluster, whose workers must see it), removed
+    on exit. ``progress`` gets an event naming the plan (and the rechunk's reads).
+
+    Yields
+    ------
+    (BTFMatrix, ReadPlan)
+    """
+    import shutil
+    import tempfile
+
+    from cgstore.formats.layout import plan_reads, rechunk_to_scratch
+    from cgstore.formats.progress import notify
+
+    if matrix.scratch is not None:
+        yield matrix, ReadPlan("scratch", reason="reads an existing scratch copy")
+        return
+    dask = getattr(runner, "name", "in-process") == "dask"
+    folder = os.fspath(
+        scratch_dir or (os.path.dirname(matrix.path) if dask else tempfile.gettempdir())
+    )
+    try:
+        free = shutil.disk_usage(folder).free
+    except OSError:
+        free = 0
+    plan = plan_reads(
+        (*matrix.shape5,),
+        matrix.chunks,
+        matrix.stored_itemsize,
+        3,
+        matrix.block_ranges(),
+        passes=max(1, int(passes)),
+        compressed=matrix.compressed,
+        band_bytes=matrix.band_bytes,
+        scratch_bytes=free,
+    )
+    notify(progress, f"read plan: {plan.mode} ({plan.reason})")
+    if plan.mode != "scratch":
+        yield (matrix.with_(band_bytes=0) if plan.mode == "direct" else matrix), plan
+        return
+    fd, scratch = tempfile.mkstemp(prefix=".cgstore-scratch-", suffix=".npy", dir=folder)
+    os.close(fd)
+    try:
+        rechunk_to_scratch(
+            matrix.path, matrix.group, matrix.variable, "y", scratch, progress=progress
+        )
+        yield matrix.with_(scratch=scratch), plan
+    finally:
+        with contextlib.suppress(OSError):
+            os.remove(scratch)

@@ -16,6 +16,30 @@ The result is re-orthonormalised (QR + a k x k SVD) after every merge, so
 ``||U^T U - I||_F`` stays at rounding level over thousands of merges. Each
 model also tracks the squared Frobenius norm of its data (``energy``), so the
 relative error of the final truncation is known without another pass.
+
+:func:`merged_svd` fits and merges in **Gram form** by default (``form="gram"``;
+``"svd"`` is the form above): the same models, computed from small Gram
+matrices instead of QR and SVD factorisations of tall ones:
+
+- **leaf** of a block ``B`` (n, w): ``B^T B = V diag(S^2) V^T`` (float64), then
+  ``U = B V_k diag(1/S)``: one ``n w^2`` Gram product and one ``2 n w k``
+  product, no QR of the tall ``B V_k`` (which :func:`thin_left_svd`
+  adds to be orthonormal to rounding);
+- **merge** of ``(U_1, S_1)`` and ``(U_2, S_2)``: the columns ``M = [U_1 S_1, A]``
+  (``A = U_2 S_2``, plus the mean-difference column of the centred form) have
+  the Gram matrix ``[[S_1^2, S_1 U_1^T A], [A^T U_1 S_1, A^T A]]`` with
+  ``A^T A = S_2^2`` (``U_2`` orthonormal); its eigenpairs ``W, S^2`` give the
+  merged ``U = M W_k diag(1/S)``: one ``2 n k^2`` cross product and one
+  ``4 n k^2`` product per merge, where a QR-and-SVD merge
+  (:func:`merge`: two orthogonalisations, a CholeskyQR2, the rotation
+  and a re-orthonormalisation) costs about 30 ``n k^2``.
+
+Accuracy: the Gram route loses the directions whose singular value is below
+about ``sqrt(eps)`` of the largest (they are dropped: they hold less than
+``1e-12`` of the energy at :data:`DROP_RATIO`), and ``U`` drifts from
+orthonormality by about ``eps s_1 / s_k`` per level of the tree (``1e-13`` for
+the ``s_k / s_1 ~ 1e-3`` of BTFs; the test measures it); :func:`merged_svd`
+re-orthonormalises the result once at the end.
 """
 
 from __future__ import annotations
@@ -26,7 +50,16 @@ from typing import Any
 
 import numpy as np
 
-from .empca import Groups, SVDResult, qr_tall, reorthonormalise, split_groups, t_matmul, v_pass
+from .empca import (
+    Groups,
+    SVDResult,
+    qr_tall,
+    reorthonormalise,
+    set_v,
+    split_groups,
+    t_matmul,
+    v_pass,
+)
 from .matrix import BTFMatrix
 
 
@@ -81,6 +114,11 @@ def fit_model(B: np.ndarray, k: int, *, centred: bool = False) -> EigenModel:
     U, S = thin_left_svd(B, k)
     return EigenModel(U, S, int(B.shape[1]), float(np.einsum("ij,ij->", B, B)), mean)
 
+
+#: Extra components the intermediate models of :func:`merged_svd` keep: with 20 the merged
+#: model is within 1.004x of the Eckart-Young optimum at k = 128 and 200 on a 22801 x 1024
+#: Dome I BTF (10: 1.0051-1.0055x), at about the same cost (benchmarks/btf_compression.py).
+DEFAULT_OVERSAMPLE = 20
 
 #: Smallest kept ``s_k / s_1`` for which :func:`thin_left_svd` trusts the Gram route.
 GRAM_MIN_RATIO = 1e-6
@@ -216,17 +254,26 @@ def merged_svd(
     matrix: BTFMatrix,
     k: int,
     *,
-    oversample: int = 10,
+    oversample: int = DEFAULT_OVERSAMPLE,
     center: bool = False,
     compute_v: bool = False,
     scheduler: Any = None,
     block_texels: int | str | None = "auto",
+    form: str = "gram",
+    scratch_dir: str | None = None,
 ) -> SVDResult:
     """Rank-``k`` SVD of a stored BTF matrix by fitting column blocks and merging them in a tree.
 
     One pass over the data (two with ``compute_v``). Intermediate models keep
-    ``q = k + oversample`` components, which brings the result close to the
-    optimum.
+    ``q = k + oversample`` components (default :data:`DEFAULT_OVERSAMPLE`),
+    which brings the result close to the optimum. ``form="gram"`` (default)
+    fits and merges in Gram form (see the module docstring), ``"svd"`` with
+    QR and SVD factorisations of the tall matrices (about 2.5x the CPU time,
+    the same model to 1e-9). With ``compute_v`` the reported
+    ``relative_error`` is the exact projection error of ``U`` (from the V
+    pass), else the merged model's own bound (energy minus the kept ``S^2``:
+    it counts the energy every truncation in the tree dropped, so it
+    overestimates).
 
     Block width: a block's SVD costs O(rows x width^2) and a merge O(rows x
     q^2), so the total is lowest, and memory smallest, for blocks of a few q
@@ -258,6 +305,8 @@ def merged_svd(
         compute_v=compute_v,
         scheduler=scheduler,
         block_texels=block_texels,
+        form=form,
+        scratch_dir=scratch_dir,
     )
     return result
 
@@ -267,14 +316,21 @@ def merged_svd_groups(
     groups: Groups,
     ranks: list[int] | tuple[int, ...],
     *,
-    oversample: int = 10,
+    oversample: int = DEFAULT_OVERSAMPLE,
     center: bool = False,
     compute_v: bool = False,
     scheduler: Any = None,
     block_texels: int | str | None = "auto",
+    form: str = "gram",
+    progress: Any = None,
+    scratch_dir: str | None = None,
 ) -> list[SVDResult]:
     """:func:`merged_svd` for several channel groups, fitted from the same single pass."""
     from .distributed import get_runner
+    from .matrix import prepared
+
+    if form not in ("gram", "svd"):
+        raise ValueError(f"form must be 'gram' or 'svd', got {form!r}")
 
     runner = get_runner(scheduler)
     nl, nv = matrix.shape5[0], matrix.shape5[1]
@@ -289,9 +345,21 @@ def merged_svd_groups(
         if block_texels == "auto":
             rows = min(rows, int(matrix.rows_per_block or rows))
         matrix = matrix.with_(rows_per_block=rows)
-    models = runner.map_tree(
-        fit_block, _Merger(qs), matrix, matrix.block_ranges(), qs, center, groups
-    )
+    with prepared(
+        matrix, 1 + bool(compute_v), scratch_dir=scratch_dir, runner=runner, progress=progress
+    ) as (matrix, plan):
+        try:
+            return _merged(matrix, groups, ks, qs, center, compute_v, runner, form, plan)
+        finally:
+            runner.clear_cache()
+
+
+def _merged(matrix, groups, ks, qs, center, compute_v, runner, form, plan) -> list[SVDResult]:
+    ranges = matrix.block_ranges()
+    if form == "gram":
+        models = runner.map_tree(gram_fit_block, GramMerger(qs), matrix, ranges, qs, center, groups)
+    else:
+        models = runner.map_tree(fit_block, _Merger(qs), matrix, ranges, qs, center, groups)
     results = []
     for model, k in zip(models, ks, strict=True):
         U, S = reorthonormalise(model.U[:, :k], model.S[:k])
@@ -306,6 +374,7 @@ def merged_svd_groups(
                 passes=1,
                 history=[rel],
                 squared_norm=model.energy,
+                read_plan=plan.as_dict(),
             )
         )
     if compute_v:
@@ -316,8 +385,7 @@ def merged_svd_groups(
             vm = matrix
         Vs = v_pass(vm, [r.U for r in results], [r.S for r in results], runner, groups)
         for res, V in zip(results, Vs, strict=True):
-            res.V = V
-            res.passes += 1
+            set_v(res, V)
     return results
 
 
@@ -330,3 +398,111 @@ def _interleave_means(matrix: BTFMatrix, groups: Groups, results: list[SVDResult
     for g, res in zip(groups, results, strict=True):
         mean[:, list(g)] = res.mean.reshape(nl * nv, len(g))
     return mean.reshape(-1)
+
+
+# ----------------------------------------------------------------------------- Gram form
+
+#: Eigenvalues of a Gram matrix below this fraction of its largest are dropped (``s < 1e-6 s_1``).
+DROP_RATIO = 1e-12
+
+
+def _top(K: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Leading ``k`` eigenpairs ``(W, S)`` of the symmetric ``K``, ``S = sqrt(eigenvalue)``."""
+    lam, W = np.linalg.eigh((K + K.T) / 2)
+    lam, W = lam[::-1][:k], W[:, ::-1][:, :k]
+    keep = lam > max(float(lam[0]) if lam.size else 0.0, 0.0) * DROP_RATIO
+    keep &= lam > np.finfo(np.float64).tiny
+    return W[:, keep], np.sqrt(lam[keep])
+
+
+def gram_fit(B: np.ndarray, k: int, *, centred: bool = False) -> EigenModel:
+    """Eigenspace model of the columns of ``B`` (n, w), at most ``k`` components, in Gram form.
+
+    ``B`` may be float32 (the stored data): the Gram matrix is formed in
+    float64, the product ``B V_k`` in ``B``'s dtype (its rounding is far below
+    what the truncation discards), ``U`` returned in float64.
+
+    Examples
+    --------
+    >>> B = np.random.default_rng(0).standard_normal((50, 6)) * np.logspace(0, -2, 6)
+    >>> m = gram_fit(B, 3)
+    >>> bool(np.allclose(m.S, np.linalg.svd(B, compute_uv=False)[:3]))
+    True
+    """
+    B = np.asarray(B)
+    if not np.issubdtype(B.dtype, np.floating):
+        B = B.astype(np.float64)
+    mean = None
+    if centred:
+        mean = B.mean(axis=1, dtype=np.float64) if B.shape[1] else np.zeros(B.shape[0])
+        B = B - mean.astype(B.dtype)[:, None]
+    B64 = B.astype(np.float64, copy=False)
+    G = B64.T @ B64
+    energy = float(np.trace(G))
+    W, S = _top(G, int(min(k, B.shape[1])))
+    if S.size == 0:
+        return EigenModel(np.zeros((B.shape[0], 0)), S, int(B.shape[1]), energy, mean)
+    U = (B @ (W / S[None, :]).astype(B.dtype)).astype(np.float64, copy=False)
+    return EigenModel(U, S, int(B.shape[1]), energy, mean)
+
+
+def gram_merge(a: EigenModel, b: EigenModel, k: int) -> EigenModel:
+    """Merge two eigenspace models (both centred or both uncentred) in Gram form, keeping ``k``.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> B = rng.standard_normal((40, 10))
+    >>> m = gram_merge(gram_fit(B[:, :4], 6), gram_fit(B[:, 4:], 6), 6)
+    >>> bool(np.allclose(m.S, np.linalg.svd(B, compute_uv=False)[:6]))
+    True
+    """
+    if a.centred != b.centred:
+        raise ValueError("cannot merge a centred with an uncentred eigenspace model")
+    if b.count == 0 or b.S.size == 0 and not b.centred:
+        return EigenModel(a.U, a.S, a.count + b.count, a.energy + b.energy, a.mean)
+    if a.count == 0 or a.S.size == 0 and not a.centred:
+        return EigenModel(b.U, b.S, a.count + b.count, a.energy + b.energy, b.mean)
+    count = a.count + b.count
+    A = b.U * b.S[None, :]
+    AtA = np.diag(b.S**2)
+    energy = a.energy + b.energy
+    mean = None
+    if a.centred:
+        weight = a.count * b.count / count
+        d = np.sqrt(weight) * (a.mean - b.mean)
+        bd = t_matmul(b.U, d[:, None])[:, 0] * b.S
+        A = np.hstack([A, d[:, None]])
+        AtA = np.block([[AtA, bd[:, None]], [bd[None, :], np.array([[d @ d]])]])
+        mean = (a.count * a.mean + b.count * b.mean) / count
+        energy += float(d @ d)
+    cross = a.S[:, None] * t_matmul(a.U, A)  # S_1 U_1^T A
+    K = np.block([[np.diag(a.S**2), cross], [cross.T, AtA]])
+    W, S = _top(K, k)
+    ka = a.S.size
+    U = a.U @ (a.S[:, None] * W[:ka] / S[None, :]) + A @ (W[ka:] / S[None, :])
+    return EigenModel(U, S, count, energy, mean)
+
+
+def gram_fit_block(
+    matrix: BTFMatrix,
+    y0: int,
+    y1: int,
+    ks: tuple[int, ...],
+    centred: bool,
+    groups: Groups = None,
+    dtype: str = "float32",
+) -> tuple[EigenModel, ...]:
+    """Gram-form model per channel group of one column block (the leaf of merged_svd)."""
+    parts = split_groups(matrix.read(y0, y1, dtype=dtype), matrix.n_channels, groups)
+    return tuple(gram_fit(B, k, centred=centred) for B, k in zip(parts, ks, strict=True))
+
+
+class GramMerger:
+    """Picklable per-group :func:`gram_merge` with fixed ranks (for Dask tasks)."""
+
+    def __init__(self, ks: tuple[int, ...]) -> None:
+        self.ks = ks
+
+    def __call__(self, a: tuple[EigenModel, ...], b: tuple[EigenModel, ...]):
+        return tuple(gram_merge(x, y, k) for x, y, k in zip(a, b, self.ks, strict=True))

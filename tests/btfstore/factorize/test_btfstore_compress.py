@@ -116,6 +116,9 @@ def test_progress_events_name_the_channel_groups(tmp_path, generated):
     )
     assert [str(e).split(":")[0] for e in groups] == ["logY", "U/Y", "V/Y"]
     assert [e.value for e in groups] == pytest.approx([g.relative_error for g in report.groups])
+    plans = [e for e in passes if e.part is None]
+    assert len(plans) == 1 and str(plans[0]).startswith("read plan: ")
+    passes = [e for e in passes if e.part is not None]
     assert {e.part for e in passes} == {0, 1, 2} and all(e.advance == 1 for e in passes)
     first = [e for e in passes if e.part == 0]
     assert first[0].startswith("logY: pass ") and len(first) == report.groups[0].iterations

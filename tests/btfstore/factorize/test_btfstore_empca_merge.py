@@ -25,7 +25,7 @@ def stored(tmp_path):
 def test_empca_reaches_the_optimum(stored):
     matrix, B = stored
     k = 8
-    res = empca(matrix, k, tol=1e-10, max_iter=200, compute_v=True)
+    res = empca(matrix, k, tol=1e-10, max_iter=200, compute_v=True, compute_dtype=np.float64)
     assert res.converged and res.passes == res.iterations + 2  # range finder + V pass
     assert relative_error(B, res.U) <= optimum(B, k) * (1 + 1e-6)
     assert res.relative_error == pytest.approx(optimum(B, k), rel=1e-6)
@@ -128,13 +128,17 @@ def test_block_cache_reads_the_file_once_and_changes_nothing(stored, monkeypatch
         return original(self, y0, y1, dtype)
 
     monkeypatch.setattr(matrix_module.BTFMatrix, "_read", counting)
-    streamed = empca(matrix, 6, tol=1e-9, max_iter=50, compute_v=True, cache_bytes=0)
+    f64 = {"tol": 1e-9, "max_iter": 50, "compute_v": True, "compute_dtype": np.float64}
+    streamed = empca(matrix, 6, cache_bytes=0, **f64)
     n_streamed = len(reads)
     reads.clear()
-    cached = empca(matrix, 6, tol=1e-9, max_iter=50, compute_v=True)
+    cached = empca(matrix, 6, **f64)
     assert streamed.passes == cached.passes > 3
     assert n_streamed == streamed.passes * 4  # 4 blocks per pass
     assert len(reads) == 4  # every block read once, then served from memory
+    reads.clear()
+    empca(matrix, 6, tol=1e-9, max_iter=50, compute_v=True)  # default float32 products
+    assert len(reads) == 8  # once for the EM passes, once for the float64 V pass
     assert block_cache._BLOCK_CACHE == {}  # dropped after the fit
     np.testing.assert_array_equal(cached.S, streamed.S)
     np.testing.assert_array_equal(cached.V, streamed.V)
@@ -153,7 +157,7 @@ def test_range_finder_start_finds_a_low_rank_subspace_in_one_pass(tmp_path):
     B = decaying_matrix(60, 48, rank=5, decay=0.5, seed=8)
     matrix, stored = store_matrix(tmp_path / "r5.h5", B, SHAPE, rows_per_block=2)
     U, s, _ = np.linalg.svd(stored, full_matrices=False)
-    res = empca(matrix, 5, max_iter=1, tol=0.0, oversample=3)
+    res = empca(matrix, 5, max_iter=1, tol=0.0, oversample=3, compute_dtype=np.float64)
     assert res.passes == 2 and res.iterations == 1
     np.testing.assert_allclose(res.S, s[:5], rtol=1e-10)
     # same subspace: the principal angles to numpy's U are zero

@@ -18,7 +18,7 @@ def test_float32_with_1e6_dynamic_range(tmp_path):
     assert stored.max() / stored[stored > 0].min() > 1e6
     s = np.linalg.svd(stored, compute_uv=False)
     for k in (4, 12):
-        em = empca(matrix, k, tol=1e-12, max_iter=300)
+        em = empca(matrix, k, tol=1e-12, max_iter=300, compute_dtype=np.float64)
         assert relative_error(stored, em.U) <= optimum(stored, k) * (1 + 1e-6)
         np.testing.assert_allclose(em.S, s[:k], rtol=1e-6)
         mg = merged_svd(matrix, k)
