@@ -67,10 +67,16 @@ class InProcessRunner:
 
     def map(self, fn: Callable, matrix: Any, ranges: Sequence[tuple[int, int]], *args: Any):
         """``[fn(matrix, y0, y1, *args) for (y0, y1) in ranges]``."""
-        return [fn(matrix, y0, y1, *args) for y0, y1 in ranges]
+        return list(self._iter(fn, matrix, ranges, args))
 
     def _iter(self, fn: Callable, matrix: Any, ranges: Sequence[tuple[int, int]], args: tuple):
-        return (fn(matrix, y0, y1, *args) for y0, y1 in ranges)
+        from .block_cache import _BAND_CACHE
+
+        try:
+            for y0, y1 in ranges:
+                yield fn(matrix, y0, y1, *args)
+        finally:
+            _BAND_CACHE.clear()  # the pass is over: its last band is not needed again
 
     def map_reduce(
         self, fn: Callable, matrix: Any, ranges: Sequence[tuple[int, int]], *args: Any

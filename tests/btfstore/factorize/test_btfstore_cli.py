@@ -144,3 +144,33 @@ def test_btf_help_lists_own_and_attached_commands(capsys):
     out = capsys.readouterr().out
     for name in ("generate", "compress", "decode", "preview", "fit-basis"):
         assert name in out
+
+
+def test_compress_defaults_are_the_api_defaults_and_the_read_plan_is_printed(
+    tmp_path, generated, capsys, monkeypatch
+):
+    """The CLI's EM-PCA options without flags are empca's defaults; --float64 reaches the fit."""
+    import inspect
+
+    from cgstore.btfstore.factorize import compress, empca
+
+    seen = []
+    original = compress.fit_groups
+
+    def spy(matrix, groups, ranks, method, **kw):
+        seen.append(kw)
+        return original(matrix, groups, ranks, method, **kw)
+
+    monkeypatch.setattr(compress, "fit_groups", spy)
+    defaults = inspect.signature(empca.empca_groups).parameters
+    capsys.readouterr()
+    assert main(["btf", "compress", str(generated), str(tmp_path / "a.h5"), "--ranks", "3"]) == 0
+    text = capsys.readouterr().out
+    assert seen[-1]["max_iter"] == defaults["max_iter"].default == 2
+    assert seen[-1]["tol"] == defaults["tol"].default
+    assert seen[-1]["compute_dtype"] == defaults["compute_dtype"].default == "float32"
+    assert "read plan: aligned (blocks are chunk-aligned)" in text
+    args = ["btf", "compress", str(generated), str(tmp_path / "b.h5"), "--ranks", "3"]
+    assert main([*args, "--float64", "--json"]) == 0
+    assert seen[-1]["compute_dtype"] == "float64"
+    assert json.loads(capsys.readouterr().out)["read_plan"]["mode"] == "aligned"
