@@ -63,7 +63,10 @@ def fit_basis(
     force: bool,
     as_json: bool,
 ) -> None:
-    """Fit a cluster's eigen-ABRDF (--patch 1) or eigen-ABTF basis from the stores DB..."""
+    """Fit a cluster's eigen-ABRDF (--patch 1) or eigen-ABTF basis from the stores DB...
+
+    DB holds btf or btf_factors materials (`cgstore convert` makes a btf_factors store of
+    a Bonn DFMF/FMF file); factors are decoded block by block, never whole."""
     from cgstore.btfstore.factorize.compress import parse_ranks
     from cgstore.btfstore.factorize.distributed import connect
     from cgstore.btfstore.sparse.linear_models import fit_cluster, write_model
@@ -318,7 +321,10 @@ def reconstruct(
     force: bool,
     as_json: bool,
 ) -> None:
-    """Reconstruct the full BTF from MEASUREMENT (images at PLAN's directions) into OUT."""
+    """Reconstruct the full BTF from MEASUREMENT (images at PLAN's directions) into OUT.
+
+    MEASUREMENT is a btf or btf_factors store (e.g. a converted Bonn DFMF file); only the
+    plan's directions are read or decoded, block by block."""
     import numpy as np
     from cgstore.btfstore.factorize.distributed import connect
     from cgstore.btfstore.sparse.linear_models import read_model
