@@ -123,9 +123,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rank", type=int, default=256, help="basis vectors per channel")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workdir", default=None)
+    ap.add_argument(
+        "--no-anchor", action="store_true", help="skip the decode-whole path (its own run)"
+    )
     args = ap.parse_args(argv)
     size = args.size or (32 if args.quick else 64)
-    name = NAME + ("_quick" if args.quick else "")
+    name = NAME + ("_quick" if args.quick else "") + ("_no_anchor" if args.no_anchor else "")
     work = Path(args.workdir or tempfile.mkdtemp(prefix="btf_sparse_pipeline_"))
     work.mkdir(parents=True, exist_ok=True)
     rpb = str(args.rows_per_block)
@@ -148,11 +151,12 @@ def main(argv: list[str] | None = None) -> int:
             )
         )  # fmt: skip
         # the anchor: decode whole, then fit on the decoded btf stores
-        for i in (1, 2):
+        for i in () if args.no_anchor else (1, 2):
             rows.append(run(["btf", "decode", f"d{i}.h5", f"full{i}.h5", "--force"], work))
-        rows.append(
-            run(["btf", "fit-basis", "full1.h5", "full2.h5", "-o", "basis_full.h5", *fit], work)
-        )
+        if not args.no_anchor:
+            rows.append(
+                run(["btf", "fit-basis", "full1.h5", "full2.h5", "-o", "basis_full.h5", *fit], work)
+            )
     full_mb = 151**2 * 3 * size * size * 4 / 2**20
     for r in rows:
         r["full decode MB"] = full_mb

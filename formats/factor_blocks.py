@@ -166,10 +166,10 @@ def _factor_product(
         u = _read_rows(U, int(g), rows, k).astype(np.float64)
         u *= np.asarray(S[g, :k], np.float64)
         v = np.asarray(V[g, :k, y0:y1, :], np.float64).reshape(k, -1)
-        block = u @ v
+        block = out[i].reshape(rows.size, -1)  # a view: the product is written in place
+        np.matmul(u, v, out=block)
         if "mean" in g_obj:
             block += np.asarray(g_obj["mean"][g, :], np.float64)[rows][:, None]
-        out[i] = block.reshape(rows.size, y1 - y0, nx)
     return out
 
 
@@ -188,6 +188,8 @@ def _factor_pairs(
         rows = (pair_index[:, None] * cpg + np.arange(cpg)).reshape(-1)
         prod = _factor_product(g_obj, groups, rows, y0, y1)
     prod = prod.reshape(len(groups), pair_index.size, cpg, y1 - y0, -1)
+    if len(wanted) == 1:  # one channel (a fit): a view, no copy of the block
+        return prod[0, :, wanted[0] % cpg][:, None]
     out = np.empty((pair_index.size, len(wanted)) + prod.shape[3:], np.float64)
     for i, c in enumerate(wanted):
         out[:, i] = prod[groups.index(c // cpg), :, c % cpg]
