@@ -193,7 +193,11 @@ class Plan:
                 budget=int(a.get("plan_budget", 0)),
                 accepted=int(a.get("plan_accepted", 0)),
                 initial_kappa=float(a.get("plan_initial_kappa", np.nan)),
-                final_kappa=kappa[0] if kappa else float("nan"),
+                final_kappa=(
+                    (max(kappa) if a.get("plan_condition") == "max" else kappa[0])
+                    if kappa
+                    else float("nan")
+                ),
                 converged=bool(int(a.get("plan_converged", 0))),
             )
         return cls(

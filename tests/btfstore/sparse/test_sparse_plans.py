@@ -251,6 +251,7 @@ def test_per_channel_kappa_and_joint_conditioning_on_a_model(tiny_models, tmp_pa
     model.plan = None
     back = read_model(tmp_path / "p.h5").plan
     assert (back.unit, back.condition, back.shots) == ("light", "max", 1)
+    assert back.report.final_kappa == pytest.approx(max(joint.kappa))
     assert back.kappa == pytest.approx(joint.kappa)
     with pytest.raises(ParameterError, match="unknown --condition 'Y'; use one of logY, U/Y"):
         plan_for_model(model, 2, condition="Y")
