@@ -137,9 +137,10 @@ def _make_kernels(metric: int) -> tuple[Any, Any]:
                 for i in range(min(b_len, n_images - base)):
                     out[j, base + i] = acc[i]
 
-    @njit(parallel=True, fastmath=True, cache=True)
-    def run_scores(x, q, wf, starts, stops, n_runs, out):  # pragma: no cover
-        for b in prange(x.shape[0]):
+    @njit(nogil=True, fastmath=True, cache=True)
+    def run_scores(x, q, wf, starts, stops, n_runs, out, b0, b1):  # pragma: no cover
+        # serial over images [b0, b1) and without the GIL, as cell_scores
+        for b in range(b0, b1):
             xb = x[b]
             for j in range(q.shape[0]):
                 acc = 0.0
@@ -167,14 +168,14 @@ _KERNELS = {code: _make_kernels(code) for code in METRIC_CODES.values()}
 #: Term: Canberra ``|q-x|/(|q|+|x|)`` (0/0 -> 0), squared difference, or ``min(q, x)``.
 CELL_SCORES = {name: _KERNELS[code][0] for name, code in METRIC_CODES.items()}
 
-#: ``RUN_SCORES[metric](x, q, wf, starts, stops, n_runs, out)``: stored layout.
+#: ``RUN_SCORES[metric](x, q, wf, starts, stops, n_runs, out, b0, b1)``: stored layout.
 #:
 #: out[j, b] = sum over the runs of query j of sum_f wf[j, f] term(q[j, f], x[b, f]),
 #: with ``x`` (images, F) float32 or ``uint16`` rows as read from the store,
 #: ``q`` and ``wf`` (queries, F) float32 queries and per-feature weights,
 #: ``starts``/``stops`` (queries, m) and ``n_runs`` (queries,) the runs of
 #: consecutive active cells (:func:`active_runs`): features of weight zero are
-#: never read.
+#: never read. Images ``b0 <= b < b1`` are scored, on one thread without the GIL.
 RUN_SCORES = {name: _KERNELS[code][1] for name, code in METRIC_CODES.items()}
 
 

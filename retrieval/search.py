@@ -146,8 +146,10 @@ def _block_scores(
     if not use_blas:
         n_features = x.shape[2] if x.ndim == 3 else x.shape[1]
         runs = active_runs(_kernel_weights(weights, metric), n_features)
-        qflat = queries.reshape(queries.shape[0], -1)
-        RUN_SCORES[metric](x.reshape(nb, -1), qflat, *runs, out)
+        qflat, xflat = queries.reshape(queries.shape[0], -1), x.reshape(nb, -1)
+        kernel = RUN_SCORES[metric]
+        threads = 1 if x.size * queries.shape[0] < SERIAL_BELOW else default_threads()
+        run_blocks(lambda b0, b1: kernel(xflat, qflat, *runs, out, b0, b1), nb, threads)
         return out
     flat = x.reshape(nb, -1)
     half = x.dtype == np.uint16

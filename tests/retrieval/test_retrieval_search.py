@@ -350,3 +350,17 @@ def test_packed_searches_from_concurrent_threads_equal_brute_force():
         )
     for res in results:
         np.testing.assert_array_equal(res.indices, ref_i[:, :5])
+
+
+@pytest.mark.parametrize("metric", ["canberra", "sqeuclidean", "intersection"])
+def test_streamed_blocks_split_over_threads_equal_brute_force(metric, monkeypatch):
+    import cgstore.retrieval.search as search_module
+
+    monkeypatch.setattr(search_module, "SERIAL_BELOW", 0)  # every block on the thread pool
+    monkeypatch.setattr(search_module, "default_threads", lambda: 3)
+    q, db, w = data(23, n=500, cells=6, feats=31, nq=3)
+    if metric == "intersection":
+        q, db, w = np.abs(q.reshape(3, -1)), np.abs(db.reshape(500, -1)), None
+    res = search(q, db, metric=metric, k=8, weights=w, block_images=200, method="numba")
+    ref_s, ref_i = brute(q, db, w, metric)
+    np.testing.assert_array_equal(res.indices, ref_i[:, :8])
