@@ -17,7 +17,9 @@ ranking. :func:`search` and :func:`search_store` stream blocks of images
 (memory: one block; float16 is decoded in registers); :class:`PackedIndex`
 reads a store once into a cell-major in-memory layout where a query's cost
 falls with its fraction of non-zero-weight cells (the fast path for many
-queries); :func:`search_sharded` splits the images over Dask workers.
+queries); :func:`search_sharded` splits the images over Dask workers. Within a
+process the kernels run on :mod:`retrieval.blockpool`'s threads (numba's thread
+count, sleeping when idle), not in numba's OpenMP regions.
 """
 
 from __future__ import annotations
