@@ -17,7 +17,9 @@ ranking. :func:`search` and :func:`search_store` stream blocks of images
 (memory: one block; float16 is decoded in registers); :class:`PackedIndex`
 reads a store once into a cell-major in-memory layout where a query's cost
 falls with its fraction of non-zero-weight cells (the fast path for many
-queries); :func:`search_sharded` splits the images over Dask workers.
+queries); :func:`search_sharded` splits the images over Dask workers. Within a
+process the kernels run on :mod:`retrieval.blockpool`'s threads (numba's thread
+count, sleeping when idle), not in numba's OpenMP regions.
 """
 
 from __future__ import annotations
@@ -146,8 +148,10 @@ def _block_scores(
     if not use_blas:
         n_features = x.shape[2] if x.ndim == 3 else x.shape[1]
         runs = active_runs(_kernel_weights(weights, metric), n_features)
-        qflat = queries.reshape(queries.shape[0], -1)
-        RUN_SCORES[metric](x.reshape(nb, -1), qflat, *runs, out)
+        qflat, xflat = queries.reshape(queries.shape[0], -1), x.reshape(nb, -1)
+        kernel = RUN_SCORES[metric]
+        threads = 1 if x.size * queries.shape[0] < SERIAL_BELOW else default_threads()
+        run_blocks(lambda b0, b1: kernel(xflat, qflat, *runs, out, b0, b1), nb, threads)
         return out
     flat = x.reshape(nb, -1)
     half = x.dtype == np.uint16
