@@ -168,3 +168,24 @@ def test_gram_tree_matches_the_svd_form_and_stays_orthonormal(tmp_path):
     leaves = [gram_fit(stored_B[:, i : i + 8], 30) for i in range(0, 512, 8)]
     raw = _tree(leaves, lambda a, b: gram_merge(a, b, 30))
     assert orthonormality_error(raw.U) < 1e-9
+
+
+def test_a_failed_rechunk_leaves_no_scratch_file(stored, tmp_path, monkeypatch):
+    from cgstore.formats import blocks, layout
+
+    paths, _ = stored
+    original = blocks.iter_blocks
+    calls = []
+
+    def failing(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 3:
+            raise OSError("disk gone")
+        yield from original(*args, **kwargs)
+
+    monkeypatch.setattr(blocks, "iter_blocks", failing)
+    monkeypatch.setattr(layout, "RECHUNK_READ_BYTES", 1)  # one chunk a read: many reads
+    target = tmp_path / "s.npy"
+    with pytest.raises(OSError, match="disk gone"):
+        rechunk_to_scratch(paths["image-major"], "btf/m", "reflectance", "y", target)
+    assert not target.exists()
