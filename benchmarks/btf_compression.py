@@ -11,7 +11,8 @@ load average, peak RSS, passes over the data and relative error
 
 - cgstore EM-PCA and merging with the **CLI defaults** (what ``cgstore btf
   compress`` does without options: EM-PCA 2 iterations, float32 block
-  products; merging in Gram form, 20 extra components), and EM-PCA with the
+  products; merging in Gram form, 20 extra components; both with the V pass
+  the CLI makes, the other rows fit U only), and EM-PCA with the
   old defaults (``--tol 1e-4 --max-iter 30``, float64 products) for comparison,
 - cgstore EM-PCA (range-finder pass + fixed EM iteration counts, float32 block
   products),
@@ -340,8 +341,9 @@ def _plan(
     for k in ks:
         small, mid = quick or k <= 16, quick or k <= 64
         plan.append((f"GEMM pass k={k} (float32)", "gemm_pass", k, {}))
-        plan.append(("cgstore EM-PCA CLI defaults", "empca", k, {"defaults": True}))
-        plan.append(("cgstore merge CLI defaults", "merge", k, {"defaults": True}))
+        with_v = {"defaults": True, "options": {"compute_v": True}}  # as the CLI: V too
+        plan.append(("cgstore EM-PCA CLI defaults (with V)", "empca", k, with_v))
+        plan.append(("cgstore merge CLI defaults (with V)", "merge", k, with_v))
         old = {"tol": 1e-4, "max_iter": 30, "compute_dtype": "float64"}
         plan.append(
             ("cgstore EM-PCA old defaults (tol 1e-4, float64)", "empca", k, {"options": old})
