@@ -140,7 +140,10 @@ class AlternationResult:
     Z_last_synthesis
         (k, H, W) the last statistical synthesis (R' of Algorithm 1).
     changes
-        Relative change ``||R_new - R|| / ||R||`` per iteration.
+        Relative change ``||R_new - R|| / ||R||`` per iteration (the stopping test).
+    gaps
+        ``||R - R'|| / ||R||`` after each QP: how far the QP result is from the
+        synthesis it started from (Algorithm 1 loops "while R != R'").
     residuals
         ``max |A z - b|`` after each QP.
     converged
@@ -153,6 +156,7 @@ class AlternationResult:
     Z_first_synthesis: np.ndarray
     Z_last_synthesis: np.ndarray
     changes: list[float] = field(default_factory=list)
+    gaps: list[float] = field(default_factory=list)
     residuals: list[float] = field(default_factory=list)
     converged: bool = False
     synthesis_seconds: list[float] = field(default_factory=list)
@@ -211,6 +215,7 @@ def alternate_synthesis_and_qp(
             result = AlternationResult(new, Rs, Rs)
         result.Z, result.Z_last_synthesis = new, Rs
         result.changes.append(change)
+        result.gaps.append(float(np.linalg.norm(new - Rs) / max(np.linalg.norm(new), 1e-300)))
         result.synthesis_seconds.append(t1 - t0)
         result.qp_seconds.append(t2 - t1)
         result.residuals.append(residual)

@@ -109,12 +109,18 @@ def constraint_pairs(
 
 def read_constraint_images(
     path: str | os.PathLike,
-    group: str,
+    group: str | None,
     pairs: list[tuple[int, int]],
     regions: list[Region],
     color_model: dict[str, Any],
+    *,
+    max_bytes: int = 64 * 2**20,
 ) -> list[np.ndarray]:
-    """Coded constraint images over each region, in one streaming pass over the BTF.
+    """Coded constraint images over each region, in one streaming pass over texel rows.
+
+    Only the (light, view) images of ``pairs`` are read, over the rows and
+    columns the regions span (from a ``btf_factors`` store: only their rows of
+    U and the tiles of V, :class:`.source.BTFSource`).
 
     Returns
     -------
@@ -123,32 +129,28 @@ def read_constraint_images(
         is the mean over every light of that view (Eq. 10, averaged in linear
         RGB before coding).
     """
-    from cgstore.formats.blocks import iter_blocks
     from cgstore.formats.color_models import color_model_from_config
 
-    model = color_model_from_config(color_model)
-    from .regions import btf_extent
+    from .source import BTFSource
 
-    _, height, width = btf_extent(path, group)
+    model = color_model_from_config(color_model)
+    src = BTFSource.open(path, group)
     y0 = min(r.y0 for r in regions)
     y1 = max(r.y0 + r.h for r in regions)
-    linear: np.ndarray | None = None
-    for block in iter_blocks(path, group, "reflectance", "y", start=y0, stop=y1):
-        data = block.data
-        imgs = []
-        for li, vi in pairs:
-            if li < 0:
-                imgs.append(np.asarray(data[:, vi], np.float64).mean(axis=0))
-            else:
-                imgs.append(np.asarray(data[li, vi], np.float64))
-        part = np.stack(imgs)  # (images, channel, by, width)
-        if linear is None:
-            linear = np.empty(part.shape[:2] + (y1 - y0, width), np.float64)
-        linear[:, :, block.start - y0 : block.stop - y0] = part
-    assert linear is not None
+    x0 = min(r.x0 for r in regions)
+    x1 = max(r.x0 + r.w for r in regions)
+    xs = slice(x0, x1)
+    nc = src.n_channel
+    linear = np.empty((len(pairs), nc, y1 - y0, x1 - x0), np.float64)
+    for i, (li, vi) in enumerate(pairs):
+        lights = None if li < 0 else [li]
+        for a, b, block in src.iter_rows(
+            y0, y1, xs, lights=lights, views=[vi], max_bytes=max_bytes
+        ):
+            linear[i, :, a - y0 : b - y0] = block[:, 0].mean(axis=0) if li < 0 else block[0, 0]
     coded = model.encode(linear, axis=1)
     out = []
     for r in regions:
-        img = coded[:, :, r.y0 - y0 : r.y0 - y0 + r.h, r.xs]
+        img = coded[:, :, r.y0 - y0 : r.y0 - y0 + r.h, r.x0 - x0 : r.x0 - x0 + r.w]
         out.append(np.ascontiguousarray(img.reshape(-1, r.h, r.w)))
     return out

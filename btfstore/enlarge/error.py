@@ -45,33 +45,28 @@ def _column_sums(
     color_model: dict[str, Any],
     max_bytes: int,
 ) -> tuple[np.ndarray, int, np.ndarray]:
-    from cgstore.formats.blocks import iter_blocks
     from cgstore.formats.color_models import color_model_from_config
 
+    from .source import BTFSource
+
     model = color_model_from_config(color_model)
+    src = BTFSource.open(path, group)
     totals, count = np.zeros(len(Zs)), 0
     bias: np.ndarray | None = None
-    for block in iter_blocks(
-        path,
-        group,
-        "reflectance",
-        "y",
-        start=region.y0,
-        stop=region.y0 + region.h,
-        max_bytes=max_bytes,
-        selection={"x": region.xs},
+    for start, stop, block in src.iter_rows(
+        region.y0, region.y0 + region.h, region.xs, max_bytes=max_bytes
     ):
-        data = model.encode(np.asarray(block.data, np.float64), axis=2)
+        data = model.encode(block, axis=2)
         nl, nv, nc, by, bx = data.shape
         ref = data.reshape(nl * nv * nc, by * bx)
-        rows = slice(block.start - region.y0, block.stop - region.y0)
+        rows = slice(start - region.y0, stop - region.y0)
         for i, Z in enumerate(Zs):
             diff = ref - U @ Z[:, rows].reshape(Z.shape[0], -1)
             col = np.sqrt(np.mean(diff * diff, axis=0))
             if not np.isfinite(col).all():
                 raise NumericalError(
                     f"{where(path, group, 'reflectance')}: ABRDF RMSE is not finite in texel "
-                    f"rows {block.start}:{block.stop}"
+                    f"rows {start}:{stop}"
                 )
             totals[i] += float(col.sum())
             if bias is None:
@@ -99,7 +94,8 @@ def region_rmse(
     Parameters
     ----------
     path, group
-        The reference ``btf`` (linear RGB), coded with ``color_model``.
+        The reference BTF (a ``btf`` or a ``btf_factors`` store, read as linear
+        RGB region by region), coded with ``color_model``.
     region
         ``x0,y0,w,h`` compared; ``Z`` must be (k, h, w).
     U

@@ -43,7 +43,7 @@ from .constraints import (  # noqa: F401 (re-exported)
     read_constraint_images,
     top_index,
 )
-from .regions import Region, btf_dataset, btf_extent, check_region, parse_region  # noqa: F401
+from .regions import Region, btf_extent, check_region, parse_region  # noqa: F401
 
 
 @dataclass
@@ -103,56 +103,62 @@ def crop_btf(
     max_block_bytes: int = 64 * 2**20,
     compression: str = "gzip:1",
 ) -> str:
-    """Stream the texels of ``region`` of a stored ``btf`` into a new store.
+    """Stream the texels of ``region`` of a stored BTF into a new linear-RGB ``btf`` store.
 
-    Reads and writes block by block (dask blocks of whole texel rows of the
-    region, at most about ``max_block_bytes``), so memory is bounded by a
-    block, not by the BTF. ``compression`` (see :mod:`formats.compression`):
-    the pipelines' own work crops, read several times by the out-of-core SVD,
-    use ``"none"``; HDR float32 gains only ~30 % from gzip and decompressing
-    costs more than reading the larger file.
+    The source is a ``btf`` (any colour space) or a ``btf_factors`` store
+    (:class:`.source.BTFSource`); a factor store is decoded region by region
+    (only the rows of the region, every direction), never whole. Reads and
+    writes block by block (whole texel rows of the region, at most about
+    ``max_block_bytes``), so memory is bounded by a block, not by the BTF.
+    ``compression`` (see :mod:`formats.compression`): the pipelines' own work
+    crops, read several times by the out-of-core SVD, use ``"none"``; HDR
+    float32 gains only ~30 % from gzip and decompressing costs more than
+    reading the larger file.
 
     Returns
     -------
     str
         The group written.
     """
+    import dask
+    import dask.array as da
     from cgstore.formats import store
     from cgstore.formats.schemas import btf
 
+    from .source import BTFSource
+
     region = parse_region(region)
-    group, ds = btf_dataset(path, group)
-    try:
-        check_region(region, ds.sizes["y"], ds.sizes["x"], "region", where(path, group))
-        sub = ds.isel(y=region.ys, x=region.xs)
-        keep = ("sampling", "device", "image_origin")
-        attrs = {k: ds.attrs[k] for k in keep if k in ds.attrs}
-        data = sub["reflectance"].data
-        nl, nv, nc = ds.sizes["light"], ds.sizes["view"], ds.sizes["channel"]
-        rows = max(1, min(region.h, max_block_bytes // (4 * nl * nv * nc * region.w)))
-        data = data.rechunk((nl, nv, nc, rows, region.w))  # few large tasks, not one per chunk
-        crop = btf.from_numpy(
-            data,
-            ds["light_theta"].values,
-            ds["light_phi"].values,
-            ds["view_theta"].values,
-            ds["view_phi"].values,
-            channel=[str(c) for c in ds["channel"].values],
-            color_space="linear_rgb",
-            source_file=f"{os.fspath(path)}:{group} region {region.as_text()}",
-            reader="cgstore.btfstore.enlarge.inputs.crop_btf",
-            **attrs,
+    src = BTFSource.open(path, group)
+    check_region(region, src.height, src.width, "region", src.location)
+    nl, nv, nc = src.n_light, src.n_view, src.n_channel
+    rows = src.rows_per_block(nl * nv, region.w, max_block_bytes)
+    parts = []
+    for a in range(region.y0, region.y0 + region.h, rows):
+        b = min(a + rows, region.y0 + region.h)
+        block = dask.delayed(src.read)(slice(a, b), region.xs)
+        parts.append(
+            da.from_delayed(block, (nl, nv, nc, b - a, region.w), np.float64).astype(np.float32)
         )
-        store.write_dataset(
-            out_path,
-            out_group,
-            crop,
-            if_exists="replace_group" if overwrite else "fail",
-            chunks={"light": nl, "view": nv, "y": 1, "x": min(16, region.w)},
-            compression=compression,
-        )
-    finally:
-        ds.close()
+    data = da.concatenate(parts, axis=3)
+    keep = ("sampling", "device", "image_origin")
+    attrs = {k: src.attrs[k] for k in keep if k in src.attrs}
+    crop = btf.from_numpy(
+        data,
+        *src.angles,
+        channel=src.channel,
+        color_space="linear_rgb",
+        source_file=f"{src.path}:{src.group} region {region.as_text()}",
+        reader="cgstore.btfstore.enlarge.inputs.crop_btf",
+        **attrs,
+    )
+    store.write_dataset(
+        out_path,
+        out_group,
+        crop,
+        if_exists="replace_group" if overwrite else "fail",
+        chunks={"light": nl, "view": nv, "y": 1, "x": min(16, region.w)},
+        compression=compression,
+    )
     return "/" + out_group.strip("/")
 
 
@@ -281,18 +287,17 @@ def prepare_inputs(
     ParameterError
         A region lies outside the stored BTF, or the constraint set is unknown.
     """
-    group, height, width = btf_extent(path, group)
+    from .source import BTFSource
+
+    src = BTFSource.open(path, group)
+    group, height, width = src.group, src.height, src.width
     sample_region = parse_region(sample_region)
     target = Region(0, 0, width, height) if target_region is None else parse_region(target_region)
-    loc = where(path, group)
+    loc = src.location
     check_region(target, height, width, "target region", loc)
     check_region(sample_region, height, width, "sample region", loc)
-    _, ds = btf_dataset(path, group)
-    try:
-        lt, vt = ds["light_theta"].values, ds["view_theta"].values
-        nl, nv, nc = ds.sizes["light"], ds.sizes["view"], ds.sizes["channel"]
-    finally:
-        ds.close()
+    lt, vt = src.angles[0], src.angles[2]
+    nl, nv, nc = src.n_light, src.n_view, src.n_channel
     pairs = constraint_pairs(constraints, lt, vt, n_random=n_random, seed=seed)
 
     def say(message: str) -> None:

@@ -17,10 +17,18 @@ Pipeline, for a stored spatially complete ``btf`` M:
    synthesised Sigma V^T with unit rows and ``S`` the row norms), so it
    decodes like any compressed BTF.
 
-Output of Algorithm 1: the paper returns ``R'`` with the constraint
-channels removed; here the constraint images are not channels of the
-synthesised texture but the QP's equality constraints, and the result is the
-last QP solution (which satisfies ``A z = b``; Table 1, column 3).
+M may be any stored BTF: a ``btf`` in any colour space or a ``btf_factors``
+store (a converted Bonn DFMF/FMF file), read region by region
+(:mod:`btfstore.enlarge.source`), never decoded whole.
+
+Output of Algorithm 1 (``final="synthesis"``, the default): the paper's
+loop is ``R' <- Statistical Synthesis on R; R <- Quadratic Programming on R
+and R'`` "while R != R'", followed by "Sigma V <- Remove constraint
+information from R'; return Sigma V": the output is the last statistical
+synthesis ``R'``, not the last QP solution. Here the constraint images are
+not channels of the synthesised texture (they are the QP's equality
+constraints), so there is nothing to remove. ``final="qp"`` returns the
+last QP solution instead (which satisfies ``A z = b`` exactly).
 """
 
 from __future__ import annotations
@@ -40,8 +48,10 @@ from cgstore.formats.progress import Progress, notify
 
 from .constrained_qp import AlternationResult, alternate_synthesis_and_qp
 from .inputs import EnlargementInputs, Region, SampleSVD, prepare_inputs
-from .statistical_synthesis import statistical_synthesis
+from .source import BTFSource, measure_reads, peak_rss_bytes
+from .statistical_synthesis import check_statistics_choice, statistical_synthesis
 from .texture_optimisation import (
+    KWATRA_ROBUST_EXPONENT,
     PAPER_LAMBDA,
     PAPER_LEVELS,
     PAPER_NEIGHBOURHOOD,
@@ -51,6 +61,9 @@ from .texture_optimisation import (
 
 if TYPE_CHECKING:
     import xarray as xr
+
+#: What :func:`enlarge_btf` returns: Algorithm 1's R' (the last synthesis) or the last QP.
+FINAL_CHOICES = ("synthesis", "qp")
 
 #: Views (light x view pairs) of Dome I, for which the paper chose lambda = 20 000.
 DOME1_VIEWS = 151 * 151
@@ -80,6 +93,9 @@ class EnlargementResult:
     seconds: dict[str, float] = field(default_factory=dict)
     output: str = ""
     group: str = ""
+    final: str = "synthesis"
+    memory: dict[str, Any] = field(default_factory=dict)
+    options: dict[str, Any] = field(default_factory=dict)
 
     @property
     def Z_texture(self) -> np.ndarray:
@@ -92,9 +108,19 @@ class EnlargementResult:
         return self.alternation.Z_first_synthesis
 
     @property
-    def Z_final(self) -> np.ndarray:
-        """(k, H, W) after the alternation with the QP (column 3)."""
+    def Z_qp(self) -> np.ndarray:
+        """(k, H, W) the last QP solution (meets ``A z = b``)."""
         return self.alternation.Z
+
+    @property
+    def Z_last_synthesis(self) -> np.ndarray:
+        """(k, H, W) the last statistical synthesis, Algorithm 1's output ``R'``."""
+        return self.alternation.Z_last_synthesis
+
+    @property
+    def Z_final(self) -> np.ndarray:
+        """(k, H, W) the method's output (column 3): ``R'`` or, with ``final="qp"``, the QP's."""
+        return self.Z_qp if self.final == "qp" else self.Z_last_synthesis
 
     def summary(self) -> dict[str, Any]:
         inp = self.inputs
@@ -118,20 +144,34 @@ class EnlargementResult:
             "qp_iterations": len(self.alternation.changes),
             "qp_converged": self.alternation.converged,
             "qp_changes": self.alternation.changes,
+            "qp_synthesis_gaps": self.alternation.gaps,
+            "final": self.final,
             "constraint_residual": self.alternation.residuals[-1],
+            "final_constraint_residual": self.final_residual(),
             "synthesis_seconds": self.alternation.synthesis_seconds,
             "qp_seconds": self.alternation.qp_seconds,
             "seconds": self.seconds,
+            "memory": self.memory,
+            "options": self.options,
             "output": self.output,
             "group": self.group,
         }
+
+    def final_residual(self) -> float:
+        """``max |A z - b|`` of the output (0 up to rounding for ``final="qp"``)."""
+        from .constrained_qp import constraint_residual
+
+        Z = self.Z_final
+        b = self.inputs.constraints.images
+        return constraint_residual(self.inputs.A, b.reshape(b.shape[0], -1), Z.reshape(len(Z), -1))
 
 
 def factors_dataset(result: EnlargementResult, Z: np.ndarray | None = None) -> xr.Dataset:
     """The ``btf_factors`` dataset of ``U_S`` and a synthesised Sigma V^T (default the final)."""
     from cgstore.formats.color_models import color_model_from_config
     from cgstore.formats.schemas import btf_factors
-    from cgstore.formats.store import open_dataset
+
+    from .source import BTFSource
 
     inp = result.inputs
     Z = result.Z_final if Z is None else Z
@@ -139,16 +179,10 @@ def factors_dataset(result: EnlargementResult, Z: np.ndarray | None = None) -> x
     norms = np.linalg.norm(Z.reshape(k, -1), axis=1)
     safe = np.where(norms > 0, norms, 1.0)
     V = (Z / safe[:, None, None]).astype(np.float32)
-    src = open_dataset(inp.source["file"], inp.source["group"])
-    try:
-        angles = [src[v].values for v in ("light_theta", "light_phi", "view_theta", "view_phi")]
-        sampling = str(src.attrs.get("sampling", "custom"))
-        src_channels = src["channel"].values
-    finally:
-        src.close()
-    names = color_model_from_config(inp.sample.color_model).coded_names(
-        [str(c) for c in src_channels]
-    )
+    src = BTFSource.open(inp.source["file"], inp.source["group"])
+    angles = src.angles
+    sampling = str(src.attrs.get("sampling", "custom"))
+    names = color_model_from_config(inp.sample.color_model).coded_names(src.channel)
     params = result.summary()
     params.pop("output", None)
     params.pop("group", None)
@@ -194,6 +228,9 @@ def enlarge_btf(
     work_dir: str | os.PathLike | None = None,
     overwrite: bool = False,
     sample: SampleSVD | None = None,
+    final: str = "synthesis",
+    robust_exponent: float = KWATRA_ROBUST_EXPONENT,
+    statistics: str = "full",
     progress: Progress | None = None,
 ) -> EnlargementResult:
     """Enlarge the sample region of a stored BTF to the target region (Algorithm 1).
@@ -201,8 +238,9 @@ def enlarge_btf(
     Parameters
     ----------
     path, group
-        Stored, spatially complete ``btf`` (linear RGB); the constraint
-        images are taken from it.
+        Stored, spatially complete BTF: a ``btf`` (any colour space) or a
+        ``btf_factors`` store (e.g. a converted Bonn DFMF/FMF file), read
+        region by region; the constraint images are taken from it.
     sample_region
         ``x0,y0,w,h`` of the fully measured region S.
     out_path, out_group
@@ -240,6 +278,16 @@ def enlarge_btf(
         Precomputed SVD of the sample region (see
         :func:`btfstore.enlarge.inputs.prepare_inputs`), e.g. shared by the
         three constraint sets of an experiment.
+    final
+        ``"synthesis"``: Algorithm 1's output, the last statistical synthesis
+        R'; ``"qp"``: the last QP solution (meets the constraints exactly).
+    robust_exponent
+        Kwatra's robust exponent r of the texture energy (0.8; 2: plain
+        least squares, the literal Eq. 2), see :func:`texture_optimisation`.
+    statistics
+        ``"full"``: the Portilla-Simoncelli statistics the synthesis imposes
+        (:mod:`btfstore.enlarge.statistical_synthesis`); ``"subset"``: only
+        the subband histograms and pixel range (the earlier behaviour).
     progress
         Optional ``progress(message)`` per stage, level and iteration.
 
@@ -248,6 +296,93 @@ def enlarge_btf(
     EnlargementResult
     """
 
+    def say(message: str) -> None:
+        notify(progress, message)
+
+    if final not in FINAL_CHOICES:
+        raise ParameterError(f"unknown final result {final!r}; choose {'|'.join(FINAL_CHOICES)}")
+    check_statistics_choice(statistics)
+    with measure_reads() as meter:
+        result = _enlarge(
+            path,
+            group,
+            sample_region,
+            constraints=constraints,
+            target_region=target_region,
+            rank=rank,
+            lam=lam,
+            neighbourhood=neighbourhood,
+            levels=levels,
+            max_iter=max_iter,
+            n_components=n_components,
+            alpha=alpha,
+            beta=beta,
+            tol=tol,
+            max_qp_iter=max_qp_iter,
+            pyramid_height=pyramid_height,
+            matched_scales=matched_scales,
+            n_random=n_random,
+            seed=seed,
+            svd_method=svd_method,
+            work_dir=work_dir,
+            sample=sample,
+            robust_exponent=robust_exponent,
+            statistics=statistics,
+            progress=progress,
+        )
+    result.final = final
+    src = BTFSource.open(path, group)
+    result.memory = {
+        "source_kind": src.kind,
+        "decoded_bytes": src.decoded_bytes,
+        "largest_read_bytes": meter.largest_bytes,
+        "read_bytes": meter.total_bytes,
+        "read_blocks": meter.blocks,
+        "peak_rss_bytes": peak_rss_bytes(),
+    }
+    if out_path is not None:
+        name = result.inputs.source["group"].rsplit("/", 1)[-1]
+        out_group = out_group or f"btf_factors/{name}_enlarged_{constraints}"
+        t3 = time.perf_counter()
+        if_exists = "replace_group" if overwrite else "fail"
+        result.group = store.write_dataset(
+            out_path, out_group, factors_dataset(result), if_exists=if_exists
+        )
+        result.output = os.fspath(out_path)
+        result.seconds["write"] = time.perf_counter() - t3
+        say(f"wrote {result.output}:{result.group}")
+    result.seconds["total"] = sum(result.seconds.values())
+    return result
+
+
+def _enlarge(
+    path: str | os.PathLike,
+    group: str | None,
+    sample_region: Region | str,
+    *,
+    constraints: str,
+    target_region: Region | str | None,
+    rank: int,
+    lam: float | None,
+    neighbourhood: int,
+    levels: Sequence[float],
+    max_iter: int,
+    n_components: int | None,
+    alpha: float,
+    beta: float,
+    tol: float,
+    max_qp_iter: int,
+    pyramid_height: int | None,
+    matched_scales: int | None,
+    n_random: int,
+    seed: int,
+    svd_method: str,
+    work_dir: str | os.PathLike | None,
+    sample: SampleSVD | None,
+    robust_exponent: float,
+    statistics: str,
+    progress: Progress | None,
+) -> EnlargementResult:
     def say(message: str) -> None:
         notify(progress, message)
 
@@ -291,6 +426,7 @@ def enlarge_btf(
         levels=levels,
         max_iter=max_iter,
         n_components=n_components,
+        robust_exponent=robust_exponent,
         seed=seed,
         progress=progress,
     )
@@ -300,7 +436,11 @@ def enlarge_btf(
 
     def synthesise(R: np.ndarray) -> np.ndarray:
         return statistical_synthesis(
-            R, exemplar, height=pyramid_height, matched_scales=matched_scales
+            R,
+            exemplar,
+            height=pyramid_height,
+            matched_scales=matched_scales,
+            statistics=statistics,
         )
 
     alternation = alternate_synthesis_and_qp(
@@ -315,20 +455,8 @@ def enlarge_btf(
         progress=progress,
     )
     seconds["synthesis_and_qp"] = time.perf_counter() - t2
-    result = EnlargementResult(inputs, texture, alternation, lam, seconds)
-    if out_path is not None:
-        name = inputs.source["group"].rsplit("/", 1)[-1]
-        out_group = out_group or f"btf_factors/{name}_enlarged_{constraints}"
-        t3 = time.perf_counter()
-        if_exists = "replace_group" if overwrite else "fail"
-        result.group = store.write_dataset(
-            out_path, out_group, factors_dataset(result), if_exists=if_exists
-        )
-        result.output = os.fspath(out_path)
-        seconds["write"] = time.perf_counter() - t3
-        say(f"wrote {result.output}:{result.group}")
-    seconds["total"] = time.perf_counter() - t0
-    return result
+    options = {"robust_exponent": robust_exponent, "statistics": statistics}
+    return EnlargementResult(inputs, texture, alternation, lam, seconds, options=options)
 
 
 def check_constraint_choice(kind: str) -> str:

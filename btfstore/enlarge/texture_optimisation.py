@@ -22,8 +22,24 @@ Sigma V^T channels only:
   feature image ``[X; sqrt(lambda) u]`` among ``[Z; sqrt(lambda) C_S]``
   (PCA-reduced neighbourhoods, exact k-d tree search,
   :mod:`btfstore.enlarge.patch_search`);
-- M step: ``X`` = the average of the overlapping matched neighbourhoods
-  (the least-squares minimiser of ``E_t`` for fixed matches).
+- M step: ``X`` = the weighted average of the overlapping matched
+  neighbourhoods, weight ``w_p = ||x_p - z_p||^(r - 2)`` from the current
+  ``X`` (one step of iteratively re-weighted least squares, IRLS).
+
+Robust re-weighting (Kwatra et al. 2005, sec. 3.1): Kwatra et al. write the
+texture energy first as the squared distance (their Eq. 1, which
+Steinhausen et al. copy as Eq. 2, ``sum_p ||x_p - z_p||^2``) and then
+minimise the robust ``sum_p ||x_p - z_p||^r`` with ``r = 0.8``, "which is
+more robust to outliers", by IRLS with the weights above. Steinhausen et al.
+use "Texture Optimization as proposed by Kwatra et al. [Kwa05]" (sec. 2.2,
+3.1) without naming r; the default here is therefore Kwatra's ``r = 0.8``
+(:data:`KWATRA_ROBUST_EXPONENT`), and ``robust_exponent=2`` gives the
+literal Eq. 2 (plain least squares, equal weights). The matching (E step) is
+the same for every r: ``||.||^r`` is monotone in ``||.||``. The constraint
+term keeps its squared form (Eq. 3), as in Kwatra et al.'s controlled
+synthesis. :func:`robust_m_step` runs several IRLS steps for fixed matches;
+each step cannot raise the robust energy (IRLS is a majorise-minimise method
+for ``0 < r <= 2``).
 
 Multi-level: levels ``1/4, 1/2, 1`` of the texture size (area-averaged
 exemplar and constraints), neighbourhood ``8`` (clamped to the level's size);
@@ -42,6 +58,9 @@ from cgstore.formats.errors import NumericalError, ParameterError
 from cgstore.formats.progress import Progress, notify
 
 from .patch_search import PatchIndex, patch_corners
+
+#: Kwatra et al.'s robust exponent r of ``sum_p ||x_p - z_p||^r`` (2: plain least squares).
+KWATRA_ROBUST_EXPONENT = 0.8
 
 #: The paper's constraint weight (Dome I, 151 x 151 views).
 PAPER_LAMBDA = 20000.0
@@ -147,6 +166,115 @@ def initial_guess(
     return flat.reshape((exemplar.shape[0],) + constraints.shape[1:])
 
 
+def neighbourhood_distances(
+    X: np.ndarray,
+    E: np.ndarray,
+    ys: np.ndarray,
+    xs: np.ndarray,
+    qy: np.ndarray,
+    qx: np.ndarray,
+    n: int,
+) -> np.ndarray:
+    """``||x_p - z_p||`` (P,) of the output neighbourhoods at ``(ys, xs)`` and their matches."""
+    d2 = np.zeros(len(ys))
+    for dy in range(n):
+        for dx in range(n):
+            dz = X[:, ys + dy, xs + dx] - E[:, qy + dy, qx + dx]
+            d2 += np.einsum("ij,ij->j", dz, dz)
+    return np.sqrt(d2)
+
+
+@dataclass
+class RobustStep:
+    """Result of :func:`robust_m_step`: ``X`` and the robust energy before/after each step."""
+
+    X: np.ndarray
+    energies: list[float]
+
+
+def robust_m_step(
+    E: np.ndarray,
+    X: np.ndarray,
+    ys: np.ndarray,
+    xs: np.ndarray,
+    qy: np.ndarray,
+    qx: np.ndarray,
+    n: int,
+    r: float = KWATRA_ROBUST_EXPONENT,
+    *,
+    iterations: int = 1,
+    eps: float | None = None,
+) -> RobustStep:
+    """IRLS M step of Kwatra et al.: minimise ``sum_p ||x_p - z_p||^r`` for fixed matches.
+
+    Each step computes ``w_p = max(||x_p - z_p||, eps)^(r - 2)`` from the
+    current ``X`` and sets every texel to the ``w``-weighted average of the
+    matched exemplar values covering it. Texels no neighbourhood covers keep
+    their value. The corners ``(ys, xs)`` must be distinct (as
+    :func:`patch_corners` gives them).
+
+    Parameters
+    ----------
+    E
+        (k, h, w) exemplar.
+    X
+        (k, H, W) current output (the weights' starting point).
+    ys, xs, qy, qx
+        Output neighbourhood corners and their matched exemplar corners (P,).
+    n
+        Neighbourhood side [texels].
+    r
+        Robust exponent, ``0 < r <= 2`` (2: the plain average).
+    iterations
+        IRLS steps (Kwatra et al. take one per EM iteration).
+    eps
+        Distance floor of the weights (default ``1e-6`` of the RMS distance,
+        so an exactly matched neighbourhood does not take all the weight).
+
+    Returns
+    -------
+    RobustStep
+        ``energies[0]`` is the robust energy of the input ``X``, then one
+        value after each step.
+
+    Examples
+    --------
+    >>> from cgstore.btfstore.enlarge.patch_search import patch_corners
+    >>> rng = np.random.default_rng(0)
+    >>> E, X = rng.random((2, 6, 6)), rng.random((2, 6, 6))
+    >>> ys, xs = patch_corners(6, 6, 3)
+    >>> qy, qx = rng.integers(0, 4, (2, ys.size))
+    >>> out = robust_m_step(E, X, ys, xs, qy, qx, 3, iterations=5)
+    >>> all(b <= a for a, b in zip(out.energies, out.energies[1:]))
+    True
+    """
+    if not 0 < r <= 2:
+        raise ParameterError(f"texture optimisation: robust exponent must be in (0, 2], got {r}")
+    X = np.array(X, np.float64)
+    dist = neighbourhood_distances(X, E, ys, xs, qy, qx, n)
+    energies = [float(np.sum(dist**r))]
+    for _ in range(iterations):
+        # weights relative to the RMS distance (a common factor does not change the
+        # weighted average, and keeps the powers finite); all distances zero: equal
+        rms = float(np.sqrt(np.mean(dist**2))) if dist.size else 0.0
+        if rms > 0:
+            floor = 1e-6 * rms if eps is None else eps
+            w = (np.maximum(dist, floor) / rms) ** (r - 2.0)
+        else:
+            w = np.ones_like(dist)
+        acc = np.zeros_like(X)
+        wsum = np.zeros(X.shape[1:])
+        for dy in range(n):
+            for dx in range(n):
+                wsum[ys + dy, xs + dx] += w  # distinct texels for one offset
+                acc[:, ys + dy, xs + dx] += w * E[:, qy + dy, qx + dx]
+        covered = wsum > 0
+        X = np.where(covered, acc / np.where(covered, wsum, 1.0), X)
+        dist = neighbourhood_distances(X, E, ys, xs, qy, qx, n)
+        energies.append(float(np.sum(dist**r)))
+    return RobustStep(X, energies)
+
+
 def _em_level(
     E: np.ndarray,
     CS: np.ndarray,
@@ -162,6 +290,7 @@ def _em_level(
     seed: int,
     progress: Progress | None,
     level_index: int,
+    robust_exponent: float = 2.0,
 ) -> np.ndarray:
     w = np.sqrt(lam)
     index = PatchIndex(np.concatenate([E, w * CS]), n, n_components, seed=seed)
@@ -174,17 +303,21 @@ def _em_level(
     wU = w * U
     for it in range(max_iter):
         qy, qx, _ = index.query(np.concatenate([X, wU]), ys, xs)
-        acc = np.zeros_like(X)
+        if robust_exponent == 2.0:
+            acc = np.zeros_like(X)
+            for dy in range(n):
+                for dx in range(n):
+                    acc[:, ys + dy, xs + dx] += E[:, qy + dy, qx + dx]
+            X = acc / count
+        else:
+            X = robust_m_step(E, X, ys, xs, qy, qx, n, robust_exponent).X
+        dist = neighbourhood_distances(X, E, ys, xs, qy, qx, n)
+        dc2 = 0.0
         for dy in range(n):
             for dx in range(n):
-                acc[:, ys + dy, xs + dx] += E[:, qy + dy, qx + dx]
-        X = acc / count
-        energy = 0.0
-        for dy in range(n):
-            for dx in range(n):
-                dz = X[:, ys + dy, xs + dx] - E[:, qy + dy, qx + dx]
                 dc = U[:, ys + dy, xs + dx] - CS[:, qy + dy, qx + dx]
-                energy += float(np.einsum("ij,ij->", dz, dz) + lam * np.einsum("ij,ij->", dc, dc))
+                dc2 += float(np.einsum("ij,ij->", dc, dc))
+        energy = float(np.sum(dist**robust_exponent)) + lam * dc2
         match = qy * E.shape[2] + qx
         changed = 1.0 if prev is None else float(np.mean(match != prev))
         report.energies.append(energy)
@@ -217,6 +350,7 @@ def texture_optimisation(
     max_iter: int = 8,
     n_components: int | None = 32,
     step: int | None = None,
+    robust_exponent: float = KWATRA_ROBUST_EXPONENT,
     seed: int = 0,
     progress: Progress | None = None,
 ) -> TextureOptimisationResult:
@@ -242,6 +376,9 @@ def texture_optimisation(
         Principal directions of the neighbourhood PCA (``None``: exact search).
     step
         Spacing of the output neighbourhoods (default ``n // 4``).
+    robust_exponent
+        Kwatra et al.'s r of ``sum_p ||x_p - z_p||^r`` (default 0.8, one IRLS
+        step per EM iteration; 2: Eq. 2's plain least squares).
     seed
         Seed of the PCA subset.
     progress
@@ -266,6 +403,10 @@ def texture_optimisation(
     check_texture_inputs(exemplar, exemplar_constraints, constraints)
     if not (np.isfinite(lam) and lam >= 0):
         raise ParameterError(f"texture optimisation: lambda must be finite and >= 0, got {lam}")
+    if not 0 < robust_exponent <= 2:
+        raise ParameterError(
+            f"texture optimisation: robust exponent must be in (0, 2], got {robust_exponent}"
+        )
     if neighbourhood < 1:
         raise ParameterError(
             f"texture optimisation: neighbourhood must be >= 1, got {neighbourhood}"
@@ -301,6 +442,7 @@ def texture_optimisation(
             seed=seed,
             progress=progress,
             level_index=li,
+            robust_exponent=float(robust_exponent),
         )
         reports.append(report)
     assert X is not None

@@ -121,6 +121,8 @@ def test_pipeline_writes_decodable_factors_that_meet_the_constraints(wood_store,
         constraints="top",
         target_region="16,0,16,16",
         rank=16,
+        final="qp",
+        max_qp_iter=2,
         progress=messages.append,
     )
     assert res.lam == pytest.approx(paper_lambda(8, 8))
@@ -237,4 +239,4 @@ def test_odd_region_sizes_enlarge_at_rank_24(tmp_path):
     assert res.Z_final.shape == (24, 30, 18)
     assert np.isfinite(res.Z_final).all()
     b = res.inputs.constraints.images.reshape(3, -1)
-    assert np.max(np.abs(res.inputs.A @ res.Z_final.reshape(24, -1) - b)) < 1e-6
+    assert np.max(np.abs(res.inputs.A @ res.Z_qp.reshape(24, -1) - b)) < 1e-6

@@ -18,16 +18,17 @@ def _smooth(rng, shape, sigma=1.5):
     return np.moveaxis(cv2.GaussianBlur(img, (0, 0), sigma).reshape(img.shape), -1, 0)
 
 
-@pytest.mark.parametrize("size", [16, 24])
-def test_target_equal_to_sample_reproduces_the_exemplar(size):
+@pytest.mark.parametrize(("size", "r"), [(16, 0.8), (24, 0.8), (16, 2.0)])
+def test_target_equal_to_sample_reproduces_the_exemplar(size, r):
     rng = np.random.default_rng(size)
     Z = 20 * _smooth(rng, (6, size, size))
     C = _smooth(rng, (3, size, size))
-    out = texture_optimisation(Z, C, C, n_components=16)
+    out = texture_optimisation(Z, C, C, n_components=16, robust_exponent=r)
     np.testing.assert_allclose(out.Z, Z, atol=1e-10)
     assert [lv.factor for lv in out.levels] == [0.25, 0.5, 1.0]
     assert out.levels[-1].neighbourhood == 8 and out.levels[-1].converged
-    assert out.levels[-1].energies[-1] < 1e-16 * np.sum(Z**2)
+    # the energy is sum_p ||x_p - z_p||^r: rounding-level distances only
+    assert out.levels[-1].energies[-1] < 1e-16 ** (r / 2) * np.sum(Z**2) ** (r / 2)
 
 
 def test_stored_sample_reproduced_through_the_pipeline_inputs(wood_store, tmp_path):
