@@ -12,7 +12,12 @@ from cgstore.tools.options import force_option
 @click.command("enlarge")
 @click.argument("store", type=click.Path(dir_okay=False))
 @click.argument("out", type=click.Path(dir_okay=False))
-@click.option("--group", default=None, help="btf group of STORE (default: its only dataset).")
+@click.option(
+    "--group",
+    default=None,
+    help="BTF group of STORE: a btf or a btf_factors dataset (e.g. what `cgstore convert` makes "
+    "of a Bonn DFMF/FMF file); default: its only dataset.",
+)
 @click.option(
     "--sample-region",
     required=True,
@@ -43,6 +48,27 @@ from cgstore.tools.options import force_option
 @click.option("--neighbourhood", default=8, show_default=True, help="Neighbourhood size [ABRDFs].")
 @click.option("--max-iter", default=8, show_default=True, help="Most EM iterations per level.")
 @click.option("--qp-iter", default=5, show_default=True, help="Most synthesis + QP iterations.")
+@click.option(
+    "--robust-exponent",
+    default=0.8,
+    show_default=True,
+    type=click.FloatRange(0, 2, min_open=True),
+    help="Kwatra et al.'s r of sum ||x_p - z_p||^r in texture optimisation (2: least squares).",
+)
+@click.option(
+    "--statistics",
+    type=click.Choice(["full", "subset"]),
+    default="full",
+    show_default=True,
+    help="Statistical synthesis: the Portilla-Simoncelli statistics, or subband histograms only.",
+)
+@click.option(
+    "--final",
+    type=click.Choice(["synthesis", "qp"]),
+    default="synthesis",
+    show_default=True,
+    help="Result: Algorithm 1's R' (the last statistical synthesis) or the last QP solution.",
+)
 @click.option("--seed", default=0, show_default=True, help="Seed of every random choice.")
 @click.option("--out-group", default=None, help="btf_factors group in OUT.")
 @force_option
@@ -64,6 +90,9 @@ def enlarge(
     neighbourhood: int,
     max_iter: int,
     qp_iter: int,
+    robust_exponent: float,
+    statistics: str,
+    final: str,
     seed: int,
     out_group: str | None,
     force: bool,
@@ -95,6 +124,9 @@ def enlarge(
         neighbourhood=neighbourhood,
         max_iter=max_iter,
         max_qp_iter=qp_iter,
+        robust_exponent=robust_exponent,
+        statistics=statistics,
+        final=final,
         seed=seed,
         overwrite=force,
         progress=report if show else None,
@@ -111,8 +143,14 @@ def enlarge(
         f"levels: {', '.join(str(lv['iterations']) for lv in summary['levels'])} iterations; "
         f"synthesis + QP: {summary['qp_iterations']} "
         f"({'converged' if summary['qp_converged'] else 'not converged'}); "
-        f"max constraint residual {summary['constraint_residual']:.2e}; "
+        f"max constraint residual {summary['final_constraint_residual']:.2e} ({final}); "
         f"{summary['seconds']['total']:.1f} s"
+    )
+    mem = summary["memory"]
+    click.echo(
+        f"read {mem['source_kind']} in {mem['read_blocks']} blocks, largest "
+        f"{mem['largest_read_bytes'] / 2**20:.1f} MiB (whole BTF decoded: "
+        f"{mem['decoded_bytes'] / 2**20:.1f} MiB); peak RSS {mem['peak_rss_bytes'] / 2**20:.0f} MiB"
     )
 
 

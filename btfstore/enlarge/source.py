@@ -186,7 +186,9 @@ class BTFSource:
             from cgstore.formats.btf_decode import decode_factors
 
             region = (xs.start, ys.start, xs.stop - xs.start, ys.stop - ys.start)
-            return decode_factors(self.path, self.group, li, vi, region=region, dtype=np.float64)
+            out = decode_factors(self.path, self.group, li, vi, region=region, dtype=np.float64)
+            _record(out.nbytes)
+            return out
         from cgstore.formats.btf_decode import model_of
         from cgstore.formats.store import open_h5
 

@@ -240,3 +240,41 @@ def test_odd_region_sizes_enlarge_at_rank_24(tmp_path):
     assert np.isfinite(res.Z_final).all()
     b = res.inputs.constraints.images.reshape(3, -1)
     assert np.max(np.abs(res.inputs.A @ res.Z_qp.reshape(24, -1) - b)) < 1e-6
+
+
+def test_the_output_is_algorithm_1s_r_prime_the_last_synthesis(wood_store, tmp_path):
+    """Algorithm 1: "Sigma V <- Remove constraint information from R'; return Sigma V"."""
+    import dataclasses
+
+    from cgstore.btfstore.enlarge.pipeline import factors_dataset
+
+    res = enlarge_btf(
+        wood_store,
+        None,
+        "0,0,16,16",
+        tmp_path / "out.h5",
+        target_region="16,0,16,16",
+        rank=12,
+        max_qp_iter=3,
+        statistics="subset",
+        max_iter=2,
+    )
+    alt = res.alternation
+    assert res.final == "synthesis" and res.Z_final is alt.Z_last_synthesis
+    with h5py.File(tmp_path / "out.h5") as f:
+        g = f[res.group]
+        stored = np.asarray(g["S"][0], np.float64)[:, None, None] * np.asarray(g["V"][0])
+    np.testing.assert_allclose(stored, alt.Z_last_synthesis, rtol=1e-5, atol=1e-5)
+    # R' does not meet the constraints exactly; the last QP does
+    b = res.inputs.constraints.images.reshape(3, -1)
+    r_prime = np.max(np.abs(res.inputs.A @ alt.Z_last_synthesis.reshape(12, -1) - b))
+    assert res.final_residual() == pytest.approx(r_prime) and r_prime > 1e-4
+    qp = dataclasses.replace(res, final="qp")
+    assert qp.final_residual() < 1e-8 and qp.Z_final is alt.Z
+    assert json.loads(factors_dataset(qp).attrs["enlargement"])["final"] == "qp"
+    # the gap R - R' the loop drives down ("while R != R'"), one per iteration
+    assert len(alt.gaps) == len(alt.changes) >= 1
+    last = np.linalg.norm(alt.Z - alt.Z_last_synthesis) / np.linalg.norm(alt.Z)
+    assert alt.gaps[-1] == pytest.approx(last)
+    with pytest.raises(ParameterError, match="unknown final result 'last'; choose synthesis|qp"):
+        enlarge_btf(wood_store, None, "0,0,16,16", final="last")

@@ -1,0 +1,125 @@
+"""Enlargement of a stored factor BTF: a Bonn DFMF (the project's writer) -> convert -> enlarge.
+
+Runs README's enlargement example verbatim and checks that no read decodes the
+whole BTF, and that the result equals enlarging the fully decoded BTF.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import shlex
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+README = Path(__file__).resolve().parents[3] / "README.md"
+
+
+def _readme_commands() -> list[str]:
+    text = README.read_text(encoding="utf-8")
+    block = re.search(r"<!-- enlarge-example:.*?-->\n```bash\n(.*?)```", text, flags=re.S)
+    assert block, "README lost its enlargement example"
+    return [line.split("  #")[0].strip() for line in block.group(1).splitlines() if line.strip()]
+
+
+@pytest.fixture(scope="module")
+def dfmf(wood_store, tmp_path_factory) -> Path:
+    """wood.btf: the stored wood BTF as DFMF (per-channel full-rank SVD in log Y, U/Y, V/Y)."""
+    from cgstore.formats.color_models import get_color_model
+    from cgstore.formats.readers.ubo2014 import write_ubo2014
+    from cgstore.formats.schemas import btf_factors
+
+    with h5py.File(wood_store) as f:
+        g = f["btf/wood"]
+        refl = np.asarray(g["reflectance"][...], np.float64)
+        angles = [
+            np.asarray(g[v][...]) for v in ("light_theta", "light_phi", "view_theta", "view_phi")
+        ]
+    model = get_color_model("yuv_log")
+    coded = model.encode(refl, axis=2)
+    nl, nv, _, h, w = coded.shape
+    k = nl * nv
+    U, S, V = np.zeros((3, k, k)), np.zeros((3, k)), np.zeros((3, k, h, w))
+    for c in range(3):
+        u, s, vt = np.linalg.svd(coded[:, :, c].reshape(k, h * w), full_matrices=False)
+        U[c], S[c], V[c] = u, s, vt.reshape(k, h, w)
+    ds = btf_factors.from_numpy(
+        U.astype(np.float32),
+        S,
+        V.astype(np.float32),
+        *angles,
+        color_space=model.color_space,
+        color_model=model.config(),
+        sampling="dome1 subset",
+    )
+    path = tmp_path_factory.mktemp("dfmf") / "wood.btf"
+    write_ubo2014(path, {"x": ds})
+    return path
+
+
+def test_readme_example_enlarges_a_converted_dfmf_without_a_full_decode(
+    dfmf, tmp_path, monkeypatch, capsys
+):
+    import shutil
+
+    from cgstore.formats import btf_decode
+    from cgstore.tools.cli import main
+
+    shutil.copy(dfmf, tmp_path / "wood.btf")
+    monkeypatch.chdir(tmp_path)
+    reads: list[tuple[int, int, tuple]] = []
+    real = btf_decode.decode_factors
+
+    def spy(path, group, lights=None, views=None, region=None, *a, **kw):
+        out = real(path, group, lights, views, region, *a, **kw)
+        reads.append((out.shape[0] * out.shape[1], out.shape[3] * out.shape[4], region))
+        return out
+
+    monkeypatch.setattr(btf_decode, "decode_factors", spy)
+    commands = _readme_commands()
+    assert [c.split()[:3] for c in commands] == [
+        ["cgstore", "convert", "wood.btf"],
+        ["cgstore", "btf", "enlarge"],
+        ["cgstore", "btf", "decode"],
+    ]
+    outputs = []
+    for line in commands:
+        capsys.readouterr()
+        assert main(shlex.split(line)[1:]) == 0, line
+        outputs.append(capsys.readouterr().out)
+    with h5py.File("wood.h5") as f:
+        assert f["btf/wood"].attrs["cgstore_kind"] == "btf_factors"  # converted, not decoded
+    summary = json.loads(outputs[1])
+    mem = summary["memory"]
+    assert mem["source_kind"] == "btf_factors"
+    assert mem["decoded_bytes"] == 4 * 64 * 3 * 16 * 32
+    # every enlargement read is a region: no read covers all 64 directions of all 512 texels
+    enlarge_reads = reads[: mem["read_blocks"]]
+    assert enlarge_reads and all(r[2] is not None for r in enlarge_reads)
+    assert max(d * t for d, t, _ in enlarge_reads) <= 64 * 256  # at most the sample region
+    assert mem["largest_read_bytes"] <= 8 * 3 * 64 * 256 and mem["peak_rss_bytes"] > 0
+    with h5py.File("top.h5") as f:
+        (top,) = [g for g in f["btf"].values()]
+        assert top["reflectance"].shape == (1, 1, 3, 16, 16)
+    # the method sees the same inputs as from the fully decoded BTF (the rest is the same
+    # code; its discrete matches may flip on float32 rounding, so results are not compared)
+    from cgstore.btfstore.enlarge.inputs import prepare_inputs
+
+    monkeypatch.setattr(btf_decode, "decode_factors", real)
+    assert main(["btf", "decode", "wood.h5", "full.h5"]) == 0
+    kw = dict(constraints="random10", target_region="16,0,16,16", rank=16, work_dir=tmp_path)
+    via_factors = prepare_inputs("wood.h5", None, "0,0,16,16", **kw)
+    via_decoded = prepare_inputs("full.h5", None, "0,0,16,16", **kw)
+    np.testing.assert_allclose(via_factors.sample.S, via_decoded.sample.S, rtol=1e-6)
+    P = via_factors.sample.U @ via_factors.sample.U.T @ via_decoded.sample.U
+    assert np.linalg.norm(P - via_decoded.sample.U) < 1e-4 * np.linalg.norm(P)
+    np.testing.assert_allclose(
+        via_factors.constraints.images, via_decoded.constraints.images, atol=1e-5
+    )
+    np.testing.assert_allclose(
+        via_factors.constraints.sample_images, via_decoded.constraints.sample_images, atol=1e-5
+    )
+    assert summary["final"] == "synthesis" and summary["options"]["statistics"] == "full"
