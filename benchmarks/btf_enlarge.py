@@ -5,9 +5,16 @@ stored; the sample region S is measured completely, the target region is
 reconstructed from S and the constraint images, and the average ABRDF RMSE
 (Eq. 11, in the log range-reduced space the method works in) is reported for
 
-- (1) texture optimisation only, (2) plus statistical synthesis, (3) after
-  the alternation with the constrained QP,
+- (1) texture optimisation only, (2) plus statistical synthesis, (3) the
+  method's output, Algorithm 1's R' (the last statistical synthesis), and
+  beside it the last QP solution (the earlier output),
 - for the constraint sets top light/top view, top + 9 random, mean colour,
+  with the paper's choices (Kwatra's robust re-weighting r = 0.8, the
+  Portilla-Simoncelli statistics) and, as extra rows, what each choice
+  changes: plain least squares (r = 2) and the old subset of statistics
+  (subband histograms) for ``top``, and the mean colour image as Eq. 10's
+  sum over the lights and as the average of the coded images for ``mean``
+  (``--no-variants`` leaves them out),
 - against ``E_ref``, the error of the rank-k SVD of the target itself (the
   compressed ground truth; the paper's references have 64 components),
 
@@ -54,7 +61,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from _report import RESULTS, markdown_table, save  # noqa: E402
+from _report import RESULTS, bench_lock, markdown_table, measured, save  # noqa: E402
 
 GROUP = "btf/wood"
 
@@ -65,6 +72,19 @@ PAPER_WOOD = {
     "random10": (0.0117, 0.0151, 0.0155),
     "mean": (1.0072, 1.0058, 1.0064),
 }
+
+#: (constraint set, variant name, enlarge_btf options): the paper's rows, then what changes.
+PAPER_RUNS: list[tuple[str, str, dict[str, Any]]] = [
+    ("top", "paper", {}),
+    ("random10", "paper", {}),
+    ("mean", "paper", {}),
+]
+VARIANT_RUNS: list[tuple[str, str, dict[str, Any]]] = [
+    ("top", "L2 (r = 2)", {"robust_exponent": 2.0}),
+    ("top", "PS subset", {"statistics": "subset"}),
+    ("mean", "Eq. 10 sum", {"mean_colour": "sum"}),
+    ("mean", "coded mean", {"mean_colour": "coded"}),
+]
 
 SETTINGS: dict[str, dict[str, Any]] = {
     "quick": dict(
@@ -180,8 +200,10 @@ def plot_time_error(path: Path, rows: list[dict[str, Any]], e_ref: float) -> Non
 
     fig, ax = plt.subplots(figsize=(5.5, 3.8))
     for row in rows:
-        errs = [row["(1) TO"], row["(2) TO+SS"], row["(3) QP"]]
-        ax.plot(row["stage times s"], errs, marker="o", label=row["constraints"])
+        errs = [row["(1) TO"], row["(2) TO+SS"], row["(3) R'"]]
+        ax.plot(
+            row["stage times s"], errs, marker="o", label=f"{row['constraints']} {row['variant']}"
+        )
         for t, e, name in zip(row["stage times s"], errs, ("1", "2", "3"), strict=True):
             ax.annotate(name, (t, e), textcoords="offset points", xytext=(3, 3), fontsize=8)
     ax.axhline(e_ref, color="k", ls=":", label="E_ref (rank-k truth)")
@@ -203,6 +225,7 @@ def run(
     seed: int = 0,
     store_dir: Path | None = None,
     directions_step: int = 1,
+    variants: bool = True,
 ) -> dict[str, Any]:
     from cgstore.btfstore import sampling
     from cgstore.btfstore.enlarge.error import region_rmse
@@ -267,28 +290,29 @@ def run(
     t_sample = time.perf_counter() - t0
     rows: list[dict[str, Any]] = []
     details: dict[str, Any] = {}
-    for kind in ("top", "random10", "mean"):
-        t0 = time.perf_counter()
-        res = enlarge_btf(
-            store_path,
-            GROUP,
-            sample,
-            work / f"enlarged_{kind}.h5",
-            constraints=kind,
-            target_region=target,
-            rank=cfg["rank"],
-            seed=seed,
-            overwrite=True,
-            sample=sample_factors,
-        )
-        wall = time.perf_counter() - t0
+    top_paper: float | None = None
+    for kind, variant, options in PAPER_RUNS + (VARIANT_RUNS if variants else []):
+        with measured() as m:
+            res = enlarge_btf(
+                store_path,
+                GROUP,
+                sample,
+                work / f"enlarged_{kind}.h5",
+                constraints=kind,
+                target_region=target,
+                rank=cfg["rank"],
+                seed=seed,
+                overwrite=True,
+                sample=sample_factors,
+                **options,
+            )
         U = res.inputs.sample.U
         errs, bias = region_rmse(
             store_path,
             GROUP,
             target,
             U,
-            [res.Z_texture, res.Z_synthesis, res.Z_final],
+            [res.Z_texture, res.Z_synthesis, res.Z_final, res.Z_qp],
             res.inputs.sample.color_model,
             with_bias=True,
         )
@@ -299,26 +323,38 @@ def run(
             t_stage1 + res.alternation.synthesis_seconds[0],
             t_stage1 + s["synthesis_and_qp"],
         ]
+        if kind == "top" and variant == "paper":
+            top_paper = errs[2]
         row = {
             "constraints": kind,
+            "variant": variant,
             "images": len(res.inputs.constraints.pairs),
             "(1) TO": errs[0],
             "(2) TO+SS": errs[1],
-            "(3) QP": errs[2],
+            "(3) R'": errs[2],
+            "(3) last QP": errs[3],
             "E_ref": e_ref,
+            "(3) / top (3)": errs[2] / top_paper if top_paper else float("nan"),
+            "QP / top QP": float("nan"),
             "bias logY (3)": float(bias[2, 0]),
             "bias U/Y (3)": float(bias[2, 1]),
             "bias V/Y (3)": float(bias[2, 2]),
+            "bias logY QP": float(bias[3, 0]),
             "constraint images s": s["inputs"],
             "TO s": s["texture_optimisation"],
             "SS+QP s": s["synthesis_and_qp"],
-            "total s": wall,
+            "total s": m.wall_s,
+            "CPU s": m.cpu_s,
+            "load": round(m.load_end[0], 2),
             "QP iters": len(res.alternation.changes),
+            "R' residual": res.final_residual(),
             "stage times s": stage_times,
         }
         rows.append(row)
-        details[kind] = res.summary()
-        print(markdown_table([row], list(row)), file=sys.stderr)
+        details[f"{kind} {variant}"] = res.summary()
+        print(markdown_table([row], list(row)[:-1]), file=sys.stderr)
+        if variant != "paper":
+            continue
         if kind == "top":
             for label, Zs in (("top (1) TO", res.Z_texture), ("top (2) TO+SS", res.Z_synthesis)):
                 panels.append(
@@ -335,6 +371,9 @@ def run(
                 render_cylinder(U, res.Z_final, dirs, dirs, model),
             )
         )
+    top_qp = next(r["(3) last QP"] for r in rows if r["constraints"] == "top")
+    for r in rows:
+        r["QP / top QP"] = r["(3) last QP"] / top_qp
     exposure = 1.0 / max(float(np.percentile(panels[0][1], 95)), 1e-6)
     tag = setting if directions_step == 1 else f"{setting}_step{directions_step}"
     png = RESULTS / f"btf_enlarge_{tag}.png"
@@ -348,7 +387,7 @@ def run(
         "sample_region": sample.as_text(),
         "target_region": target.as_text(),
         "rank": cfg["rank"],
-        "lambda": details["top"]["lambda"],
+        "lambda": details["top paper"]["lambda"],
         "generate_s": t_generate,
         "reference_s": t_ref,
         "reference_bias": ref_bias.tolist(),
@@ -374,6 +413,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--work-dir", default=None, help="folder for temporary stores")
     parser.add_argument(
+        "--no-variants",
+        action="store_true",
+        help="only the paper's rows (no r = 2, PS subset, Eq. 10 sum, coded mean rows)",
+    )
+    parser.add_argument(
         "--store-dir",
         default=None,
         help="keep the generated BTF here and reuse it on the next run (the 128 setting's "
@@ -383,7 +427,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     setting = "quick" if args.quick else args.setting
     tag = setting if args.directions_step == 1 else f"{setting}_step{args.directions_step}"
-    with tempfile.TemporaryDirectory(dir=args.work_dir) as tmp:
+    with bench_lock(), tempfile.TemporaryDirectory(dir=args.work_dir) as tmp:
         t0 = time.perf_counter()
         store_dir = Path(args.store_dir) if args.store_dir else None
         if store_dir is not None:
@@ -394,17 +438,41 @@ def main(argv: list[str] | None = None) -> int:
             seed=args.seed,
             store_dir=store_dir,
             directions_step=args.directions_step,
+            variants=not args.no_variants,
         )
         out["total_s"] = time.perf_counter() - t0
-    cols = ["constraints", "images", "(1) TO", "(2) TO+SS", "(3) QP", "E_ref"]
-    times = ["constraints", "constraint images s", "TO s", "SS+QP s", "total s", "QP iters"]
+    cols = [
+        "constraints",
+        "variant",
+        "images",
+        "(1) TO",
+        "(2) TO+SS",
+        "(3) R'",
+        "(3) last QP",
+        "E_ref",
+        "(3) / top (3)",
+        "QP / top QP",
+    ]
+    times = [
+        "constraints",
+        "variant",
+        "constraint images s",
+        "TO s",
+        "SS+QP s",
+        "total s",
+        "CPU s",
+        "load",
+        "QP iters",
+        "R' residual",
+    ]
     paper = [
         {
             "constraints": k,
             "(1) TO": v[0],
             "(2) TO+SS": v[1],
-            "(3) QP": v[2],
+            "(3)": v[2],
             "E_ref": PAPER_WOOD["E_ref"],
+            "(3) / top (3)": v[2] / PAPER_WOOD["top"][2],
         }
         for k, v in PAPER_WOOD.items()
         if k != "E_ref"
@@ -419,14 +487,24 @@ def main(argv: list[str] | None = None) -> int:
             markdown_table(out["rows"], cols),
             "Mean signed error of the final result per coded channel (brightness / colour shift):",
             markdown_table(
-                out["rows"], ["constraints", "bias logY (3)", "bias U/Y (3)", "bias V/Y (3)"]
+                out["rows"],
+                [
+                    "constraints",
+                    "variant",
+                    "bias logY (3)",
+                    "bias U/Y (3)",
+                    "bias V/Y (3)",
+                    "bias logY QP",
+                ],
             ),
             "Run times [s] (generation " + f"{out['generate_s']:.1f} s, sample crop + SVD "
             f"{out['sample_svd_s']:.1f} s (shared), E_ref {out['reference_s']:.1f} s, whole "
             f"benchmark {out['total_s']:.1f} s):",
             markdown_table(out["rows"], times),
             "Paper, Table 1 (c) wood (measured wood, Dome I, 128 x 128):",
-            markdown_table(paper, cols[:1] + cols[2:]),
+            markdown_table(
+                paper, ["constraints", "(1) TO", "(2) TO+SS", "(3)", "E_ref", "(3) / top (3)"]
+            ),
             f"Renders: {out['png']}; time vs error: {out['time_error_png']}",
         ]
     )

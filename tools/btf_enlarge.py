@@ -69,6 +69,14 @@ from cgstore.tools.options import force_option
     show_default=True,
     help="Result: Algorithm 1's R' (the last statistical synthesis) or the last QP solution.",
 )
+@click.option(
+    "--mean-colour",
+    type=click.Choice(["average", "sum", "coded"]),
+    default="average",
+    show_default=True,
+    help="Mean colour image (--constraints mean): the text's average over the lights in linear "
+    "RGB, Eq. 10's sum, or the average of the coded images (consistent with the QP's rows).",
+)
 @click.option("--seed", default=0, show_default=True, help="Seed of every random choice.")
 @click.option("--out-group", default=None, help="btf_factors group in OUT.")
 @force_option
@@ -93,6 +101,7 @@ def enlarge(
     robust_exponent: float,
     statistics: str,
     final: str,
+    mean_colour: str,
     seed: int,
     out_group: str | None,
     force: bool,
@@ -127,6 +136,7 @@ def enlarge(
         robust_exponent=robust_exponent,
         statistics=statistics,
         final=final,
+        mean_colour=mean_colour,
         seed=seed,
         overwrite=force,
         progress=report if show else None,

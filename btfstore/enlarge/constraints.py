@@ -27,6 +27,12 @@ if TYPE_CHECKING:
 #: Constraint sets of the paper (Table 1 rows).
 CONSTRAINT_KINDS = ("top", "random10", "mean")
 
+#: How the mean colour image is formed from the top view's images under every light:
+#: ``"average"`` (sec. 3.2's text: "averaging", in linear RGB, then coded), ``"sum"``
+#: (Eq. 10 as printed: a sum over the lights, then coded; log Y larger by ln(lights))
+#: and ``"coded"`` (the average of the coded images: what ``A z`` forms exactly).
+MEAN_COLOUR_DEFINITIONS = ("average", "sum", "coded")
+
 
 @dataclass
 class ConstraintSet:
@@ -114,6 +120,7 @@ def read_constraint_images(
     regions: list[Region],
     color_model: dict[str, Any],
     *,
+    mean_colour: str = "average",
     max_bytes: int = 64 * 2**20,
 ) -> list[np.ndarray]:
     """Coded constraint images over each region, in one streaming pass over texel rows.
@@ -122,12 +129,13 @@ def read_constraint_images(
     columns the regions span (from a ``btf_factors`` store: only their rows of
     U and the tiles of V, :class:`.source.BTFSource`).
 
+    ``mean_colour`` (:data:`MEAN_COLOUR_DEFINITIONS`) says how a pair with
+    light -1 (the mean colour image of that view, Eq. 10) is formed.
+
     Returns
     -------
     list of numpy.ndarray
-        Per region: (images * channel, h, w) float64. A pair with light -1
-        is the mean over every light of that view (Eq. 10, averaged in linear
-        RGB before coding).
+        Per region: (images * channel, h, w) float64, coded.
     """
     from cgstore.formats.color_models import color_model_from_config
 
@@ -141,14 +149,27 @@ def read_constraint_images(
     x1 = max(r.x0 + r.w for r in regions)
     xs = slice(x0, x1)
     nc = src.n_channel
-    linear = np.empty((len(pairs), nc, y1 - y0, x1 - x0), np.float64)
+    if mean_colour not in MEAN_COLOUR_DEFINITIONS:
+        raise ParameterError(
+            f"unknown mean colour definition {mean_colour!r}; choose "
+            f"{'|'.join(MEAN_COLOUR_DEFINITIONS)}"
+        )
+    coded = np.empty((len(pairs), nc, y1 - y0, x1 - x0), np.float64)
     for i, (li, vi) in enumerate(pairs):
         lights = None if li < 0 else [li]
         for a, b, block in src.iter_rows(
             y0, y1, xs, lights=lights, views=[vi], max_bytes=max_bytes
         ):
-            linear[i, :, a - y0 : b - y0] = block[:, 0].mean(axis=0) if li < 0 else block[0, 0]
-    coded = model.encode(linear, axis=1)
+            images = block[:, 0]  # (lights, channel, rows, x)
+            if li >= 0:
+                value = model.encode(images[0], axis=0)
+            elif mean_colour == "coded":
+                value = model.encode(images, axis=1).mean(axis=0)
+            elif mean_colour == "sum":
+                value = model.encode(images.sum(axis=0), axis=0)
+            else:
+                value = model.encode(images.mean(axis=0), axis=0)
+            coded[i, :, a - y0 : b - y0] = value
     out = []
     for r in regions:
         img = coded[:, :, r.y0 - y0 : r.y0 - y0 + r.h, r.x0 - x0 : r.x0 - x0 + r.w]

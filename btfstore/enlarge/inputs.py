@@ -253,6 +253,7 @@ def prepare_inputs(
     seed: int = 0,
     svd_method: str = "auto",
     sample: SampleSVD | None = None,
+    mean_colour: str = "average",
     progress: Progress | None = None,
 ) -> EnlargementInputs:
     """Build the inputs of Algorithm 1 from a stored, spatially complete ``btf``.
@@ -279,6 +280,9 @@ def prepare_inputs(
     sample
         A precomputed SVD of the same sample region (e.g. shared by runs with
         different constraint sets); ``rank`` and ``svd_method`` are then unused.
+    mean_colour
+        How the ``"mean"`` constraint image is formed
+        (:data:`btfstore.enlarge.constraints.MEAN_COLOUR_DEFINITIONS`).
     progress
         Optional ``progress(message)`` before each step.
 
@@ -318,7 +322,7 @@ def prepare_inputs(
         )
     say(f"reading {len(pairs)} constraint image(s) ({constraints})")
     images, sample_images = read_constraint_images(
-        path, group, pairs, [target, sample_region], sample.color_model
+        path, group, pairs, [target, sample_region], sample.color_model, mean_colour=mean_colour
     )
     weights = np.zeros((len(pairs), nl * nv))
     for i, (li, vi) in enumerate(pairs):
@@ -340,5 +344,6 @@ def prepare_inputs(
             "file": os.fspath(path),
             "group": group,
             "pairs": json.dumps(pairs),
+            "mean_colour": mean_colour,
         },
     )

@@ -231,6 +231,7 @@ def enlarge_btf(
     final: str = "synthesis",
     robust_exponent: float = KWATRA_ROBUST_EXPONENT,
     statistics: str = "full",
+    mean_colour: str = "average",
     progress: Progress | None = None,
 ) -> EnlargementResult:
     """Enlarge the sample region of a stored BTF to the target region (Algorithm 1).
@@ -288,6 +289,10 @@ def enlarge_btf(
         ``"full"``: the Portilla-Simoncelli statistics the synthesis imposes
         (:mod:`btfstore.enlarge.statistical_synthesis`); ``"subset"``: only
         the subband histograms and pixel range (the earlier behaviour).
+    mean_colour
+        How the ``"mean"`` constraint image is formed: ``"average"`` (the
+        text), ``"sum"`` (Eq. 10 as printed) or ``"coded"`` (the average of
+        the coded images, consistent with ``A``); see README.
     progress
         Optional ``progress(message)`` per stage, level and iteration.
 
@@ -328,6 +333,7 @@ def enlarge_btf(
             sample=sample,
             robust_exponent=robust_exponent,
             statistics=statistics,
+            mean_colour=mean_colour,
             progress=progress,
         )
     result.final = final
@@ -381,6 +387,7 @@ def _enlarge(
     sample: SampleSVD | None,
     robust_exponent: float,
     statistics: str,
+    mean_colour: str,
     progress: Progress | None,
 ) -> EnlargementResult:
     def say(message: str) -> None:
@@ -401,6 +408,7 @@ def _enlarge(
             seed=seed,
             svd_method=svd_method,
             sample=sample,
+            mean_colour=mean_colour,
             progress=progress,
         )
     seconds["inputs"] = time.perf_counter() - t0
@@ -455,7 +463,11 @@ def _enlarge(
         progress=progress,
     )
     seconds["synthesis_and_qp"] = time.perf_counter() - t2
-    options = {"robust_exponent": robust_exponent, "statistics": statistics}
+    options = {
+        "robust_exponent": robust_exponent,
+        "statistics": statistics,
+        "mean_colour": mean_colour,
+    }
     return EnlargementResult(inputs, texture, alternation, lam, seconds, options=options)
 
 

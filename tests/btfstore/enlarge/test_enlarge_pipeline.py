@@ -70,6 +70,60 @@ def test_mean_colour_image_is_averaged_in_linear_rgb(wood_store, tmp_path):
     np.testing.assert_allclose(inp.constraints.weights.sum(axis=1), 1.0)
 
 
+def test_mean_colour_definitions_and_which_one_a_z_reproduces(wood_store, inputs, tmp_path):
+    refl, lt = _stored(wood_store)
+    model = get_color_model("yuv_log")
+    top = int(np.argmin(lt))
+    full = {}
+    for how, expected in (
+        ("sum", model.encode(refl[:, top].sum(axis=0), axis=0)),
+        ("coded", model.encode(refl[:, top], axis=1).mean(axis=0)),
+    ):
+        full[how] = prepare_inputs(
+            wood_store,
+            None,
+            "4,0,16,16",
+            constraints="mean",
+            target_region="16,0,16,16",
+            work_dir=tmp_path,
+            sample=inputs.sample,  # rank 192: the sample SVD is exact
+            mean_colour=how,
+        )
+        np.testing.assert_allclose(full[how].constraints.images, expected[:, :, 16:32], atol=1e-12)
+    # Eq. 10's sum is the average with log Y larger by ln(lights); U/Y, V/Y unchanged
+    avg = prepare_inputs(
+        wood_store,
+        None,
+        "4,0,16,16",
+        constraints="mean",
+        target_region="16,0,16,16",
+        work_dir=tmp_path,
+        sample=inputs.sample,
+    )
+    shift = full["sum"].constraints.images - avg.constraints.images
+    np.testing.assert_allclose(shift[0], np.log(8), atol=1e-3)  # eps = 1e-5 in log(Y + eps)
+    np.testing.assert_allclose(shift[1:], 0, atol=1e-3)
+    # only the coded average is what the QP rows A (mean of the coded rows) form on the sample
+    Zs = inputs.Z.reshape(inputs.Z.shape[0], -1)
+    A = full["coded"].A
+    np.testing.assert_allclose(
+        A @ Zs, full["coded"].constraints.sample_images.reshape(3, -1), atol=1e-9
+    )
+    jensen = avg.constraints.sample_images.reshape(3, -1) - A @ Zs
+    assert jensen[0].mean() > 0.01  # log of the mean > mean of the logs
+    with pytest.raises(ParameterError, match="unknown mean colour definition 'median'"):
+        prepare_inputs(
+            wood_store,
+            None,
+            "4,0,16,16",
+            constraints="mean",
+            work_dir=tmp_path,
+            sample=inputs.sample,
+            target_region="16,0,16,16",
+            mean_colour="median",
+        )
+
+
 def test_regions_outside_the_target_are_rejected(wood_store, tmp_path):
     with pytest.raises(
         ParameterError,
