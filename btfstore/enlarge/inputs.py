@@ -108,8 +108,9 @@ def crop_btf(
     The source is a ``btf`` (any colour space) or a ``btf_factors`` store
     (:class:`.source.BTFSource`); a factor store is decoded region by region
     (only the rows of the region, every direction), never whole. Reads and
-    writes block by block (whole texel rows of the region, at most about
-    ``max_block_bytes``), so memory is bounded by a block, not by the BTF.
+    writes block by block (texel rows of the region, or tiles of one row where a
+    row of every direction exceeds the budget; at most about ``max_block_bytes``
+    each), so memory is bounded by a block, not by the BTF.
     ``compression`` (see :mod:`formats.compression`): the pipelines' own work
     crops, read several times by the out-of-core SVD, use ``"none"``; HDR
     float32 gains only ~30 % from gzip and decompressing costs more than
@@ -132,13 +133,20 @@ def crop_btf(
     check_region(region, src.height, src.width, "region", src.location)
     nl, nv, nc = src.n_light, src.n_view, src.n_channel
     rows = src.rows_per_block(nl * nv, region.w, max_block_bytes)
+    # a texel row of all directions larger than the budget (e.g. Dome I, 22801 directions):
+    # tiles of fewer columns
+    cols = region.w if rows > 1 else min(region.w, src.rows_per_block(nl * nv, 1, max_block_bytes))
     parts = []
     for a in range(region.y0, region.y0 + region.h, rows):
         b = min(a + rows, region.y0 + region.h)
-        block = dask.delayed(src.read)(slice(a, b), region.xs)
-        parts.append(
-            da.from_delayed(block, (nl, nv, nc, b - a, region.w), np.float64).astype(np.float32)
-        )
+        tiles = []
+        for c in range(region.x0, region.x0 + region.w, cols):
+            d = min(c + cols, region.x0 + region.w)
+            block = dask.delayed(src.read)(slice(a, b), slice(c, d))
+            tiles.append(
+                da.from_delayed(block, (nl, nv, nc, b - a, d - c), np.float64).astype(np.float32)
+            )
+        parts.append(da.concatenate(tiles, axis=4))
     data = da.concatenate(parts, axis=3)
     keep = ("sampling", "device", "image_origin")
     attrs = {k: src.attrs[k] for k in keep if k in src.attrs}

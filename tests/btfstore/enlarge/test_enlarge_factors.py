@@ -123,3 +123,20 @@ def test_readme_example_enlarges_a_converted_dfmf_without_a_full_decode(
         via_factors.constraints.sample_images, via_decoded.constraints.sample_images, atol=1e-5
     )
     assert summary["final"] == "synthesis" and summary["options"]["statistics"] == "full"
+
+
+def test_crop_tiles_a_row_larger_than_the_block_budget(dfmf, tmp_path):
+    """With a budget below one texel row of every direction, the crop reads column tiles."""
+    from cgstore.btfstore.enlarge.inputs import crop_btf
+    from cgstore.btfstore.enlarge.source import BTFSource, measure_reads
+    from cgstore.tools.cli import main
+
+    assert main(["convert", str(dfmf), str(tmp_path / "w.h5")]) == 0
+    src = BTFSource.open(tmp_path / "w.h5", None)
+    row = 8 * 64 * 3 * 16  # one texel row of the 16-wide region, all directions, float64
+    with measure_reads() as meter:
+        crop_btf(tmp_path / "w.h5", None, "3,2,16,5", tmp_path / "c.h5", max_block_bytes=row)
+    assert meter.largest_bytes <= row // 3 + 8 * 64 * 3 and meter.blocks > 5
+    with h5py.File(tmp_path / "c.h5") as f:
+        got = np.asarray(f["btf/sample"]["reflectance"][...], np.float64)
+    np.testing.assert_allclose(got, src.read(slice(2, 7), slice(3, 19)), rtol=1e-6, atol=1e-7)
