@@ -38,7 +38,9 @@ ratio (``20000 * views / 22801``) for the reduced quick sampling.
     python benchmarks/btf_enlarge.py --setting 128 --store-dir /big/disk   # 21 min, 1.2 GB RSS
 
 (2026-12-16, 2 cores shared with other work, load 2-3: 1256 s in all, of which generation
-30 s, the sample SVD 346 s, E_ref 570 s and each constraint set ~65 s; needs ~22 GB of disk.)
+30 s, the sample SVD 346 s, E_ref 570 s and each constraint set ~65 s; needs ~22 GB of disk.
+That was before the robust re-weighting, the full PS statistics and the variant rows; each
+constraint set's synthesis now costs more, see the ``--quick`` timings.)
 
 ``--directions-step N`` keeps every N-th Dome I direction (e.g. ``--setting 128
 --directions-step 10``: the 128 x 128 regions and rank 64 of the paper's
