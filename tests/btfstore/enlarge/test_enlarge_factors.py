@@ -140,3 +140,55 @@ def test_crop_tiles_a_row_larger_than_the_block_budget(dfmf, tmp_path):
     with h5py.File(tmp_path / "c.h5") as f:
         got = np.asarray(f["btf/sample"]["reflectance"][...], np.float64)
     np.testing.assert_allclose(got, src.read(slice(2, 7), slice(3, 19)), rtol=1e-6, atol=1e-7)
+
+
+def test_a_coded_btf_is_read_decoded_and_other_kinds_are_refused(wood_store, tmp_path):
+    from cgstore.btfstore.enlarge.inputs import prepare_inputs
+    from cgstore.btfstore.enlarge.source import BTFSource
+    from cgstore.formats import store
+    from cgstore.formats.color_models import get_color_model
+    from cgstore.formats.errors import ParameterError
+    from cgstore.formats.schemas import btf, particles
+
+    with h5py.File(wood_store) as f:
+        g = f["btf/wood"]
+        refl = np.asarray(g["reflectance"][...], np.float64)
+        angles = [
+            np.asarray(g[v][...]) for v in ("light_theta", "light_phi", "view_theta", "view_phi")
+        ]
+    model = get_color_model("yuv_log")
+    coded = btf.from_numpy(
+        model.encode(refl, axis=2).astype(np.float32),
+        *angles,
+        channel=["logY", "U/Y", "V/Y"],
+        color_space="yuv_log",
+        color_model=json.dumps(model.config()),
+    )
+    path = tmp_path / "coded.h5"
+    store.write_datasets(path, {"btf/coded": coded})
+    src = BTFSource.open(path, None)
+    assert src.channel == ["R", "G", "B"]
+    got = src.read(slice(2, 5), slice(3, 9), lights=[1, 4], views=[0])
+    np.testing.assert_allclose(got, refl[[1, 4]][:, [0], :, 2:5, 3:9], rtol=2e-5, atol=1e-6)
+    inp = prepare_inputs(
+        path, None, "0,0,16,16", target_region="16,0,16,16", rank=8, work_dir=tmp_path
+    )
+    assert inp.sample.S.size == 8
+    z3, z2, z1 = np.zeros((1, 2, 3), np.float32), np.zeros((1, 2), np.float32), np.ones(2)
+    other = particles.from_numpy(
+        np.zeros(1),
+        z3,
+        z3,
+        z2,
+        z2,
+        np.zeros((1, 2), np.int8),
+        z1,
+        z1,
+        z1,
+        smoothing_radius_force_m=0.1,
+        smoothing_radius_heat_m=0.1,
+        time_step_s=0.01,
+    )
+    store.write_datasets(tmp_path / "p.h5", {"particles/p": other})
+    with pytest.raises(ParameterError, match=r"p.h5:/particles/p: is a 'particles' dataset"):
+        BTFSource.open(tmp_path / "p.h5", None)
