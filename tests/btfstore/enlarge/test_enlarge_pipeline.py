@@ -70,6 +70,60 @@ def test_mean_colour_image_is_averaged_in_linear_rgb(wood_store, tmp_path):
     np.testing.assert_allclose(inp.constraints.weights.sum(axis=1), 1.0)
 
 
+def test_mean_colour_definitions_and_which_one_a_z_reproduces(wood_store, inputs, tmp_path):
+    refl, lt = _stored(wood_store)
+    model = get_color_model("yuv_log")
+    top = int(np.argmin(lt))
+    full = {}
+    for how, expected in (
+        ("sum", model.encode(refl[:, top].sum(axis=0), axis=0)),
+        ("coded", model.encode(refl[:, top], axis=1).mean(axis=0)),
+    ):
+        full[how] = prepare_inputs(
+            wood_store,
+            None,
+            "4,0,16,16",
+            constraints="mean",
+            target_region="16,0,16,16",
+            work_dir=tmp_path,
+            sample=inputs.sample,  # rank 192: the sample SVD is exact
+            mean_colour=how,
+        )
+        np.testing.assert_allclose(full[how].constraints.images, expected[:, :, 16:32], atol=1e-12)
+    # Eq. 10's sum is the average with log Y larger by ln(lights); U/Y, V/Y unchanged
+    avg = prepare_inputs(
+        wood_store,
+        None,
+        "4,0,16,16",
+        constraints="mean",
+        target_region="16,0,16,16",
+        work_dir=tmp_path,
+        sample=inputs.sample,
+    )
+    shift = full["sum"].constraints.images - avg.constraints.images
+    np.testing.assert_allclose(shift[0], np.log(8), atol=1e-3)  # eps = 1e-5 in log(Y + eps)
+    np.testing.assert_allclose(shift[1:], 0, atol=1e-3)
+    # only the coded average is what the QP rows A (mean of the coded rows) form on the sample
+    Zs = inputs.Z.reshape(inputs.Z.shape[0], -1)
+    A = full["coded"].A
+    np.testing.assert_allclose(
+        A @ Zs, full["coded"].constraints.sample_images.reshape(3, -1), atol=1e-9
+    )
+    jensen = avg.constraints.sample_images.reshape(3, -1) - A @ Zs
+    assert jensen[0].mean() > 0.01  # log of the mean > mean of the logs
+    with pytest.raises(ParameterError, match="unknown mean colour definition 'median'"):
+        prepare_inputs(
+            wood_store,
+            None,
+            "4,0,16,16",
+            constraints="mean",
+            work_dir=tmp_path,
+            sample=inputs.sample,
+            target_region="16,0,16,16",
+            mean_colour="median",
+        )
+
+
 def test_regions_outside_the_target_are_rejected(wood_store, tmp_path):
     with pytest.raises(
         ParameterError,
@@ -121,6 +175,8 @@ def test_pipeline_writes_decodable_factors_that_meet_the_constraints(wood_store,
         constraints="top",
         target_region="16,0,16,16",
         rank=16,
+        final="qp",
+        max_qp_iter=2,
         progress=messages.append,
     )
     assert res.lam == pytest.approx(paper_lambda(8, 8))
@@ -237,4 +293,42 @@ def test_odd_region_sizes_enlarge_at_rank_24(tmp_path):
     assert res.Z_final.shape == (24, 30, 18)
     assert np.isfinite(res.Z_final).all()
     b = res.inputs.constraints.images.reshape(3, -1)
-    assert np.max(np.abs(res.inputs.A @ res.Z_final.reshape(24, -1) - b)) < 1e-6
+    assert np.max(np.abs(res.inputs.A @ res.Z_qp.reshape(24, -1) - b)) < 1e-6
+
+
+def test_the_output_is_algorithm_1s_r_prime_the_last_synthesis(wood_store, tmp_path):
+    """Algorithm 1: "Sigma V <- Remove constraint information from R'; return Sigma V"."""
+    import dataclasses
+
+    from cgstore.btfstore.enlarge.pipeline import factors_dataset
+
+    res = enlarge_btf(
+        wood_store,
+        None,
+        "0,0,16,16",
+        tmp_path / "out.h5",
+        target_region="16,0,16,16",
+        rank=12,
+        max_qp_iter=3,
+        statistics="subset",
+        max_iter=2,
+    )
+    alt = res.alternation
+    assert res.final == "synthesis" and res.Z_final is alt.Z_last_synthesis
+    with h5py.File(tmp_path / "out.h5") as f:
+        g = f[res.group]
+        stored = np.asarray(g["S"][0], np.float64)[:, None, None] * np.asarray(g["V"][0])
+    np.testing.assert_allclose(stored, alt.Z_last_synthesis, rtol=1e-5, atol=1e-5)
+    # R' does not meet the constraints exactly; the last QP does
+    b = res.inputs.constraints.images.reshape(3, -1)
+    r_prime = np.max(np.abs(res.inputs.A @ alt.Z_last_synthesis.reshape(12, -1) - b))
+    assert res.final_residual() == pytest.approx(r_prime) and r_prime > 1e-4
+    qp = dataclasses.replace(res, final="qp")
+    assert qp.final_residual() < 1e-8 and qp.Z_final is alt.Z
+    assert json.loads(factors_dataset(qp).attrs["enlargement"])["final"] == "qp"
+    # the gap R - R' the loop drives down ("while R != R'"), one per iteration
+    assert len(alt.gaps) == len(alt.changes) >= 1
+    last = np.linalg.norm(alt.Z - alt.Z_last_synthesis) / np.linalg.norm(alt.Z)
+    assert alt.gaps[-1] == pytest.approx(last)
+    with pytest.raises(ParameterError, match="unknown final result 'last'; choose synthesis|qp"):
+        enlarge_btf(wood_store, None, "0,0,16,16", final="last")
