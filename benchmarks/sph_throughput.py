@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
 import tempfile
@@ -43,34 +42,71 @@ DT = 1e-4
 _SPLASH = r"""
 import json, os, sys, time, tempfile
 import pysplishsplash as sph
-L, r, nsteps, dt = %(L)r, %(r)d, %(steps)d, %(dt)r
-dx = L / r
+cfg = json.loads(sys.argv[1])
+L, r, dx, dt = cfg["L"], cfg["r"], cfg["L"] / cfg["r"], cfg["dt"]
 d = tempfile.mkdtemp()
-box = os.path.join(os.path.dirname(sys.executable), "data/models/UnitBox.obj")
-scene = {"Configuration": {"particleRadius": dx / 2, "simulationMethod": 0,
-         "gravitation": [0, -9.81, 0], "timeStepSize": dt, "cflMethod": 0,
-         "boundaryHandlingMethod": 0, "enableVTKExport": False, "enablePartioExport": False,
-         "WCSPH": {"stiffness": 50000, "exponent": 7}},
+conf = {"particleRadius": dx / 2, "simulationMethod": 0, "gravitation": [0, -9.81, 0],
+        "timeStepSize": dt, "cflMethod": 0, "boundaryHandlingMethod": 0,
+        "enableVTKExport": False, "enablePartioExport": False,
+        "WCSPH": {"stiffness": 50000, "exponent": 7}}
+if cfg["adaptive"]:
+    conf.update({"cflMethod": 1, "cflFactor": cfg["cfl_factor"], "cflMaxTimeStepSize": 0.005})
+h = dx / 2
+scene = {"Configuration": conf,
          "Materials": [{"id": "Fluid", "density0": 1000, "viscosityMethod": 1, "viscosity": 0.01}],
-         "RigidBodies": [{"geometryFile": box, "translation": [2 * L, 1.5 * L, 0.5 * L],
+         "RigidBodies": [{"geometryFile": cfg["box"], "translation": [2 * L, 1.5 * L, 0.5 * L],
                           "scale": [4 * L, 3 * L, L], "isDynamic": False, "isWall": True,
                           "mapInvert": True, "mapThickness": 0.0, "mapResolution": [40, 30, 15]}],
-         "FluidBlocks": [{"denseMode": 0, "start": [0, 0, 0], "end": [L, 2 * L, L]}]}
+         # SPlisHSPlasH fills [start + 2r, end - 2r]: this block puts its particles on
+         # cgstore's lattice (i + 1/2) dx, 0 <= i < r, 2r and r across
+         "FluidBlocks": [{"denseMode": 0, "start": [-h, -h, -h],
+                          "end": [L + h, 2 * L + h, L + h]}]}
 p = os.path.join(d, "db.json")
 json.dump(scene, open(p, "w"))
 base = sph.Exec.SimulatorBase()
-base.init(["x", "--no-gui", "--no-cache", "--stopAt", str((nsteps + 5.5) * dt),
+base.init(["x", "--no-gui", "--no-cache", "--stopAt", str(cfg["stop_at"]),
            "--output-dir", d, p], "bench")
 base.initSimulation()
-n = sph.Simulation.getCurrent().getFluidModel(0).numActiveParticles()
+sim = sph.Simulation.getCurrent()
+fm = sim.getFluidModel(0)
+n = fm.numActiveParticles()
+tm = sph.TimeManager.getCurrent()
 marks = []
-base.setTimeStepCB(lambda: marks.append((time.perf_counter(), time.process_time())))
+base.setTimeStepCB(lambda: marks.append((time.perf_counter(), time.process_time(),
+                                         tm.getTime())))
 base.runSimulation()
-(w0, c0), (w1, c1) = marks[4], marks[-1]
-print("RESULT " + json.dumps({"fluid": n, "steps": len(marks) - 5, "wall_s": w1 - w0,
-                              "cpu_s": c1 - c0}))
+w = cfg["warmup"]
+last = len(marks) - 1 if cfg["steps"] is None else w + cfg["steps"]
+ok = last < len(marks) and last > w
+(w0, c0, t0), (w1, c1, t1) = (marks[w], marks[last]) if ok else ((0, 0, 0), (0, 0, 0))
+front = float(max(fm.getPosition(i)[0] for i in range(n)))
+print("RESULT " + json.dumps({"fluid": n, "steps": last - w if ok else len(marks) - w,
+                              "wall_s": w1 - w0, "cpu_s": c1 - c0, "sim_s": t1 - t0,
+                              "t_end": marks[-1][2] if marks else 0.0, "front_m": front}))
 base.cleanup()
 """
+
+
+#: SPlisHSPlasH samples the tank's surface (38 L^2) with about 1.9 particles per dx^2;
+#: a run outside this band (per dx^2) did not load the stated tank.
+BOUNDARY_PER_AREA = (1.0, 3.0)
+TANK_AREA_L2 = 2 * (4 * 3 + 4 * 1 + 3 * 1)
+
+
+def splash_box_model() -> Path:
+    """SPlisHSPlasH's own ``UnitBox.obj``, located from the installed package's file list."""
+    import importlib.metadata as md
+
+    try:
+        files = md.files("pysplishsplash") or []
+    except md.PackageNotFoundError as exc:
+        raise FileNotFoundError("pysplishsplash is not installed") from exc
+    for f in files:
+        if str(f).endswith("data/models/UnitBox.obj"):
+            path = Path(f.locate()).resolve()
+            if path.is_file():
+                return path
+    raise FileNotFoundError("pysplishsplash's data/models/UnitBox.obj is missing")
 
 
 def run_cgstore_dam_break(resolution: int, steps: int, threads: int = 1) -> dict:
@@ -93,6 +129,7 @@ def run_cgstore_dam_break(resolution: int, steps: int, threads: int = 1) -> dict
     fluid = int((b.state.phase == 1).sum())
     return {
         "method": "cgstore WCSPH (numba)",
+        "resolution": resolution,
         "fluid": fluid,
         "boundary": int((b.state.phase == 3).sum()),
         "steps": steps,
@@ -102,26 +139,64 @@ def run_cgstore_dam_break(resolution: int, steps: int, threads: int = 1) -> dict
     }
 
 
-def run_splishsplash(resolution: int, steps: int) -> dict:
+def run_splishsplash_raw(cfg: dict, threads: int = 1) -> dict:
+    """Run the SPlisHSPlasH child with ``cfg``; its RESULT plus the boundary count it logs."""
     env = dict(os.environ)
-    env.setdefault("OMP_NUM_THREADS", "1")
+    env["OMP_NUM_THREADS"] = str(threads)
     env["LD_PRELOAD"] = "/usr/lib/x86_64-linux-gnu/libGLdispatch.so.0"
-    code = _SPLASH % {"L": L, "r": resolution, "steps": steps, "dt": DT}
+    name = "SPlisHSPlasH WCSPH"
+    try:
+        cfg = {**cfg, "box": str(splash_box_model())}
+    except FileNotFoundError as exc:
+        return {"method": name, "error": str(exc)}
     try:
         out = subprocess.run(
-            [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=3600
+            [sys.executable, "-c", _SPLASH, json.dumps(cfg)],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=3600,
         )
     except subprocess.TimeoutExpired:
-        return {"method": "SPlisHSPlasH WCSPH", "error": "timed out"}
+        return {"method": name, "error": "timed out"}
     bnd = [ln for ln in out.stdout.splitlines() if "Number of boundary particles" in ln]
     for line in out.stdout.splitlines():
         if line.startswith("RESULT "):
             r = json.loads(line[7:])
-            if bnd:
-                r["boundary"] = int(bnd[0].split(":")[-1])
-            return {"method": "SPlisHSPlasH WCSPH", **r}
-    tail = (out.stderr or out.stdout)[-300:]
-    return {"method": "SPlisHSPlasH WCSPH", "error": f"rc {out.returncode}: {tail}"}
+            r["boundary"] = int(bnd[0].split(":")[-1]) if bnd else 0
+            return {"method": name, "threads": threads, **r}
+    lines = (out.stderr or out.stdout).strip().splitlines() or [""]
+    return {"method": name, "error": f"rc {out.returncode}: {lines[-1][-200:]}"}
+
+
+def run_splishsplash(resolution: int, steps: int, threads: int = 1) -> dict:
+    cfg = {"L": L, "r": resolution, "dt": DT, "adaptive": False, "warmup": 5, "steps": steps}
+    cfg["stop_at"] = (cfg["warmup"] + steps + 2.5) * DT
+    return run_splishsplash_raw(cfg, threads)
+
+
+def setup_problems(ours: dict, peer: dict, steps: int | None, resolution: int) -> list[str]:
+    """Why ``peer`` did not run the stated setup (empty: it did).
+
+    Stated: fluid count within 2 % of cgstore's, the tank's boundary sampled
+    (:data:`BOUNDARY_PER_AREA` particles per dx^2 of its surface), and exactly
+    ``steps`` timed steps (``None``: any).
+    """
+    if "error" in peer:
+        return [peer["error"]]
+    out = []
+    if abs(peer["fluid"] / ours["fluid"] - 1) > 0.02:
+        out.append(f"fluid {peer['fluid']} vs cgstore {ours['fluid']} (more than 2 % apart)")
+    per_area = peer["boundary"] / (TANK_AREA_L2 * resolution**2)
+    lo, hi = BOUNDARY_PER_AREA
+    if not lo <= per_area <= hi:
+        out.append(
+            f"boundary {peer['boundary']} = {per_area:.2f} per dx^2 of the tank "
+            f"(expected {lo}..{hi}: the tank was not loaded)"
+        )
+    if steps is not None and peer["steps"] != steps:
+        out.append(f"{peer['steps']} timed steps, expected {steps}")
+    return out
 
 
 def run_pysph(steps: int, target_fluid: int) -> dict:
@@ -275,90 +350,132 @@ def run_sleeping(steps: int, spacing: float = 0.01, settle: int = 300) -> dict:
     }
 
 
-def _table(rows, cols):
-    def fmt(v):
-        return f"{v:.4g}" if isinstance(v, float) else str(v)
+def dam_break_rows(resolutions, thread_counts, steps_of, peers: bool) -> list[dict]:
+    """cgstore and SPlisHSPlasH (then PySPH) on the same dam break, per size and thread count.
 
-    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    lines += ["| " + " | ".join(fmt(r.get(c, "")) for c in cols) + " |" for r in rows]
-    return "\n".join(lines)
+    A peer row whose setup differs from the stated one (:func:`setup_problems`)
+    is kept with ``valid = False`` and its reasons, and gets no ratio.
+    """
+    rows = []
+    for res in resolutions:
+        steps = steps_of(res)
+        for threads in thread_counts:
+            ours = run_cgstore_dam_break(res, steps, threads)
+            ours["valid"] = True
+            rows.append(ours)
+            if not peers:
+                continue
+            peer = run_splishsplash(res, steps, threads)
+            problems = setup_problems(ours, peer, steps, res)
+            peer["resolution"] = res
+            peer["valid"] = not problems
+            if problems:
+                peer["error"] = "; ".join(problems)
+            rows.append(peer)
+            for r in (ours, peer):
+                if r.get("cpu_s"):
+                    r["fluid_steps_per_s"] = r["fluid"] * r["steps"] / r["wall_s"]
+                    r["fluid_steps_per_cpu_s"] = r["fluid"] * r["steps"] / r["cpu_s"]
+            if peer["valid"]:
+                ours["ratio_cpu"] = ours["fluid_steps_per_cpu_s"] / peer["fluid_steps_per_cpu_s"]
+                ours["ratio_wall"] = ours["fluid_steps_per_s"] / peer["fluid_steps_per_s"]
+        if peers and res == resolutions[0]:
+            rows.append(run_pysph(steps, rows[0]["fluid"]))
+    for r in rows:
+        if "fluid" in r and r.get("cpu_s") and "fluid_steps_per_cpu_s" not in r:
+            r["fluid_steps_per_s"] = r["fluid"] * r["steps"] / r["wall_s"]
+            r["fluid_steps_per_cpu_s"] = r["fluid"] * r["steps"] / r["cpu_s"]
+    return rows
+
+
+DAM_COLS = [
+    "method",
+    "threads",
+    "fluid",
+    "boundary",
+    "steps",
+    "wall_s",
+    "cpu_s",
+    "fluid_steps_per_s",
+    "fluid_steps_per_cpu_s",
+    "ratio_cpu",
+    "ratio_wall",
+    "valid",
+    "error",
+]
+
+
+def _ints(text: str) -> list[int]:
+    return [int(v) for v in text.split(",") if v]
 
 
 def main(argv=None) -> int:
+    from _report import bench_lock, markdown_table, measured, save
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="small sizes (seconds)")
-    ap.add_argument("--resolution", type=int, help="particles across the column width")
-    ap.add_argument("--steps", type=int)
+    ap.add_argument(
+        "--resolution",
+        type=_ints,
+        help="particles across the column width, comma separated (default 31,50: "
+        "~60k and ~250k fluid particles)",
+    )
+    ap.add_argument("--steps", type=int, help="timed steps (default 100, 40 above 200k)")
     ap.add_argument("--skip-peers", action="store_true")
     ap.add_argument("--dam-break-only", action="store_true", help="skip melting and sleeping")
     ap.add_argument(
+        "--time-to-solution",
+        action="store_true",
+        help="only the adaptive-dt row: simulated s per CPU-s on the 3-D dam break",
+    )
+    ap.add_argument(
         "--threads",
-        type=int,
-        default=1,
-        help="cgstore numba threads (SPlisHSPlasH gets OMP_NUM_THREADS, default 1)",
+        type=_ints,
+        default=[1, 2],
+        help="thread counts, comma separated (cgstore numba threads, SPlisHSPlasH "
+        "OMP_NUM_THREADS; default 1,2)",
     )
     args = ap.parse_args(argv)
-    load_before = os.getloadavg()
-    res = args.resolution or (12 if args.quick else 31)
-    steps = args.steps or (30 if args.quick else 100)
-    os.environ.setdefault("OMP_NUM_THREADS", str(args.threads))
-    rows = [run_cgstore_dam_break(res, steps, args.threads)]
-    if not args.skip_peers:
-        rows.append(run_splishsplash(res, steps))
-        rows.append(run_pysph(steps, rows[0]["fluid"]))
-    for r in rows:
-        if "fluid" in r and "wall_s" in r:
-            r["fluid_steps_per_s"] = r["fluid"] * r["steps"] / r["wall_s"]
-            if r.get("cpu_s"):
-                r["fluid_steps_per_cpu_s"] = r["fluid"] * r["steps"] / r["cpu_s"]
-    print(f"## WCSPH dam break, {steps} steps, fixed dt {DT} s\n")
-    print(
-        _table(
-            rows,
-            [
-                "method",
-                "fluid",
-                "boundary",
-                "steps",
-                "wall_s",
-                "cpu_s",
-                "fluid_steps_per_s",
-                "fluid_steps_per_cpu_s",
-                "error",
-            ],
-        )
-    )
-    if args.dam_break_only:
-        return 0
-    sizes = [(5_000, 5)] if args.quick else [(50_000, 20), (260_000, 10), (1_000_000, 3)]
-    melt = [run_melting(t, n) for t, n in sizes]
-    print("\n## Full ice-melting model (ice cube in warm air)\n")
-    cols = ["target", "particles", "steps", "threads", "wall_s", "cpu_s", "steps_per_s"]
-    cols += ["particle_steps_per_cpu_s", "peak_rss_mb", "error"]
-    print(_table(melt, cols))
-    sleep = run_sleeping(30 if args.quick else 300, settle=200 if args.quick else 300)
-    print("\n## Sleeping (ice cube in warm air, full model, on vs off)\n")
-    print(_table([sleep], list(sleep)))
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    out = RESULTS / "sph_throughput.json"
-    out.write_text(
-        json.dumps(
-            {
-                "machine": {
-                    "python": platform.python_version(),
-                    "cpus": os.cpu_count(),
-                    "loadavg_before": load_before,
-                    "loadavg_after": os.getloadavg(),
-                },
-                "dam_break": rows,
-                "melting": melt,
-                "sleeping": sleep,
-            },
-            indent=2,
-            default=str,
-        )
-    )
-    print(f"\nload average before {load_before}, after {os.getloadavg()}; wrote {out}")
+    resolutions = args.resolution or ([12] if args.quick else [31, 50])
+
+    def steps_of(res: int) -> int:
+        if args.steps:
+            return args.steps
+        return 30 if args.quick else (100 if res < 40 else 40)
+
+    payload: dict = {}
+    with bench_lock(), measured() as m:
+        if not args.time_to_solution:
+            rows = dam_break_rows(resolutions, args.threads, steps_of, not args.skip_peers)
+            payload["dam_break"] = rows
+            print(f"## WCSPH dam break (3-D), fixed dt {DT} s\n")
+            print(markdown_table(rows, DAM_COLS))
+        if args.time_to_solution or not args.dam_break_only:
+            from sph_time_to_solution import TTS_COLS, time_to_solution_rows
+
+            tts = time_to_solution_rows(12 if args.quick else 20, not args.skip_peers)
+            payload["time_to_solution"] = tts
+            print("\n## Time to solution: adaptive dt, 3-D dam break\n")
+            print(markdown_table(tts, TTS_COLS))
+        if not (args.dam_break_only or args.time_to_solution):
+            sizes = [(5_000, 5)] if args.quick else [(50_000, 20), (260_000, 10), (1_000_000, 3)]
+            melt = [run_melting(t, n) for t, n in sizes]
+            print("\n## Full ice-melting model (ice cube in warm air)\n")
+            cols = ["target", "particles", "steps", "threads", "wall_s", "cpu_s", "steps_per_s"]
+            cols += ["particle_steps_per_cpu_s", "peak_rss_mb", "error"]
+            print(markdown_table(melt, cols))
+            sleep = run_sleeping(30 if args.quick else 300, settle=200 if args.quick else 300)
+            print("\n## Sleeping (ice cube in warm air, full model, on vs off)\n")
+            print(markdown_table([sleep], list(sleep)))
+            payload.update(melting=melt, sleeping=sleep)
+    payload["measured"] = m.as_dict()
+    name = "sph_throughput" + ("_quick" if args.quick else "")
+    if args.time_to_solution:
+        name += "_tts"
+    elif args.dam_break_only:
+        name += "_dam_break"
+    out = save(name, payload)
+    print(f"\nload average {m.load_start} -> {m.load_end}; wrote {out}")
     return 0
 
 

@@ -204,6 +204,24 @@ def _csv(name):
     return np.array([[float(v) for v in ln.split(",")] for ln in rows[1:]])
 
 
+def _experiments() -> tuple[np.ndarray, np.ndarray]:
+    """(T, Z) of Koshizuka & Oka (1996) and Martin & Moyce (1952)."""
+    return _csv("dambreak_koshizuka_oka_1996.csv"), _csv("dambreak_martin_moyce_1952.csv")
+
+
+def front_deviation(t: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Relative distance of fronts ``z`` (in L) at times ``t`` (in sqrt(L / 2g)) from the
+    band spanned by the two experiments (Martin & Moyce only where digitised); 0 inside."""
+    ko, mm = _experiments()
+    out = np.zeros(len(t))
+    for i, (ti, zi) in enumerate(zip(t, z, strict=True)):
+        refs = [np.interp(ti, ko[:, 0], ko[:, 1])]
+        if mm[0, 0] <= ti <= mm[-1, 0]:
+            refs.append(np.interp(ti, mm[:, 0], mm[:, 1]))
+        out[i] = max(zi / max(refs) - 1, 1 - zi / min(refs), 0.0)
+    return out
+
+
 def dam(resolution: int) -> dict:
     from cgstore.sims.sph.scenes import build_scene, dam_break
     from cgstore.sims.sph.solver import Solver
@@ -218,14 +236,9 @@ def dam(resolution: int) -> dict:
         if sol.step_count % 10 == 0:
             T.append(sol.time * k)
             Z.append(sol.state.x[sol.state.phase == 1, 0].max() / L)
-    ko, mm = _csv("dambreak_koshizuka_oka_1996.csv"), _csv("dambreak_martin_moyce_1952.csv")
-    devs = []  # deviation from the band spanned by the two digitisations
-    for t in np.r_[ko[ko[:, 0] > 0.3, 0], mm[mm[:, 0] < 3.2, 0]]:
-        refs = [np.interp(t, ko[:, 0], ko[:, 1])]
-        if mm[0, 0] <= t <= mm[-1, 0]:
-            refs.append(np.interp(t, mm[:, 0], mm[:, 1]))
-        z = np.interp(t, T, Z)
-        devs.append(max(z / max(refs) - 1, 1 - z / min(refs), 0.0))
+    ko, mm = _experiments()
+    ts = np.r_[ko[ko[:, 0] > 0.3, 0], mm[mm[:, 0] < 3.2, 0]]
+    devs = front_deviation(ts, np.interp(ts, T, Z))
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5, 3.5))
     ax.plot(T, Z, "-", label=f"cgstore WCSPH, {resolution} across")
