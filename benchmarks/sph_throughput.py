@@ -55,10 +55,13 @@ h = dx / 2
 scene = {"Configuration": conf,
          "Materials": [{"id": "Fluid", "density0": 1000, "viscosityMethod": 1, "viscosity": 0.01}],
          "RigidBodies": [{"geometryFile": cfg["box"], "translation": [2 * L, 1.5 * L, 0.5 * L],
-                          "scale": [4 * L, 3 * L, L], "isDynamic": False, "isWall": True,
-                          "mapInvert": True, "mapThickness": 0.0, "mapResolution": [40, 30, 15]}],
+                          "scale": [4 * L + dx, 3 * L + dx, L + dx], "isDynamic": False,
+                          "isWall": True, "mapInvert": True, "mapThickness": 0.0,
+                          "mapResolution": [40, 30, 15]}],
          # SPlisHSPlasH fills [start + 2r, end - 2r]: this block puts its particles on
-         # cgstore's lattice (i + 1/2) dx, 0 <= i < r, 2r and r across
+         # cgstore's lattice (i + 1/2) dx, 0 <= i < r, 2r and r across; the tank's
+         # surface (where SPlisHSPlasH samples its boundary) lies dx / 2 outside it, where
+         # cgstore's first wall layer is, so fluid starts one dx from the boundary on both
          "FluidBlocks": [{"denseMode": 0, "start": [-h, -h, -h],
                           "end": [L + h, 2 * L + h, L + h]}]}
 p = os.path.join(d, "db.json")

@@ -9,6 +9,8 @@ a fluid particle near it (:mod:`sims.sph.forces`).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit, prange
 
@@ -32,7 +34,7 @@ def _volumes(x, box, start, index, phase, h, sigma, out):
             for k in range(3):
                 d = min_image(x[i, k] - x[j, k], box[k])
                 r2 += d * d
-            acc += w_cubic(r2**0.5, h, sigma)
+            acc += w_cubic(math.sqrt(r2), h, sigma)
         out[i] = 1.0 / acc if acc > 0.0 else 0.0
 
 

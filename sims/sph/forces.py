@@ -42,6 +42,8 @@ dashpot on the approaching normal velocity only, which sets the restitution
 
 from __future__ import annotations
 
+import math
+
 from numba import njit, prange
 
 from .grid import min_image
@@ -93,7 +95,7 @@ def density_pressure(
             r2 = d0 * d0 + d1 * d1 + d2 * d2
             if r2 >= h2:
                 continue
-            w = w_cubic(r2**0.5, h, sigma)
+            w = w_cubic(math.sqrt(r2), h, sigma)
             pj = phase[j]
             if pj == SOLID:
                 acc += rest_density[i] * boundary_volume[j] * w
@@ -178,7 +180,7 @@ def accelerations(
             r2 = d0 * d0 + d1 * d1 + d2 * d2
             if r2 >= h2 or r2 == 0.0:
                 continue
-            r = r2**0.5
+            r = math.sqrt(r2)
             dw = dw_cubic(r, h, sigma) / r  # grad_i W = dw * d
             if pj == SOLID:
                 psi = rest_density[i] * boundary_volume[j]

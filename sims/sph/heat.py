@@ -22,6 +22,8 @@ into their neighbours but do not change.
 
 from __future__ import annotations
 
+import math
+
 from numba import njit, prange
 
 from .grid import min_image
@@ -73,7 +75,7 @@ def heat_rate(
             r2 = d0 * d0 + d1 * d1 + d2 * d2
             if r2 >= h2:
                 continue
-            r = r2**0.5
+            r = math.sqrt(r2)
             f = r * dw_cubic(r, h, sigma) / (r2 + eta2)
             kj = conductivity[phase[j]]
             if model == 0:
