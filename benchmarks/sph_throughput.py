@@ -146,6 +146,8 @@ def run_splishsplash_raw(cfg: dict, threads: int = 1) -> dict:
     """Run the SPlisHSPlasH child with ``cfg``; its RESULT plus the boundary count it logs."""
     env = dict(os.environ)
     env["OMP_NUM_THREADS"] = str(threads)
+    # the wait policy cgstore runs with (sims/sph/__init__.py), unless the user chose one
+    env.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     env["LD_PRELOAD"] = "/usr/lib/x86_64-linux-gnu/libGLdispatch.so.0"
     name = "SPlisHSPlasH WCSPH"
     try:

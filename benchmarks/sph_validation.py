@@ -40,7 +40,7 @@ def _plt():
     return plt
 
 
-def gaussian(dx: float) -> dict:
+def gaussian(dx: float, plot: bool = True) -> dict:
     from cgstore.sims.sph.phase import resting_state
     from cgstore.sims.sph.solver import Solver, SolverSettings
     from cgstore.sims.sph.state import WATER, Materials
@@ -74,6 +74,8 @@ def gaussian(dx: float) -> dict:
     s2 = s0**2 + 2 * a * sol.time
     ana = base + amp * (s0**2 / s2) * np.exp(-r2 / (2 * s2))
     err = float(np.abs(sol.state.temperature - ana).max() / amp)
+    if not plot:
+        return {"value": err, "steps": sol.step_count}
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5, 3.5))
     row = np.abs(x[:, 2] - g[len(g) // 2]) < dx / 2
@@ -163,26 +165,54 @@ def stefan(dx: float) -> dict:
     }
 
 
-def hydrostatic(dx: float) -> dict:
+#: Hydrostatic column: damped settling, then free, averaged over the last part (s).
+HYDRO_SETTLE_S, HYDRO_FREE_S, HYDRO_AVERAGE_S = 0.5, 0.2, 0.1
+#: Depth bins of the hydrostatic metric (m): the same physical points at every spacing.
+HYDRO_BIN_M = 0.01
+
+
+def hydrostatic_profile(dx: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Bin centres z (m), time-averaged SPH pressure and rho g (H - z) (Pa) of the column.
+
+    The lattice start carries no pressure, so the column first drops and rings
+    (acoustic period 4 H / c = 0.04 s) with an amplitude of the full
+    hydrostatic pressure, damped only by the artificial viscosity ~ h: measured
+    at a fixed time, the error grew as the spacing was refined. Here the column
+    settles first (damped pre-run of :data:`HYDRO_SETTLE_S`), runs free for
+    :data:`HYDRO_FREE_S` and the pressure is averaged over its last
+    :data:`HYDRO_AVERAGE_S` (several acoustic periods), in depth bins of
+    :data:`HYDRO_BIN_M` (the same physical points at every spacing).
+    """
     from cgstore.sims.sph.scene_library import water_column
     from cgstore.sims.sph.scenes import build_scene
     from cgstore.sims.sph.solver import Solver
 
     sc = water_column(dx)
+    c = float(sc["materials"]["sound_speed"])
+    dt = 0.4 * 2 * dx / c  # the acoustic limit at rest (the adaptive step it takes)
+    sc["solver"]["settle_steps"] = int(math.ceil(HYDRO_SETTLE_S / dt))
     b = build_scene(sc)
     sol = Solver(b.state, b.materials, b.settings)
-    while sol.time < 1.0:
-        sol.step()
-    sol.refresh()
+    nbin = int(round(0.2 / HYDRO_BIN_M))
+    zc = (np.arange(nbin) + 0.5) * HYDRO_BIN_M
+    acc, k = np.zeros(nbin), 0
     w = sol.state.phase == 1
-    z, p = sol.state.x[w, 2], sol.state.p[w]
-    zc = np.arange(dx / 2, 0.2, dx)
-    pm = np.array([p[np.abs(z - c) < dx / 2].mean() for c in zc])
-    ana = 1000 * 9.81 * (0.2 - zc)
-    deep = zc < 0.2 - 3 * dx
+    while sol.time < HYDRO_FREE_S:
+        sol.step()  # p of this step: the positions it started from
+        if sol.time > HYDRO_FREE_S - HYDRO_AVERAGE_S:
+            z, p = sol.state.x[w, 2], sol.state.p[w]
+            idx = np.clip((z / HYDRO_BIN_M).astype(int), 0, nbin - 1)
+            acc += np.bincount(idx, p, nbin) / np.maximum(np.bincount(idx, None, nbin), 1)
+            k += 1
+    return zc, acc / max(k, 1), 1000 * 9.81 * (0.2 - zc)
+
+
+def hydrostatic(dx: float) -> dict:
+    zc, pm, ana = hydrostatic_profile(dx)
+    deep = zc < 0.2 - 3 * HYDRO_BIN_M
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5, 3.5))
-    ax.plot(pm, zc, "o", label="SPH (layer mean)")
+    ax.plot(pm, zc, "o", label="SPH (bin mean, time average)")
     ax.plot(ana, zc, "-", label="rho g (H - z)")
     ax.set(xlabel="p (Pa)", ylabel="z (m)", title="Resting water column")
     ax.legend()
@@ -192,10 +222,9 @@ def hydrostatic(dx: float) -> dict:
     return {
         "case": "Hydrostatic column (2-D)",
         "resolution": f"dx={dx}",
-        "metric": "max layer abs(p - rho g d) / (rho g H)",
+        "metric": f"max {HYDRO_BIN_M * 100:g} cm bin abs(p - rho g d) / (rho g H)",
         "value": err,
         "tolerance": 0.06,
-        "steps": sol.step_count,
     }
 
 
@@ -222,7 +251,9 @@ def front_deviation(t: np.ndarray, z: np.ndarray) -> np.ndarray:
     return out
 
 
-def dam(resolution: int) -> dict:
+def dam_front(resolution: int, t_end: float = 3.2) -> tuple[np.ndarray, np.ndarray, int]:
+    """Surge front Z = x / L against T = t sqrt(2 g / L) of the 2-D dam break (every 10
+    steps) and the steps taken; ``resolution`` particles across the column width L."""
     from cgstore.sims.sph.scenes import build_scene, dam_break
     from cgstore.sims.sph.solver import Solver
 
@@ -231,11 +262,16 @@ def dam(resolution: int) -> dict:
     sol = Solver(b.state, b.materials, b.settings)
     k = math.sqrt(2 * 9.81 / L)
     T, Z = [0.0], [1.0]
-    while sol.time * k < 3.2:
+    while sol.time * k < t_end:
         sol.step()
         if sol.step_count % 10 == 0:
             T.append(sol.time * k)
             Z.append(sol.state.x[sol.state.phase == 1, 0].max() / L)
+    return np.array(T), np.array(Z), sol.step_count
+
+
+def dam(resolution: int) -> dict:
+    T, Z, steps = dam_front(resolution)
     ko, mm = _experiments()
     ts = np.r_[ko[ko[:, 0] > 0.3, 0], mm[mm[:, 0] < 3.2, 0]]
     devs = front_deviation(ts, np.interp(ts, T, Z))
@@ -261,7 +297,7 @@ def dam(resolution: int) -> dict:
         "value": float(np.max(devs)),
         "min_deviation": float(np.min(devs)),
         "tolerance": 0.15,
-        "steps": sol.step_count,
+        "steps": steps,
     }
 
 

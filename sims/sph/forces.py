@@ -47,7 +47,7 @@ import math
 from numba import njit, prange
 
 from .grid import min_image
-from .kernels import ETA2, dw_cubic, w_cubic
+from .kernels import ETA2, w_cubic
 from .state import AIR, SOLID
 
 CLAMPS = {"none": 0, "interface": 1, "all": 2}
@@ -150,6 +150,10 @@ def accelerations(
     n = x.shape[0]
     h2 = h * h
     eta2 = ETA2 * h2
+    inv_h = 1.0 / h
+    # dW/dr / r = sigma (18 q - 12) / h^2 for q <= 1/2, -6 sigma (1 - q)^2 / (h r) beyond
+    c_in = sigma * inv_h * inv_h
+    c_out = -6.0 * sigma * inv_h
     for i in prange(n):
         out[i, 0] = 0.0
         out[i, 1] = 0.0
@@ -164,59 +168,74 @@ def accelerations(
         a0 = gravity[0]
         a1 = gravity[1]
         a2 = gravity[2]
-        pri = p[i] / (rhoi * rhoi)
+        inv_rhoi = 1.0 / rhoi
+        pi_p = p[i]
+        pri = pi_p * inv_rhoi * inv_rhoi
         mui = viscosity[pi]
         ci = sound_speed[i]
+        xi0 = x[i, 0]
+        xi1 = x[i, 1]
+        xi2 = x[i, 2]
+        vi0 = v[i, 0]
+        vi1 = v[i, 1]
+        vi2 = v[i, 2]
+        # rigid ice against a wall: the contact damping replaces alpha
+        aw = alpha_contact if bi >= 0 else alpha_visc
+        # viscosity towards a wall at rest (Morris form with mu_j = mu_i)
+        wall_mu = wall_viscosity * 2.0 * mui * inv_rhoi * inv_rhoi
         for s in range(start[i], start[i + 1]):
             j = index[s]
             if j == i:
                 continue
-            pj = phase[j]
             if bi >= 0 and body[j] == bi:
                 continue
-            d0 = min_image(x[i, 0] - x[j, 0], box[0])
-            d1 = min_image(x[i, 1] - x[j, 1], box[1])
-            d2 = min_image(x[i, 2] - x[j, 2], box[2])
+            d0 = min_image(xi0 - x[j, 0], box[0])
+            d1 = min_image(xi1 - x[j, 1], box[1])
+            d2 = min_image(xi2 - x[j, 2], box[2])
             r2 = d0 * d0 + d1 * d1 + d2 * d2
             if r2 >= h2 or r2 == 0.0:
                 continue
             r = math.sqrt(r2)
-            dw = dw_cubic(r, h, sigma) / r  # grad_i W = dw * d
+            q = r * inv_h
+            if q <= 0.5:
+                dw = c_in * (18.0 * q - 12.0)  # grad_i W = dw * d
+            else:
+                t = 1.0 - q
+                dw = c_out * t * t / r
+            inv_e = 1.0 / (r2 + eta2)
+            pj = phase[j]
             if pj == SOLID:
                 psi = rest_density[i] * boundary_volume[j]
-                u0 = v[i, 0]
-                u1 = v[i, 1]
-                u2 = v[i, 2]
-                # pressure mirrored from the particle itself (p_j = p_i, rho_j = rho_i)
-                fp = -2.0 * psi * pri
-                # viscosity towards a wall at rest (Morris form with mu_j = mu_i)
-                fv = psi * wall_viscosity * 2.0 * mui / (rhoi * rhoi) * r * r * dw / (r2 + eta2)
-                vr = u0 * d0 + u1 * d1 + u2 * d2
-                # rigid ice against a wall: the contact damping replaces alpha
-                aw = alpha_contact if bi >= 0 else alpha_visc
+                # pressure mirrored from the particle itself (rho_j = rho_i) plus the
+                # hydrostatic rise to the wall particle (Adami et al. 2012 with the
+                # particle as its only fluid neighbour): p_j = p_i + rho_i g . (x_j - x_i)
+                gd = gravity[0] * d0 + gravity[1] * d1 + gravity[2] * d2
+                fp = -psi * (2.0 * pri - gd * inv_rhoi)
+                fv = psi * wall_mu * r2 * dw * inv_e
+                vr = vi0 * d0 + vi1 * d1 + vi2 * d2
                 if aw > 0.0 and vr < 0.0:
-                    mu_ij = h * vr / (r2 + eta2)
-                    fp += psi * aw * ci * mu_ij / rhoi
-                a0 += fp * dw * d0 + fv * u0
-                a1 += fp * dw * d1 + fv * u1
-                a2 += fp * dw * d2 + fv * u2
+                    fp += psi * aw * ci * h * vr * inv_e * inv_rhoi
+                a0 += fp * dw * d0 + fv * vi0
+                a1 += fp * dw * d1 + fv * vi1
+                a2 += fp * dw * d2 + fv * vi2
                 continue
             rhoj = rho[j]
             if rhoj <= 0.0:
                 continue
             mj = mass[j]
-            fp = -mj * (p[i] + p[j]) / (rhoi * rhoj)
-            u0 = v[i, 0] - v[j, 0]
-            u1 = v[i, 1] - v[j, 1]
-            u2 = v[i, 2] - v[j, 2]
+            m_rr = mj * inv_rhoi / rhoj
+            fp = -m_rr * (pi_p + p[j])
+            u0 = vi0 - v[j, 0]
+            u1 = vi1 - v[j, 1]
+            u2 = vi2 - v[j, 2]
             vr = u0 * d0 + u1 * d1 + u2 * d2
-            # two rigid bodies in contact: the contact damping replaces alpha (symmetric)
-            av = alpha_contact if (bi >= 0 and body[j] >= 0) else alpha_visc
-            if av > 0.0 and vr < 0.0:
-                cij = 0.5 * (ci + sound_speed[j])
-                mu_ij = h * vr / (r2 + eta2)
-                fp += mj * av * cij * mu_ij / (0.5 * (rhoi + rhoj))
-            fv = mj * (mui + viscosity[pj]) / (rhoi * rhoj) * r * r * dw / (r2 + eta2)
+            if vr < 0.0:
+                # two rigid bodies in contact: the contact damping replaces alpha (symmetric)
+                av = alpha_contact if (bi >= 0 and body[j] >= 0) else alpha_visc
+                if av > 0.0:
+                    cij = 0.5 * (ci + sound_speed[j])
+                    fp += mj * av * cij * h * vr * inv_e / (0.5 * (rhoi + rhoj))
+            fv = m_rr * (mui + viscosity[pj]) * r2 * dw * inv_e
             a0 += fp * dw * d0 + fv * u0
             a1 += fp * dw * d1 + fv * u1
             a2 += fp * dw * d2 + fv * u2

@@ -18,22 +18,24 @@ DATA = Path(__file__).resolve().parents[3] / ".." / "shared" / "data" / "sph"
 
 
 def test_resting_column_carries_hydrostatic_pressure():
-    b = build_scene(water_column())
+    # settled first (a lattice start rings with the full hydrostatic amplitude, acoustic
+    # period 0.04 s), then free for 0.2 s; layer pressures averaged over the last 0.1 s
+    sc = water_column()
+    sc["solver"]["settle_steps"] = 1250  # 0.5 s at the acoustic step 0.4 h / c
+    b = build_scene(sc)
     sol = Solver(b.state, b.materials, b.settings)
-    while sol.time < 1.0:
+    w = b.state.phase == WATER
+    centres = np.arange(0.005, 0.17, 0.01)  # below the free-surface kernel deficiency
+    acc, k = np.zeros(len(centres)), 0
+    while sol.time < 0.2:
         sol.step()
-    sol.refresh()
-    s = sol.state
-    w = s.phase == WATER
-    z, p = s.x[w, 2], s.p[w]
-    # layer averages (single particles carry the usual WCSPH pressure noise)
-    errs = []
-    for zc in np.arange(0.005, 0.17, 0.01):  # below the free-surface kernel deficiency
-        layer = np.abs(z - zc) < 0.005
-        expected = 1000.0 * 9.81 * (0.2 - zc)
-        errs.append(abs(p[layer].mean() - expected) / (1000.0 * 9.81 * 0.2))
-    errs = np.array(errs)
-    assert errs.mean() < 0.03 and errs.max() < 0.06, errs
+        if sol.time > 0.1:
+            z, p = sol.state.x[w, 2], sol.state.p[w]
+            acc += [p[np.abs(z - zc) < 0.005].mean() for zc in centres]
+            k += 1
+    expected = 1000.0 * 9.81 * (0.2 - centres)
+    errs = np.abs(acc / k - expected) / (1000.0 * 9.81 * 0.2)
+    assert errs.mean() < 0.02 and errs.max() < 0.05, errs
     assert sol.kinetic_energy() < 1e-2  # at rest
 
 
