@@ -48,9 +48,10 @@ d = tempfile.mkdtemp()
 conf = {"particleRadius": dx / 2, "simulationMethod": 0, "gravitation": [0, -9.81, 0],
         "timeStepSize": dt, "cflMethod": 0, "boundaryHandlingMethod": 0,
         "enableVTKExport": False, "enablePartioExport": False,
-        "WCSPH": {"stiffness": 50000, "exponent": 7}}
+        "WCSPH": {"stiffness": cfg.get("stiffness", 50000), "exponent": 7}}
 if cfg["adaptive"]:
-    conf.update({"cflMethod": 1, "cflFactor": cfg["cfl_factor"], "cflMaxTimeStepSize": 0.005})
+    conf.update({"cflMethod": 1, "cflFactor": cfg["cfl_factor"],
+                 "cflMaxTimeStepSize": cfg["dt_max"]})
 h = dx / 2
 scene = {"Configuration": conf,
          "Materials": [{"id": "Fluid", "density0": 1000, "viscosityMethod": 1, "viscosity": 0.01}],

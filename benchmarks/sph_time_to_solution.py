@@ -4,10 +4,10 @@ Used by ``benchmarks/sph_throughput.py`` (``--time-to-solution``, and in its
 full run). cgstore runs the dam break to ``T = t sqrt(2 g / L) = 2`` with its
 adaptive step (acoustic CFL, force, viscous limits, :mod:`sims.sph.timestep`)
 and, as the anchor, with the fixed dt of the throughput rows; SPlisHSPlasH
-runs the same scene with its own adaptive step (``cflMethod`` 1, CFL factor
-0.5, at most 5 ms). Each row reports simulated s per CPU-s and the surge front
-``Z = x / L`` at the end with its deviation from the Koshizuka & Oka / Martin &
-Moyce band (0: inside).
+runs the same scene (same sound speed) with its own adaptive step
+(``cflMethod`` 1, CFL factor 0.5, capped at the acoustic limit ``0.4 h / c``).
+Each row reports simulated s per CPU-s and the surge front ``Z = x / L`` at the
+end with its deviation from the Koshizuka & Oka / Martin & Moyce band (0: inside).
 """
 
 from __future__ import annotations
@@ -79,13 +79,23 @@ def time_to_solution_rows(resolution: int, peers: bool = True) -> list[dict]:
     """Rows: cgstore adaptive, cgstore fixed dt, SPlisHSPlasH adaptive (one thread each)."""
     import numpy as np
 
+    _cgstore(4, None)  # loads the numba cache outside the timed runs
     rows = [_cgstore(resolution, None), _cgstore(resolution, DT)]
     if peers:
         t_end = T_END / math.sqrt(2 * 9.81 / L)
+        # the same compressibility: Tait stiffness rho0 c^2 / 7 for cgstore's sound speed
+        # c (its default 50000 gives 18.7 m/s, cgstore's dam break has 10 x the fastest
+        # free-fall speed, 23.9 m/s). Its CFL limits the step by the speed only
+        # (dt = 0.4 f 2r / v_max), so it is capped at the acoustic limit 0.4 h / c as
+        # cgstore's is, or the weakly compressible column explodes from rest (dt = 5 ms)
+        c = 10.0 * math.sqrt(2.0 * 9.81 * 2.0 * L)
         cfg = {"L": L, "r": resolution, "dt": DT, "adaptive": True, "cfl_factor": 0.5}
+        cfg.update(stiffness=1000 * c * c / 7, dt_max=0.4 * 2 * (L / resolution) / c)
         cfg.update({"warmup": 0, "steps": None, "stop_at": t_end})
         peer = run_splishsplash_raw(cfg, 1)
         problems = setup_problems(rows[0], peer, None, resolution)
+        if not problems and not 0 < peer["front_m"] <= 4 * L + L / resolution:
+            problems.append(f"front at {peer['front_m']:.3g} m, outside the tank: unstable")
         if not problems:
             peer["front_Z"] = peer["front_m"] / L
             peer["band_deviation"] = front_deviation(
