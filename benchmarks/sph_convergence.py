@@ -136,14 +136,14 @@ COLS = ["case", "spacing_m", "error", "order", "front_Z_T2", "band_deviation_T2"
 
 
 def main(argv=None) -> int:
-    from _report import RESULTS, markdown_table, measured, save
+    from _report import RESULTS, bench_lock, markdown_table, measured, save
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="coarser resolutions (~30 s)")
     args = ap.parse_args(argv)
     RESULTS.mkdir(parents=True, exist_ok=True)
     V.RESULTS.mkdir(parents=True, exist_ok=True)
-    with measured() as m:
+    with bench_lock(), measured() as m:  # its CPU use would disturb others' timings
         rows = study(args.quick)
     print(markdown_table(rows, COLS))
     name = "sph_convergence" + ("_quick" if args.quick else "")

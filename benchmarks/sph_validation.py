@@ -27,6 +27,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 RESULTS = ROOT / "benchmarks" / "results"
 DATA = ROOT / ".." / "shared" / "data" / "sph"
 
@@ -308,17 +309,20 @@ def main(argv=None) -> int:
     RESULTS.mkdir(parents=True, exist_ok=True)
     q = args.quick
     rows = []
-    for fn, arg in (
-        (gaussian, 0.02 if q else 0.01),
-        (stefan, 1e-3 if q else 5e-4),
-        (hydrostatic, 0.01 if q else 0.005),
-        (dam, 20 if q else 40),
-    ):
-        t0 = time.perf_counter()
-        r = fn(arg)
-        r["wall_s"] = time.perf_counter() - t0
-        r["pass"] = bool(r["value"] <= r["tolerance"])
-        rows.append(r)
+    from _report import bench_lock
+
+    with bench_lock():  # its CPU use would disturb others' timings
+        for fn, arg in (
+            (gaussian, 0.02 if q else 0.01),
+            (stefan, 1e-3 if q else 5e-4),
+            (hydrostatic, 0.01 if q else 0.005),
+            (dam, 20 if q else 40),
+        ):
+            t0 = time.perf_counter()
+            r = fn(arg)
+            r["wall_s"] = time.perf_counter() - t0
+            r["pass"] = bool(r["value"] <= r["tolerance"])
+            rows.append(r)
     cols = ["case", "resolution", "metric", "value", "tolerance", "pass", "steps", "wall_s"]
 
     def fmt(v):
