@@ -26,12 +26,33 @@ memory_budget_option = click.option(
 )
 
 
+def _dt(value: str | None) -> float | None | str:
+    """``--dt``: seconds > 0, ``adaptive`` (the CFL/force/viscous/heat limits) or unset."""
+    if value is None:
+        return "scene"
+    if value.strip().lower() == "adaptive":
+        return None
+    try:
+        dt = float(value)
+    except ValueError:
+        dt = float("nan")
+    if not dt > 0 or dt == float("inf"):
+        raise click.BadParameter(f"expected seconds > 0 or 'adaptive', got {value!r}")
+    return dt
+
+
 @command.command("run")
 @click.argument("scene")
 @click.argument("out", type=click.Path(dir_okay=False))
 @click.option("--steps", type=int, help="Total number of steps (overrides the scene).")
 @click.option("--frame-every", type=int, help="Store a frame every N steps.")
 @click.option("--spacing", type=float, help="Particle spacing in m (overrides the scene).")
+@click.option(
+    "--dt",
+    metavar="SECONDS|adaptive",
+    help="Fixed time step, or 'adaptive' (min of the acoustic CFL, force, viscous and heat "
+    "limits); overrides the scene's solver.dt, which the stored scene records.",
+)
 @click.option("--group", help="Dataset group (default particles/<scene name>).")
 @force_option
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
@@ -43,7 +64,18 @@ memory_budget_option = click.option(
 @memory_budget_option
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
 def run_cmd(
-    scene, out, steps, frame_every, spacing, group, force, no_progress, swmr, memory_budget, as_json
+    scene,
+    out,
+    steps,
+    frame_every,
+    spacing,
+    dt,
+    group,
+    force,
+    no_progress,
+    swmr,
+    memory_budget,
+    as_json,
 ) -> None:
     """Run SCENE (a built-in name or a .json/.toml file) into the store OUT."""
     from cgstore.sims.sph.run import run_scene
@@ -57,6 +89,9 @@ def run_cmd(
         sc["output"]["frame_every"] = frame_every
     if spacing is not None:
         sc["spacing"] = spacing
+    dt = _dt(dt)
+    if dt != "scene":
+        sc.setdefault("solver", {})["dt"] = dt
     budget = None if memory_budget is None else memory_budget * 2**30
     r = run_scene(
         sc,

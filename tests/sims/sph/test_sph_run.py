@@ -222,6 +222,16 @@ def test_cli_runs_resumes_summarises_and_exports(tmp_path, capsys):
         == 0
     )
     assert "3 frames" in capsys.readouterr().out
+    fixed = tmp_path / "fixed.h5"
+    args = ["sim", "run", str(scene), str(fixed), "--steps", "4", "--no-progress"]
+    assert main([*args, "--dt", "2e-4"]) == 0
+    with store.open_dataset(fixed) as ds:  # the stored scene records the step chosen
+        assert json.loads(ds.attrs["scene"])["solver"]["dt"] == 2e-4
+        assert ds["time"].values[-1] == pytest.approx(8e-4)
+    assert main([*args, "--dt", "adaptive", "--force"]) == 0
+    with store.open_dataset(fixed) as ds:
+        assert json.loads(ds.attrs["scene"])["solver"]["dt"] is None
+    assert main([*args, "--dt", "-1", "--force"]) != 0
     assert main(["sim", "run", "no_such_scene", str(tmp_path / "x.h5")]) == 1
     assert "not a built-in scene" in capsys.readouterr().err
     assert main(["sim", "run", str(scene), str(out), "--steps", "5"]) == 1
