@@ -32,7 +32,6 @@ def test_peer_setup_checks(bench):
 
 
 def test_tank_model_comes_from_the_installed_package(bench):
-    pytest.importorskip("importlib.metadata")
     try:
         path = bench.splash_box_model()
     except FileNotFoundError as exc:  # pysplishsplash is in the [bench] extra only
