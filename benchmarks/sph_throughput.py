@@ -2,20 +2,30 @@
 
 Usage::
 
-    python benchmarks/sph_throughput.py --quick          # ~3k fluid particles, 30 steps
-    python benchmarks/sph_throughput.py                  # ~60k fluid particles, 100 steps
+    python benchmarks/sph_throughput.py --quick --dam-break-only   # ~3k fluid particles
+    python benchmarks/sph_throughput.py --dam-break-only           # ~60k and ~250k, 1 and 2 threads
+    python benchmarks/sph_throughput.py --time-to-solution         # adaptive dt, sim s per CPU-s
+    python benchmarks/sph_throughput.py                            # all, with melting and sleeping
 
 The dam break is the Koshizuka & Oka column (L = 0.146 m, 1 x 2 x 1 L of water,
-tank 4 x 3 x 1 L), water only, fixed dt = 1e-4 s. cgstore runs it in-process;
+tank 4 x 3 x 1 L), water only, fixed dt = 1e-4 s, ``--resolution`` particles
+across L (31: 59,582 fluid; 50: 250,000). cgstore runs it in-process;
 SPlisHSPlasH (``pysplishsplash``, WCSPH = method 0, Akinci boundaries) runs in
 a subprocess with the system ``libGLdispatch.so.0`` preloaded (its import
-segfaults otherwise on Debian); PySPH (``pysph run dam_break_3d``) where it
-installs. Reported: fluid particle-steps per second and per CPU-second
-(``time.process_time`` of the solver process, all threads). Then the full
-ice-melting model (ice cube in warm air, heat + air model) at several particle
-counts (steps/s, CPU time, peak RSS) and the sleeping speed-up on the ice cube in warm
-air (full model, one thread, on vs off, with the melt result compared).
-Writes ``benchmarks/results/sph_throughput.json``.
+segfaults otherwise on Debian), its fluid on cgstore's lattice and its tank
+model taken from the installed package; a peer row is marked invalid (no
+ratio) unless it ran the stated setup: fluid count within 2 %, the tank's
+boundary sampled, the stated number of timed steps (:func:`setup_problems`).
+PySPH (``pysph run dam_break_3d``) where it installs. Reported: fluid
+particle-steps per second and per CPU-second (``time.process_time`` of the
+solver process, all threads), both sides' fluid and boundary counts and the
+ratio; both sides run with the same ``OMP_NUM_THREADS`` and
+``OMP_WAIT_POLICY``. Then the full ice-melting model (ice cube in warm air,
+heat + air model) at several particle counts (steps/s, CPU time, peak RSS) and
+the sleeping speed-up on the ice cube in warm air (full model, one thread, on
+vs off, with the melt result compared), and the time-to-solution rows
+(:mod:`sph_time_to_solution`). Holds the benchmark lock; writes
+``benchmarks/results/sph_throughput[_quick][_dam_break|_tts].json``.
 """
 
 from __future__ import annotations
