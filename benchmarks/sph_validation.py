@@ -27,6 +27,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 RESULTS = ROOT / "benchmarks" / "results"
 DATA = ROOT / ".." / "shared" / "data" / "sph"
 
@@ -40,7 +41,7 @@ def _plt():
     return plt
 
 
-def gaussian(dx: float) -> dict:
+def gaussian(dx: float, plot: bool = True) -> dict:
     from cgstore.sims.sph.phase import resting_state
     from cgstore.sims.sph.solver import Solver, SolverSettings
     from cgstore.sims.sph.state import WATER, Materials
@@ -74,6 +75,8 @@ def gaussian(dx: float) -> dict:
     s2 = s0**2 + 2 * a * sol.time
     ana = base + amp * (s0**2 / s2) * np.exp(-r2 / (2 * s2))
     err = float(np.abs(sol.state.temperature - ana).max() / amp)
+    if not plot:
+        return {"value": err, "steps": sol.step_count}
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5, 3.5))
     row = np.abs(x[:, 2] - g[len(g) // 2]) < dx / 2
@@ -163,26 +166,54 @@ def stefan(dx: float) -> dict:
     }
 
 
-def hydrostatic(dx: float) -> dict:
+#: Hydrostatic column: damped settling, then free, averaged over the last part (s).
+HYDRO_SETTLE_S, HYDRO_FREE_S, HYDRO_AVERAGE_S = 0.5, 0.2, 0.1
+#: Depth bins of the hydrostatic metric (m): the same physical points at every spacing.
+HYDRO_BIN_M = 0.01
+
+
+def hydrostatic_profile(dx: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Bin centres z (m), time-averaged SPH pressure and rho g (H - z) (Pa) of the column.
+
+    The lattice start carries no pressure, so the column first drops and rings
+    (acoustic period 4 H / c = 0.04 s) with an amplitude of the full
+    hydrostatic pressure, damped only by the artificial viscosity ~ h: measured
+    at a fixed time, the error grew as the spacing was refined. Here the column
+    settles first (damped pre-run of :data:`HYDRO_SETTLE_S`), runs free for
+    :data:`HYDRO_FREE_S` and the pressure is averaged over its last
+    :data:`HYDRO_AVERAGE_S` (several acoustic periods), in depth bins of
+    :data:`HYDRO_BIN_M` (the same physical points at every spacing).
+    """
     from cgstore.sims.sph.scene_library import water_column
     from cgstore.sims.sph.scenes import build_scene
     from cgstore.sims.sph.solver import Solver
 
     sc = water_column(dx)
+    c = float(sc["materials"]["sound_speed"])
+    dt = 0.4 * 2 * dx / c  # the acoustic limit at rest (the adaptive step it takes)
+    sc["solver"]["settle_steps"] = int(math.ceil(HYDRO_SETTLE_S / dt))
     b = build_scene(sc)
     sol = Solver(b.state, b.materials, b.settings)
-    while sol.time < 1.0:
-        sol.step()
-    sol.refresh()
+    nbin = int(round(0.2 / HYDRO_BIN_M))
+    zc = (np.arange(nbin) + 0.5) * HYDRO_BIN_M
+    acc, k = np.zeros(nbin), 0
     w = sol.state.phase == 1
-    z, p = sol.state.x[w, 2], sol.state.p[w]
-    zc = np.arange(dx / 2, 0.2, dx)
-    pm = np.array([p[np.abs(z - c) < dx / 2].mean() for c in zc])
-    ana = 1000 * 9.81 * (0.2 - zc)
-    deep = zc < 0.2 - 3 * dx
+    while sol.time < HYDRO_FREE_S:
+        sol.step()  # p of this step: the positions it started from
+        if sol.time > HYDRO_FREE_S - HYDRO_AVERAGE_S:
+            z, p = sol.state.x[w, 2], sol.state.p[w]
+            idx = np.clip((z / HYDRO_BIN_M).astype(int), 0, nbin - 1)
+            acc += np.bincount(idx, p, nbin) / np.maximum(np.bincount(idx, None, nbin), 1)
+            k += 1
+    return zc, acc / max(k, 1), 1000 * 9.81 * (0.2 - zc)
+
+
+def hydrostatic(dx: float) -> dict:
+    zc, pm, ana = hydrostatic_profile(dx)
+    deep = zc < 0.2 - 3 * HYDRO_BIN_M
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5, 3.5))
-    ax.plot(pm, zc, "o", label="SPH (layer mean)")
+    ax.plot(pm, zc, "o", label="SPH (bin mean, time average)")
     ax.plot(ana, zc, "-", label="rho g (H - z)")
     ax.set(xlabel="p (Pa)", ylabel="z (m)", title="Resting water column")
     ax.legend()
@@ -192,10 +223,9 @@ def hydrostatic(dx: float) -> dict:
     return {
         "case": "Hydrostatic column (2-D)",
         "resolution": f"dx={dx}",
-        "metric": "max layer abs(p - rho g d) / (rho g H)",
+        "metric": f"max {HYDRO_BIN_M * 100:g} cm bin abs(p - rho g d) / (rho g H)",
         "value": err,
         "tolerance": 0.06,
-        "steps": sol.step_count,
     }
 
 
@@ -204,7 +234,27 @@ def _csv(name):
     return np.array([[float(v) for v in ln.split(",")] for ln in rows[1:]])
 
 
-def dam(resolution: int) -> dict:
+def _experiments() -> tuple[np.ndarray, np.ndarray]:
+    """(T, Z) of Koshizuka & Oka (1996) and Martin & Moyce (1952)."""
+    return _csv("dambreak_koshizuka_oka_1996.csv"), _csv("dambreak_martin_moyce_1952.csv")
+
+
+def front_deviation(t: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Relative distance of fronts ``z`` (in L) at times ``t`` (in sqrt(L / 2g)) from the
+    band spanned by the two experiments (Martin & Moyce only where digitised); 0 inside."""
+    ko, mm = _experiments()
+    out = np.zeros(len(t))
+    for i, (ti, zi) in enumerate(zip(t, z, strict=True)):
+        refs = [np.interp(ti, ko[:, 0], ko[:, 1])]
+        if mm[0, 0] <= ti <= mm[-1, 0]:
+            refs.append(np.interp(ti, mm[:, 0], mm[:, 1]))
+        out[i] = max(zi / max(refs) - 1, 1 - zi / min(refs), 0.0)
+    return out
+
+
+def dam_front(resolution: int, t_end: float = 3.2) -> tuple[np.ndarray, np.ndarray, int]:
+    """Surge front Z = x / L against T = t sqrt(2 g / L) of the 2-D dam break (every 10
+    steps) and the steps taken; ``resolution`` particles across the column width L."""
     from cgstore.sims.sph.scenes import build_scene, dam_break
     from cgstore.sims.sph.solver import Solver
 
@@ -213,19 +263,19 @@ def dam(resolution: int) -> dict:
     sol = Solver(b.state, b.materials, b.settings)
     k = math.sqrt(2 * 9.81 / L)
     T, Z = [0.0], [1.0]
-    while sol.time * k < 3.2:
+    while sol.time * k < t_end:
         sol.step()
         if sol.step_count % 10 == 0:
             T.append(sol.time * k)
             Z.append(sol.state.x[sol.state.phase == 1, 0].max() / L)
-    ko, mm = _csv("dambreak_koshizuka_oka_1996.csv"), _csv("dambreak_martin_moyce_1952.csv")
-    devs = []  # deviation from the band spanned by the two digitisations
-    for t in np.r_[ko[ko[:, 0] > 0.3, 0], mm[mm[:, 0] < 3.2, 0]]:
-        refs = [np.interp(t, ko[:, 0], ko[:, 1])]
-        if mm[0, 0] <= t <= mm[-1, 0]:
-            refs.append(np.interp(t, mm[:, 0], mm[:, 1]))
-        z = np.interp(t, T, Z)
-        devs.append(max(z / max(refs) - 1, 1 - z / min(refs), 0.0))
+    return np.array(T), np.array(Z), sol.step_count
+
+
+def dam(resolution: int) -> dict:
+    T, Z, steps = dam_front(resolution)
+    ko, mm = _experiments()
+    ts = np.r_[ko[ko[:, 0] > 0.3, 0], mm[mm[:, 0] < 3.2, 0]]
+    devs = front_deviation(ts, np.interp(ts, T, Z))
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5, 3.5))
     ax.plot(T, Z, "-", label=f"cgstore WCSPH, {resolution} across")
@@ -248,7 +298,7 @@ def dam(resolution: int) -> dict:
         "value": float(np.max(devs)),
         "min_deviation": float(np.min(devs)),
         "tolerance": 0.15,
-        "steps": sol.step_count,
+        "steps": steps,
     }
 
 
@@ -259,17 +309,20 @@ def main(argv=None) -> int:
     RESULTS.mkdir(parents=True, exist_ok=True)
     q = args.quick
     rows = []
-    for fn, arg in (
-        (gaussian, 0.02 if q else 0.01),
-        (stefan, 1e-3 if q else 5e-4),
-        (hydrostatic, 0.01 if q else 0.005),
-        (dam, 20 if q else 40),
-    ):
-        t0 = time.perf_counter()
-        r = fn(arg)
-        r["wall_s"] = time.perf_counter() - t0
-        r["pass"] = bool(r["value"] <= r["tolerance"])
-        rows.append(r)
+    from _report import bench_lock
+
+    with bench_lock():  # its CPU use would disturb others' timings
+        for fn, arg in (
+            (gaussian, 0.02 if q else 0.01),
+            (stefan, 1e-3 if q else 5e-4),
+            (hydrostatic, 0.01 if q else 0.005),
+            (dam, 20 if q else 40),
+        ):
+            t0 = time.perf_counter()
+            r = fn(arg)
+            r["wall_s"] = time.perf_counter() - t0
+            r["pass"] = bool(r["value"] <= r["tolerance"])
+            rows.append(r)
     cols = ["case", "resolution", "metric", "value", "tolerance", "pass", "steps", "wall_s"]
 
     def fmt(v):
