@@ -25,9 +25,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from . import inplace, journal
 from .boundary import reading
 from .compression import DEFAULT_COMPRESSION, Compression, chunk_shape
 from .errors import ParameterError, SchemaError, StoreError, where
+from .inplace import pid_alive
+from .journal import fsync_directory as _fsync_directory
 from .schemas import KIND_ATTR, VERSION_ATTR, schema_of, validate
 
 if TYPE_CHECKING:
@@ -88,6 +91,7 @@ def open_h5(path: str | os.PathLike, mode: str = "r", **h5py_options: Any) -> h5
         raise StoreError(f"{path}: no such file")
     if path.is_dir():
         raise StoreError(f"{path}: is a directory, expected an HDF5 store file")
+    journal.recover(path)  # an in-place update killed half way is rolled back first
     if not is_hdf5(path):
         raise StoreError(
             f"{path}: not an HDF5 file (no HDF5 signature); is it a foreign format? "
@@ -118,13 +122,17 @@ class DatasetInfo:
 def list_datasets(path: str | os.PathLike | Any) -> list[DatasetInfo]:
     """Every group of ``path`` that carries a ``cgstore_kind`` attribute, in file order.
 
-    ``path`` may also be an open :class:`h5py.File` (e.g. on a file-like object).
+    Groups below a writer's hidden staging group (``/.cgstore-tmp-...``, see
+    :mod:`cgstore.formats.inplace`) are never listed. ``path`` may also be an
+    open :class:`h5py.File` (e.g. on a file-like object).
     """
     found: list[DatasetInfo] = []
     opened = contextlib.nullcontext(path) if hasattr(path, "visititems") else open_h5(path)
     with opened as f:
 
         def visit(name: str, obj: Any) -> None:
+            if inplace.is_hidden(name):  # a writer's staging group (being written, or left)
+                return
             if hasattr(obj, "keys") and KIND_ATTR in obj.attrs:
                 kind = obj.attrs[KIND_ATTR]
                 kind = kind.decode() if isinstance(kind, bytes) else str(kind)
@@ -199,16 +207,7 @@ def _check_target(path: Path, *, overwrite: bool) -> None:
 LEGACY_TEMP_MAX_AGE_S = 3600.0
 
 
-def _pid_alive(pid: int) -> bool:
-    if pid == os.getpid():
-        return True
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # alive, owned by someone else
-        return True
-    return True
+_pid_alive = pid_alive
 
 
 def remove_stale_temp_files(path: str | os.PathLike) -> list[Path]:
@@ -246,20 +245,6 @@ def remove_stale_temp_files(path: str | os.PathLike) -> list[Path]:
                 os.unlink(entry.path)
                 removed.append(Path(entry.path))
     return removed
-
-
-def _fsync_directory(directory: Path) -> None:
-    """Make a rename inside ``directory`` durable (a power loss keeps the new name)."""
-    try:
-        fd = os.open(directory if str(directory) else ".", os.O_RDONLY | os.O_DIRECTORY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
 
 
 @contextlib.contextmanager
@@ -430,6 +415,39 @@ class StoreWriter:
         self.path = path
         self._work_path = work_path or path
         self._libver = libver
+        #: In-place updates: the open h5py file, its staging group and what is staged there.
+        self._h5: h5py.File | None = None
+        self._staging: str | None = None
+        self._staged: list[inplace.Staged] = []
+        self._next_index = 0
+
+    def _staged_group(self, group: str, *, replace: bool) -> h5netcdf.Group:
+        """Create the group that will become ``group`` below the hidden staging group."""
+        assert self._h5 is not None
+        if inplace.is_hidden(group):
+            raise StoreError(
+                f"{where(self.path, group)}: names starting with {inplace.HIDDEN_PREFIX!r} "
+                "are reserved for cgstore's staging groups"
+            )
+        earlier = [s for s in self._staged if s.target == group]
+        if group in self._h5 or earlier:
+            if not replace:
+                raise StoreError(
+                    f"{where(self.path, group)}: group already exists; pass --force to "
+                    "replace it (other groups are kept)"
+                )
+            for item in earlier:  # written twice in one update: the last one wins
+                self._staged.remove(item)
+                del self._h5[item.new(self._staging or "")]
+        if self._staging is None:
+            self._staging = inplace.staging_name()
+        item = inplace.Staged(group, self._next_index)
+        self._next_index += 1
+        self._staged.append(item)
+        node = self._file
+        for part in item.new(self._staging).strip("/").split("/"):
+            node = node.groups[part] if part in node.groups else node.create_group(part)
+        return node
 
     def _delete_group(self, group: str) -> None:
         import h5py
@@ -447,6 +465,8 @@ class StoreWriter:
                 f"{self.path}: datasets live in groups, not at the root; "
                 "give a group such as 'btf/leather01'"
             )
+        if self._h5 is not None:
+            return self._staged_group(group, replace=replace)
         try:
             self._file[group]
         except KeyError:
@@ -706,18 +726,187 @@ def create(
         yield st
 
 
-@contextlib.contextmanager
-def update(path: str | os.PathLike, *, libver: Libver = None) -> Iterator[StoreWriter]:
-    """Add or replace datasets of an existing store atomically (works on a copy).
+#: How :func:`update` changes an existing store.
+UPDATE_METHODS = ("auto", "in_place", "copy")
 
-    ``libver``: format bounds of the objects written (see :func:`create`).
+
+#: How the in-place writer opens the store (tests replace it to kill the writer mid-write).
+_journaled_file = journal.JournaledFile
+
+
+@contextlib.contextmanager
+def _in_place(path: Path, fh: journal.JournaledFile) -> Iterator[StoreWriter]:
+    """A :class:`StoreWriter` on the journaled store ``fh``: stage, publish, commit.
+
+    On an exception the journal puts every byte back (the file is then
+    byte-identical to what it was); a kill leaves the journal for the next
+    reader or writer to do so (:func:`cgstore.formats.journal.recover`).
+    """
+    import h5netcdf
+    import h5py
+
+    committed = False
+    try:
+        h5 = h5py.File(fh, "r+")
+        try:
+            inplace.recover(h5, locked=True)
+            writer = StoreWriter(h5netcdf.File(h5, "a"), path)
+            writer._h5 = h5
+            yield writer
+            writer._file.close()  # the h5netcdf wrapper; the h5py file stays open
+            if writer._staging is not None:
+                h5.flush()
+                inplace._checkpoint("staged")
+                inplace.publish(h5, writer._staging, writer._staged)
+        finally:
+            h5.close()
+        fh.commit()
+        committed = True
+        inplace._checkpoint("committed")
+    finally:
+        fh.close()
+        if not committed:
+            journal.recover(path)
+
+
+def _choose_method(path: Path, method: str, libver: Libver) -> str:
+    """``"in_place"``, ``"copy"`` or ``"repack"`` for an update of the existing store ``path``."""
+    if method not in UPDATE_METHODS:
+        raise ParameterError(
+            f"{path}: method={method!r}; expected one of {', '.join(UPDATE_METHODS)}"
+        )
+    if method != "auto":
+        return method
+    if libver is not None or inplace.superblock_version(path) >= 3:
+        # an HDF5 1.10 superblock keeps an "open for writing" flag that a killed
+        # in-place writer would leave set (readers then refuse the file)
+        return "copy"
+    if inplace.needs_repack(inplace.storage_report(path)):
+        return "repack"
+    return "in_place"
+
+
+@contextlib.contextmanager
+def update(
+    path: str | os.PathLike, *, libver: Libver = None, method: str = "auto"
+) -> Iterator[StoreWriter]:
+    """Add or replace datasets of an existing store; O(the datasets written) by default.
+
+    Parameters
+    ----------
+    path
+        Store file (created if missing).
+    libver
+        Format bounds of the objects written (see :func:`create`); given, the
+        update works on a copy.
+    method
+        ``"auto"`` (default): in place for stores in the default (HDF5 1.8)
+        format, on a copy for HDF5 1.10 (SWMR) stores, and a compact copy
+        (:func:`repack`) when more than
+        :data:`~cgstore.formats.inplace.REPACK_WASTE_FRACTION` of the file is
+        space freed by replaced groups. ``"in_place"``: new groups are staged
+        under a hidden group and their links moved to the final names at the
+        end (:mod:`cgstore.formats.inplace`); a kill leaves every other group
+        byte-identical. ``"copy"``: work on a copy renamed into place at the
+        end; a kill leaves the whole file byte-identical, at the cost of
+        copying it.
+
+    While an HDF5 reader holds the file open (its lock), an in-place update
+    falls back to a copy, holding a shared lock so no writer starts during
+    it; while another writer holds it, a :class:`StoreError` says so.
+
+    Examples
+    --------
+    >>> import numpy as np, tempfile, os
+    >>> from cgstore.formats.schemas import btf
+    >>> ds = btf.from_numpy(np.ones((2, 2, 3, 4, 4), np.float32), [0, 1], [0, 0], [0, 1], [0, 0])
+    >>> path = os.path.join(tempfile.mkdtemp(), "s.h5")
+    >>> write_dataset(path, "btf/a", ds)
+    '/btf/a'
+    >>> with update(path) as st:
+    ...     st.write_dataset("btf/b", ds)
+    >>> [d.group for d in list_datasets(path)]
+    ['/btf/a', '/btf/b']
     """
     path = Path(path)
-    if path.exists():
-        open_h5(path).close()  # refuse a damaged or foreign file before copying it
-    mode = "a" if path.exists() else "w"
-    with atomic_file(path, copy_existing=True) as tmp, _writer(tmp, path, mode, libver) as st:
-        yield st
+    if not path.exists():
+        with atomic_file(path) as tmp, _writer(tmp, path, "w", libver) as st:
+            yield st
+        return
+    open_h5(path).close()  # refuse a damaged, foreign or write-locked file first
+    chosen = _choose_method(path, method, libver)
+    if chosen == "in_place":
+        try:
+            fh = _journaled_file(path)
+        except BlockingIOError:
+            chosen = "copy"  # readers hold the file: work on a copy beside it
+        except OSError as exc:
+            raise StoreError(f"{path}: cannot be opened for writing ({exc})") from None
+        else:
+            with _in_place(path, fh) as st:
+                yield st
+            return
+    with inplace.shared_lock(path) as got:
+        if not got:
+            raise StoreError(f"{path}: is locked by another writer; retry when it is done")
+        with atomic_file(path, copy_existing=chosen == "copy") as tmp:
+            if chosen == "repack":
+                _repack_into(path, tmp)
+            _recover_copy(tmp)
+            with _writer(tmp, path, "a", libver) as st:
+                yield st
+
+
+def _recover_copy(work_path: Path) -> None:
+    """Clean the staging groups of dead in-place writers in a copy of the store.
+
+    The copy is made under a shared lock of the store, which no in-place
+    writer can hold at the same time: every staging group in it is stale.
+    """
+    import h5py
+
+    with h5py.File(work_path, "r") as f:
+        stale = inplace.stale_staging_groups(f, locked=True)
+    if stale:
+        with h5py.File(work_path, "r+") as f:
+            inplace.recover(f, locked=True)
+
+
+def _repack_into(path: Path, work_path: Path) -> None:
+    import h5py
+
+    with h5py.File(path, "r") as src, h5py.File(work_path, "w", track_order=True) as dst:
+        inplace.copy_visible(src, dst)
+
+
+def repack(path: str | os.PathLike) -> tuple[inplace.StorageReport, inplace.StorageReport]:
+    """Rewrite ``path`` compactly (atomically): the space of replaced groups is returned.
+
+    Every visible group is copied as stored (no recompression); staging
+    groups of killed writers are dropped. Returns the storage report before
+    and after.
+
+    Examples
+    --------
+    >>> import numpy as np, tempfile, os
+    >>> from cgstore.formats.schemas import btf
+    >>> ds = btf.from_numpy(np.ones((2, 2, 3, 8, 8), np.float32), [0, 1], [0, 0], [0, 1], [0, 0])
+    >>> path = os.path.join(tempfile.mkdtemp(), "s.h5")
+    >>> for _ in range(3):
+    ...     _ = write_dataset(path, "btf/a", ds, if_exists="replace_group")
+    >>> before, after = repack(path)
+    >>> after.file_bytes < before.file_bytes
+    True
+    """
+    path = Path(path)
+    open_h5(path).close()
+    before = inplace.storage_report(path)
+    with inplace.shared_lock(path) as got:
+        if not got:
+            raise StoreError(f"{path}: is locked by another writer; retry when it is done")
+        with atomic_file(path, overwrite=True) as tmp:
+            _repack_into(path, tmp)
+    return before, inplace.storage_report(path)
 
 
 @contextlib.contextmanager

@@ -39,20 +39,23 @@ def _wait_for(path, proc):
         time.sleep(0.01)
 
 
+def _stuck_convert(source, target, ready):
+    return subprocess.Popen(
+        [sys.executable, "-c", _STUCK_CONVERT, str(source), str(target), str(ready)]
+    )
+
+
 def test_kill_9_mid_convert_keeps_the_old_file_and_the_next_write_cleans_up(
     tmp_path, sample_datasets
 ):
+    """Into a new file: the killed convert's temporary file goes on the next write."""
     from cgstore.formats.samples import sample_btf
 
     sample_store = tmp_path / "source.h5"
     store.write_datasets(sample_store, {"btf/s": sample_btf(n_dirs=4, size=16)})
     target = tmp_path / "target.h5"
-    store.write_datasets(target, {"btf/old": sample_datasets["btf/sample"]})
-    before = target.read_bytes()
     ready = tmp_path / "ready"
-    proc = subprocess.Popen(
-        [sys.executable, "-c", _STUCK_CONVERT, str(sample_store), str(target), str(ready)]
-    )
+    proc = _stuck_convert(sample_store, target, ready)
     try:
         _wait_for(ready, proc)
         (leftover,) = _temps(tmp_path)
@@ -61,7 +64,7 @@ def test_kill_9_mid_convert_keeps_the_old_file_and_the_next_write_cleans_up(
     finally:
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(60)
-    assert target.read_bytes() == before  # the old file, byte for byte
+    assert not target.exists()  # nothing published
     assert _temps(tmp_path) == [leftover]  # ... and the killed writer's leftover
 
     unrelated = tmp_path / ".other.h5.12345-0123abcd.tmp"
@@ -71,6 +74,33 @@ def test_kill_9_mid_convert_keeps_the_old_file_and_the_next_write_cleans_up(
     )
     assert _temps(tmp_path) == [unrelated]  # only the target's stale file went
     assert [d.group for d in store.list_datasets(target)] == ["/btf/new"]
+
+
+def test_kill_9_mid_convert_into_a_store_is_rolled_back_by_the_next_reader(
+    tmp_path, sample_datasets
+):
+    """Into an existing store (in place, journaled): the next reader restores the old file."""
+    from cgstore.formats import journal
+    from cgstore.formats.samples import sample_btf
+
+    sample_store = tmp_path / "source.h5"
+    store.write_datasets(sample_store, {"btf/s": sample_btf(n_dirs=4, size=16)})
+    target = tmp_path / "target.h5"
+    store.write_datasets(target, {"btf/old": sample_datasets["btf/sample"]})
+    before = target.read_bytes()
+    ready = tmp_path / "ready"
+    proc = _stuck_convert(sample_store, target, ready)
+    try:
+        _wait_for(ready, proc)
+        assert journal.journal_path(target).exists()
+        assert target.stat().st_size > len(before)  # the first block is in the store
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(60)
+    assert _temps(tmp_path) == []  # no copy of the store was made
+    assert [d.group for d in store.list_datasets(target)] == ["/btf/old"]  # rolls back
+    assert target.read_bytes() == before  # the old file, byte for byte
+    assert not journal.journal_path(target).exists()
 
 
 def test_a_live_writers_temporary_file_is_kept(tmp_path, sample_datasets):
