@@ -421,6 +421,11 @@ class StoreWriter:
         self._staged: list[inplace.Staged] = []
         self._next_index = 0
 
+    def _flush(self) -> None:
+        """Write everything to the file (h5netcdf's ``flush`` does not flush HDF5's caches)."""
+        self._file.flush()
+        self._file._h5file.flush()
+
     def _staged_group(self, group: str, *, replace: bool) -> h5netcdf.Group:
         """Create the group that will become ``group`` below the hidden staging group."""
         assert self._h5 is not None
@@ -607,7 +612,7 @@ class StoreWriter:
                 f"to {length}; expected 0 <= length <= {n_old}"
             )
         g.resize_dimension(dim, int(length))
-        self._file.flush()
+        self._flush()
         return int(length)
 
     def _unlimited_group(self, group: str, dim: str) -> h5netcdf.Group:
@@ -668,7 +673,7 @@ class StoreWriter:
             sl = [slice(None)] * arr.ndim
             sl[axis] = slice(n_old, n_new)
             g.variables[name][tuple(sl)] = arr
-        self._file.flush()
+        self._flush()
         return n_new
 
 
