@@ -299,15 +299,44 @@ def needs_repack(report: StorageReport) -> bool:
     )
 
 
+def _scale_names(src: Any) -> dict[str, list[list[str]]]:
+    """``{dataset path: [[scale path, ...] per dimension]}`` of every dataset of ``src``."""
+    import h5py
+
+    found: dict[str, list[list[str]]] = {}
+
+    def visit(name: str, obj: Any) -> None:
+        if isinstance(obj, h5py.Dataset) and "DIMENSION_LIST" in obj.attrs:
+            found["/" + name] = [
+                [src[ref].name for ref in refs] for refs in obj.attrs["DIMENSION_LIST"]
+            ]
+
+    src.visititems(visit)
+    return found
+
+
 def copy_visible(src: Any, dst: Any, skip: Callable[[str], bool] = is_hidden) -> None:
     """Copy root attributes and every root member of ``src`` not hidden into ``dst`` (h5py files).
 
     ``H5Ocopy`` copies each member with its chunks as stored (no
-    recompression) and rewrites the object references inside the copied
-    tree, so dimension scales stay attached.
+    recompression) but not the object references of the dimension-scale
+    attributes (``DIMENSION_LIST``, ``REFERENCE_LIST``): they still hold
+    addresses in ``src``, so every scale is attached again by name.
     """
     for key, value in src.attrs.items():
         dst.attrs[key] = value
+    scales = {k: v for k, v in _scale_names(src).items() if not skip(k)}
     for name in src:
         if not skip(name):
             src.copy(src[name], dst, name=name)
+    for path, per_dim in scales.items():
+        for names in per_dim:
+            for scale in names:
+                if "REFERENCE_LIST" in dst[scale].attrs:
+                    del dst[scale].attrs["REFERENCE_LIST"]
+        del dst[path].attrs["DIMENSION_LIST"]
+    for path, per_dim in scales.items():
+        dset = dst[path]
+        for axis, names in enumerate(per_dim):
+            for scale in names:
+                dset.dims[axis].attach_scale(dst[scale])

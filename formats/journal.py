@@ -33,6 +33,7 @@ import zlib
 from pathlib import Path
 
 from .errors import StoreError
+from .inplace import pid_alive
 
 MAGIC = b"CGJRNL01"
 _HEADER = struct.Struct("<8sqqqq")  # magic, pid, old size, st_dev, st_ino
@@ -172,9 +173,10 @@ def recover(path: str | os.PathLike, *, wait_s: float = 5.0) -> bool:
     """Roll back the update a killed writer left in ``path``; whether one was rolled back.
 
     The store's exclusive lock is taken first: a writer holds it for its
-    whole update, so a journal found under the lock is a dead writer's. While
-    other processes hold the file, this retries for ``wait_s`` (another
-    reader may be rolling it back), then gives up. A journal that belongs to
+    whole update, so a journal found under the lock is a dead writer's. When
+    the lock is held and the journal's writer runs, its update is in
+    progress and nothing is done; when readers hold it, this retries for
+    ``wait_s`` (one of them may be rolling it back), then gives up. A journal that belongs to
     another file (the store was replaced as a whole since) is deleted.
 
     Raises
@@ -205,6 +207,8 @@ def recover(path: str | os.PathLike, *, wait_s: float = 5.0) -> bool:
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError:
+                if _writer_alive(jpath):  # a live update holds the file: not ours to undo
+                    return False
                 if time.monotonic() > deadline:
                     raise StoreError(
                         f"{path}: an update was killed half way; it is rolled back when no "
@@ -215,6 +219,19 @@ def recover(path: str | os.PathLike, *, wait_s: float = 5.0) -> bool:
             return _roll_back_locked(path, fd, jpath)
         finally:
             os.close(fd)
+
+
+def _writer_alive(jpath: Path) -> bool:
+    """Whether the process that wrote journal ``jpath`` still runs."""
+    try:
+        with open(jpath, "rb") as fh:
+            head = fh.read(_HEADER.size)
+    except OSError:
+        return False
+    if len(head) < _HEADER.size:
+        return False
+    magic, pid = _HEADER.unpack(head)[:2]
+    return magic == MAGIC and pid_alive(pid)
 
 
 def _roll_back_locked(path: Path, fd: int, jpath: Path) -> bool:

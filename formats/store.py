@@ -854,7 +854,7 @@ def update(
     with inplace.shared_lock(path) as got:
         if not got:
             raise StoreError(f"{path}: is locked by another writer; retry when it is done")
-        with atomic_file(path, copy_existing=chosen == "copy") as tmp:
+        with atomic_file(path, overwrite=True, copy_existing=chosen == "copy") as tmp:
             if chosen == "repack":
                 _repack_into(path, tmp)
             _recover_copy(tmp)

@@ -3,7 +3,8 @@
 A snapshot holds, per HDF5 object below a group, its kind, attributes (object
 references resolved to object names), dtype, shape, chunking, filters, values
 and, for chunked datasets, the stored bytes of every chunk as HDF5 returns
-them (``read_direct_chunk``: the compressed bytes, not decoded values).
+them (``read_direct_chunk``: the compressed bytes, not decoded values; for
+variable-length strings, whose chunks hold heap addresses, the values only).
 """
 
 from __future__ import annotations
@@ -28,7 +29,8 @@ def _attr(f: h5py.File, key: str, value) -> object:
 
 
 def _chunks(dset: h5py.Dataset) -> list[tuple[tuple[int, ...], int, bytes]]:
-    if dset.chunks is None:
+    # variable-length strings: chunks hold global-heap addresses, not text (values compared)
+    if dset.chunks is None or dset.dtype.kind == "O":
         return []
     out = []
     for i in range(dset.id.get_num_chunks()):

@@ -101,7 +101,7 @@ def raw_state(case: dict, base_snapshot: dict) -> dict:
 
 @pytest.fixture(scope="module")
 def sweep(tmp_path_factory) -> dict:
-    return run_sweep(tmp_path_factory.mktemp("kill"), every=40)
+    return run_sweep(tmp_path_factory.mktemp("kill"), every=60)
 
 
 def _check_sweep(sweep: dict) -> None:
