@@ -25,7 +25,6 @@ ignored: its overwrite had not started.
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import io
 import os
 import struct
@@ -64,6 +63,8 @@ class JournaledFile(io.FileIO):
     """
 
     def __init__(self, path: str | os.PathLike, *, durable: bool = True) -> None:
+        import fcntl  # POSIX only, like HDF5's own file locks
+
         super().__init__(os.fspath(path), "r+")
         try:
             fcntl.flock(self.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -193,6 +194,8 @@ def recover(path: str | os.PathLike, *, wait_s: float = 5.0) -> bool:
     while True:
         if not jpath.exists():
             return False
+        import fcntl
+
         try:
             fd = os.open(path, os.O_RDWR)
         except FileNotFoundError:

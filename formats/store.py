@@ -782,6 +782,8 @@ def _choose_method(path: Path, method: str, libver: Libver) -> str:
         )
     if method != "auto":
         return method
+    if os.name != "posix":  # the journal and the locks are flock-based
+        return "copy"
     if libver is not None or inplace.superblock_version(path) >= 3:
         # an HDF5 1.10 superblock keeps an "open for writing" flag that a killed
         # in-place writer would leave set (readers then refuse the file)
