@@ -111,6 +111,24 @@ def _ensure_parents(f: Any, target: str) -> None:
         node = node[part] if part in node else node.create_group(part, track_order=True)
 
 
+def hold_metadata(f: Any) -> None:
+    """Keep HDF5's changed metadata in memory until the next explicit flush of ``f``.
+
+    HDF5's metadata cache writes entries out whenever it evicts them, in no
+    particular order: a link from the root to the staging group can reach
+    the disk long before the staging group itself. With evictions off, the
+    old file's metadata on disk stays as it was while new groups are staged
+    (only their raw chunks, past the old end, are written), and changes reach
+    the disk together at the flushes of :func:`publish`.
+    """
+    config = f.id.get_mdc_config()
+    config.incr_mode = 0  # H5C_incr__off: evictions can only be disabled with a fixed size
+    config.flash_incr_mode = 0
+    config.decr_mode = 0
+    config.evictions_enabled = False
+    f.id.set_mdc_config(config)
+
+
 def publish(f: Any, staging: str, items: list[Staged]) -> None:
     """Move every staged group to its target, then delete the staging group.
 

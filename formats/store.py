@@ -754,6 +754,7 @@ def _in_place(path: Path, fh: journal.JournaledFile) -> Iterator[StoreWriter]:
     try:
         h5 = h5py.File(fh, "r+")
         try:
+            inplace.hold_metadata(h5)
             inplace.recover(h5, locked=True)
             writer = StoreWriter(h5netcdf.File(h5, "a"), path)
             writer._h5 = h5
