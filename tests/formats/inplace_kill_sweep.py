@@ -13,10 +13,11 @@ write, so a killed ``pwrite`` can stop there, never inside a page). Then one
 child per named point of :mod:`cgstore.formats.inplace` dies there.
 ``OUT_DIR/cases.json`` lists every case file. The journal is not fsynced
 (``durable=False``): that orders writes for a power loss, which a kill is not.
-With ``EVERY`` > 1, writes before the publishing phase (the named point
-``"staged"``: every new object is written, no link to it yet) are sampled
-every ``EVERY``-th (the first and last always); the publishing phase is
-always swept write by write.
+With ``EVERY`` > 1, the writes that only add bytes past the old end of the
+file before the named point ``"staged"`` (the new groups written below the
+staging group and flushed, none published) are sampled every ``EVERY``-th;
+every write that overwrites bytes of the old file, and every write from
+``"staged"`` on (the publishing), is always swept.
 """
 
 from __future__ import annotations
@@ -140,7 +141,11 @@ def main(base: str, out_dir: str, scenario: str, every: str = "1") -> None:
     writes, marks = dry_run["writes"], dry_run["marks"]
     n_writes, staged = len(writes), dry_run["marks"]["staged"]
     step = max(1, int(every))
-    keep = {k for k in range(1, n_writes + 1) if k > staged or k % step == 0 or k in (1, staged)}
+    keep = {
+        k
+        for k, (_at, _size, overwrites) in enumerate(writes, 1)
+        if overwrites or k >= staged or k % step == 0 or k == 1
+    }
     cases = []
     # a write within one page cannot be torn: killed, it is either done or not
     jobs = []

@@ -11,9 +11,9 @@ it; a kill after the commit leaves the new groups, readable by all of them.
 What the killed files look like *before* the roll-back is measured, not
 assumed: :func:`raw_state` reports it (README quotes the sweep).
 
-By default the writes that stage the new groups are sampled (the publishing
-writes, which touch existing metadata, are all swept); ``pytest -m fuzz`` sweeps
-every write.
+By default the writes that only add bytes past the old end of the file are
+sampled (every write that overwrites old bytes, and every publishing write, is
+swept); ``pytest -m fuzz`` sweeps every write.
 """
 
 from __future__ import annotations
