@@ -591,7 +591,10 @@ class StoreWriter:
                 if var.ndim == 0:
                     h5var[...] = np.asarray(data)
                 else:
-                    _write_array(h5var, data, cshape, bar, (source, name))
+                    # fixed-size variables straight to h5py: h5netcdf's __setitem__ only adds
+                    # the resizing of unlimited dimensions (and ~2 ms of Python per call)
+                    target = h5var if set(vdims) & unlimited else h5var._h5ds
+                    _write_array(target, data, cshape, bar, (source, name))
             for key, value in ds.attrs.items():
                 _check_text(value, f"{where(self.path, group)}: attribute {key!r}", source)
                 g.attrs[key] = value
