@@ -5,11 +5,16 @@ h5netcdf), so ``ncdump``, netCDF4-python, ``xarray.open_dataset(...,
 engine="h5netcdf")`` and our own ``engine="cgstore"`` open the files unchanged.
 
 Writes are atomic: :func:`create` writes to a temporary file beside the target
-and renames it into place only when everything is written; :func:`update`
-does the same on a copy of an existing store. An exception (or a kill) half
-way leaves the previous file byte-identical. :func:`append` is the one
-in-place mode, for simulations that stream frames into a store: each append
-is flushed, so a killed run loses at most the frame being written.
+and renames it into place only when everything is written. :func:`update`
+adds or replaces groups of an existing store in place, at the cost of what it
+writes: new groups are staged under a hidden group and published by moving
+links (:mod:`cgstore.formats.inplace`), every overwritten byte of the old
+file is journaled first (:mod:`cgstore.formats.journal`), and a killed update
+is rolled back byte for byte by the next reader or writer (:func:`open_h5`);
+HDF5 1.10 (SWMR) stores, and stores other processes hold open, are updated on
+a copy. An exception (or a kill) half way leaves the previous file
+byte-identical. :func:`append` streams frames into a store in place: each
+append is flushed, so a killed run loses at most the frame being written.
 """
 
 from __future__ import annotations
@@ -963,8 +968,9 @@ def write_datasets(
 ) -> list[str]:
     """Write ``{group: dataset}`` into a new or existing store, atomically.
 
-    The one way cgstore writes datasets: the file is written beside the
-    target and renamed into place when every group is written, so a failure
+    The one way cgstore writes datasets: a new file is written beside the
+    target and renamed into place when every group is written; groups of an
+    existing store are added in place (:func:`update`). Either way a failure
     (or a kill) leaves the previous file byte-identical.
 
     Parameters
