@@ -141,6 +141,12 @@ class JournaledFile(io.FileIO):
         self._journal_path.unlink(missing_ok=True)
         fsync_directory(self._journal_path.parent)
 
+    def roll_back(self) -> None:
+        """Undo this update now, still holding the lock: the file is the old one again."""
+        self._journal.flush()
+        self._journal.close()
+        _roll_back_locked(self.store_path, self.fileno(), self._journal_path)
+
     def close(self) -> None:
         if not self._journal.closed:
             self._journal.close()

@@ -778,9 +778,12 @@ def _in_place(path: Path, fh: journal.JournaledFile) -> Iterator[StoreWriter]:
         committed = True
         inplace._checkpoint("committed")
     finally:
+        if not committed:
+            with contextlib.suppress(OSError):
+                fh.roll_back()
         fh.close()
         if not committed:
-            journal.recover(path)
+            journal.recover(path)  # if the roll-back above failed half way
 
 
 def _choose_method(path: Path, method: str, libver: Libver) -> str:

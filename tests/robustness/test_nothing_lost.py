@@ -20,6 +20,7 @@ from cgstore.formats import convert, store
 real = store._write_array
 def first_block_then_wait(target, data, chunks, progress, source=("?", "?")):
     real(target, data[tuple(slice(0, c) for c in chunks)], chunks, progress, source)
+    getattr(target, "_h5ds", target).file.flush()  # the block (and metadata) reach the file
     Path(sys.argv[3]).touch()
     while True:
         time.sleep(1)
