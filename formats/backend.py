@@ -20,7 +20,7 @@ from __future__ import annotations
 import contextlib
 import importlib
 import os
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -28,6 +28,7 @@ import numpy as np
 from xarray.backends import BackendEntrypoint
 
 from .errors import StoreError
+from .storage import is_zarr
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -44,58 +45,23 @@ RESERVED_ATTRS = frozenset(
 
 
 def _is_url(obj: Any) -> bool:
-    return isinstance(obj, str) and "://" in obj and not obj.startswith("file://")
+    from .storage import is_url
+
+    return is_url(obj)
 
 
-def _source(filename_or_obj: Any) -> tuple[Any, str]:
-    """What h5py/h5netcdf open (a path or a file-like object) and its name for messages.
+def _source(filename_or_obj: Any, storage_options: dict[str, Any] | None = None) -> tuple[Any, str]:
+    """What h5py/h5netcdf open and its name (see :func:`cgstore.formats.storage.hdf5_source`)."""
+    from .storage import hdf5_source
 
-    Paths open as files; fsspec URLs (``http://``, ``s3://``, ...) open as
-    fsspec file objects, read lazily by byte ranges; file-like objects (with
-    ``read`` and ``seek``, e.g. :class:`io.BytesIO`) are read as they are.
-    """
-    if _is_url(filename_or_obj):
-        try:
-            import fsspec
-        except ImportError:
-            raise StoreError(
-                f"{filename_or_obj}: opening URLs needs fsspec (pip install fsspec aiohttp)"
-            ) from None
-        try:
-            return fsspec.open(filename_or_obj, mode="rb").open(), filename_or_obj
-        except (OSError, ValueError, ImportError) as exc:
-            raise StoreError(f"{filename_or_obj}: cannot be opened ({exc})") from None
-    if isinstance(filename_or_obj, str | os.PathLike):
-        text = os.fspath(filename_or_obj)
-        path = Path(text.removeprefix("file://"))
-        return path, str(path)
-    if hasattr(filename_or_obj, "read") and hasattr(filename_or_obj, "seek"):
-        return filename_or_obj, str(
-            getattr(filename_or_obj, "name", type(filename_or_obj).__name__)
-        )
-    raise StoreError(
-        "engine='cgstore' opens a path, an fsspec URL or a file-like object; got "
-        f"{type(filename_or_obj).__name__}"
-    )
+    return hdf5_source(filename_or_obj, storage_options)
 
 
-@contextlib.contextmanager
-def _h5(source: Any, label: str) -> Iterator[Any]:
+def _h5(source: Any, label: str) -> contextlib.AbstractContextManager[Any]:
     """``source`` (see :func:`_source`) open in h5py, failures as :class:`StoreError`."""
-    from .store import open_h5
+    from .storage import open_hdf5
 
-    if isinstance(source, Path):
-        with open_h5(source) as f:
-            yield f
-        return
-    import h5py
-
-    try:
-        f = h5py.File(source, "r")
-    except OSError as exc:
-        raise StoreError(f"{label}: cannot be opened as HDF5 ({exc})") from None
-    with f:
-        yield f
+    return open_hdf5(source, label)
 
 
 def _float16_of_bits(bits: Any) -> np.ndarray:
@@ -141,8 +107,6 @@ def open_group(
     import xarray as xr
 
     from .h5_safety import check_self_contained
-    from .schemas import schema_of
-    from .schemas import validate as validate_schema
 
     label = label or str(path)
     kind = None
@@ -164,6 +128,14 @@ def open_group(
         )
     except OSError as exc:
         raise StoreError(f"{label}:{group}: cannot be read ({exc})") from None
+    return finish_open(ds, label, group, validate=validate, decode=decode)
+
+
+def finish_open(ds: Any, label: str, group: str, *, validate: bool, decode: bool) -> xr.Dataset:
+    """The part of opening shared by HDF5 and Zarr: float16 bits, schema check, decoder."""
+    from .schemas import schema_of
+    from .schemas import validate as validate_schema
+
     ds = decode_half(ds)
     if validate:
         schema = schema_of(ds, file=label, group=group)
@@ -212,6 +184,7 @@ class CgstoreBackendEntrypoint(BackendEntrypoint):
         "validate",
         "decode",
         "allow_external",
+        "storage_options",
     )
     supports_groups = True
 
@@ -222,6 +195,14 @@ class CgstoreBackendEntrypoint(BackendEntrypoint):
         from .store import is_hdf5
 
         path = Path(filename_or_obj)
+        if (path / "zarr.json").is_file():
+            from .zarr_read import check_root
+
+            try:
+                check_root(path)
+            except Exception:  # noqa: BLE001 - not ours, then
+                return False
+            return True
         if not path.is_file() or not is_hdf5(path):
             return False
         import h5py
@@ -241,10 +222,20 @@ class CgstoreBackendEntrypoint(BackendEntrypoint):
         validate: bool = True,
         decode: bool = True,
         allow_external: bool = False,
+        storage_options: dict[str, Any] | None = None,
     ) -> xr.Dataset:
         from .store import resolve_group
 
-        source, label = _source(filename_or_obj)
+        if is_zarr(filename_or_obj, storage_options):
+            return open_zarr_group(
+                filename_or_obj,
+                group,
+                drop_variables=drop_variables,
+                validate=validate,
+                decode=decode,
+                storage_options=storage_options,
+            )
+        source, label = _source(filename_or_obj, storage_options)
         with _h5(source, label) as f:
             group = resolve_group(f if not isinstance(source, Path) else source, group)
         return open_group(
@@ -265,12 +256,21 @@ class CgstoreBackendEntrypoint(BackendEntrypoint):
         validate: bool = True,
         decode: bool = True,
         allow_external: bool = False,
+        storage_options: dict[str, Any] | None = None,
     ) -> dict[str, Any]:
         import xarray as xr
 
         from .store import list_datasets
 
-        source, label = _source(filename_or_obj)
+        if is_zarr(filename_or_obj, storage_options):
+            return zarr_groups_as_dict(
+                filename_or_obj,
+                drop_variables=drop_variables,
+                validate=validate,
+                decode=decode,
+                storage_options=storage_options,
+            )
+        source, label = _source(filename_or_obj, storage_options)
         with _h5(source, label) as f:
             root_attrs = {
                 k: (v.decode() if isinstance(v, bytes) else v)
@@ -297,3 +297,48 @@ class CgstoreBackendEntrypoint(BackendEntrypoint):
         from xarray import DataTree
 
         return DataTree.from_dict(self.open_groups_as_dict(filename_or_obj, **kwargs))
+
+
+def open_zarr_group(
+    target: Any,
+    group: str | None,
+    *,
+    drop_variables: str | Iterable[str] | None = None,
+    validate: bool = True,
+    decode: bool = True,
+    storage_options: dict[str, Any] | None = None,
+) -> xr.Dataset:
+    """``group`` of a cgstore Zarr store (path or URL), validated and decoded like HDF5."""
+    from . import zarr_read
+    from .storage import StoreURL, is_url, options_of
+
+    options = options_of(target, storage_options)
+    if is_url(target):
+        target = StoreURL(str(target), options)
+    from .store import resolve_group
+
+    group = resolve_group(target, group)
+    kind = next(i.kind for i in zarr_read.list_datasets(target, options) if i.group == group)
+    ds = zarr_read.open_dataset(
+        target,
+        group,
+        storage_options=options,
+        drop_variables=drop_variables,
+        chunks={} if decode and kind in DECODERS else None,
+    )
+    return finish_open(ds, str(target), group, validate=validate, decode=decode)
+
+
+def zarr_groups_as_dict(target: Any, **kwargs: Any) -> dict[str, Any]:
+    """Every dataset of a cgstore Zarr store, keyed by group (``"/"``: root attributes)."""
+    import xarray as xr
+
+    from . import zarr_read
+    from .storage import options_of
+
+    options = options_of(target, kwargs.pop("storage_options", None))
+    root = zarr_read.check_root(target, options)
+    groups: dict[str, Any] = {"/": xr.Dataset(attrs=dict(root))}
+    for info in zarr_read.list_datasets(target, options):
+        groups[info.group] = open_zarr_group(target, info.group, storage_options=options, **kwargs)
+    return groups

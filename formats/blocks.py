@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import SchemaError, StoreError, where
+from .errors import SchemaError, where
 
 #: Default upper bound of one block, bytes.
 DEFAULT_BLOCK_BYTES = 64 * 2**20
@@ -119,15 +119,11 @@ def iter_blocks(
     >>> [(b.start, b.stop) for b in iter_blocks(p, "btf/a", "reflectance", "y", length=3)]
     [(0, 3), (3, 6), (6, 8)]
     """
-    from .store import is_half_bits, open_h5
+    from .storage import open_variable
+    from .store import is_half_bits
 
     group = "/" + group.strip("/")
-    with open_h5(path) as f:
-        try:
-            dset = f[group][variable]
-        except KeyError:
-            raise StoreError(f"{where(path, group, variable)}: no such variable") from None
-        dims = _dim_names(dset)
+    with open_variable(path, group, variable) as (dset, dims):  # HDF5 or Zarr, path or URL
         if dim not in dims:
             raise SchemaError(
                 f"{where(path, group, variable)}: has dims ({', '.join(dims)}), not {dim!r}"
@@ -177,16 +173,12 @@ def _dim_names(dset: Any) -> list[str]:
 
 def variable_info(path: str | os.PathLike, group: str, variable: str) -> dict[str, Any]:
     """Dims, shape, dtype (float16 for float16 bits) and chunks of a stored variable."""
-    from .store import is_half_bits, open_h5
+    from .storage import open_variable
+    from .store import is_half_bits
 
-    group = "/" + group.strip("/")
-    with open_h5(path) as f:
-        try:
-            dset = f[group][variable]
-        except KeyError:
-            raise StoreError(f"{where(path, group, variable)}: no such variable") from None
+    with open_variable(path, group, variable) as (dset, dims):  # HDF5 or Zarr, path or URL
         return {
-            "dims": tuple(_dim_names(dset)),
+            "dims": tuple(dims),
             "shape": tuple(dset.shape),
             "dtype": np.dtype(np.float16) if is_half_bits(dset.dtype, dset.attrs) else dset.dtype,
             "chunks": dset.chunks,

@@ -53,6 +53,16 @@ def _check_chunk_dims(chunks: dict[str, int], datasets: dict[str, Any]) -> None:
         )
 
 
+def _target_exists(target: Any) -> bool:
+    from .storage import is_url
+
+    if not is_url(target):
+        return Path(target).exists()
+    from .zarr_store import _existing
+
+    return _existing(target, None) != "none"
+
+
 def convert(
     source: str | os.PathLike,
     target: str | os.PathLike,
@@ -89,12 +99,20 @@ def convert(
     dict
         ``{"format": name, "groups": [...]}`` of what was written.
     """
-    source, target = Path(source), Path(target)
-    if target.exists() and not overwrite:
+    from .storage import is_url, store_format
+
+    source = source if is_url(source) else Path(source)
+    target = target if is_url(target) else Path(target)
+    if not overwrite and _target_exists(target):
         raise StoreError(f"{target}: already exists; pass --force to replace it")
-    if not source.exists():
+    if isinstance(source, Path) and not source.exists():
         raise FormatError(f"{source}: no such file or directory")
-    in_fmt = registry.get(from_format) if from_format else registry.detect(source)
+    if from_format:
+        in_fmt = registry.get(from_format)
+    elif is_url(source):  # a store by URL: its content says HDF5 or Zarr
+        in_fmt = registry.get("zarr" if store_format(source) == "zarr" else "cgstore")
+    else:
+        in_fmt = registry.detect(source)
     _check_options(read_options or {}, in_fmt, "--option", source)
     datasets = registry.read(source, in_fmt.name, **(read_options or {}))
     datasets = _select(datasets, list(groups or []), source)
@@ -102,7 +120,12 @@ def convert(
         raise FormatError(f"{source}: nothing to convert (no datasets)")
     if chunks is not None:
         _check_chunk_dims(parse_chunks(chunks) if isinstance(chunks, str) else chunks, datasets)
-    out_fmt = registry.get(to_format) if to_format else registry.detect(target, for_writing=True)
+    if to_format:
+        out_fmt = registry.get(to_format)
+    elif is_url(target):
+        out_fmt = registry.get("zarr" if store_format(target) == "zarr" else "cgstore")
+    else:
+        out_fmt = registry.detect(target, for_writing=True)
     _check_options(write_options or {}, out_fmt, "--write-option", target)
     options = dict(write_options or {})
     storage = {

@@ -9,7 +9,8 @@ engine, the schemas and the command line. The science stacks are extras:
 ``[gaze]``     motion capture and eye readers (ezc3d, c3d, bvhio), plots
 ``[retrieval]``  saliency and descriptors (OpenCV, Pillow), plots
 ``[paraview]``   ParaView/VTK export (vtk)
-``[remote]``     stores on HTTP servers and object stores (fsspec, aiohttp)
+``[zarr]``       stores in Zarr v3 (zarr)
+``[remote]``     stores on HTTP servers and object stores (fsspec, aiohttp, s3fs)
 ``[all]``        everything above
 =============  =============================================================
 
@@ -40,6 +41,8 @@ PROVIDERS: dict[str, tuple[str, tuple[str, ...]]] = {
     "vtkmodules": ("vtk", ("paraview",)),
     "fsspec": ("fsspec", ("remote",)),
     "aiohttp": ("aiohttp", ("remote",)),
+    "s3fs": ("s3fs", ("remote",)),
+    "zarr": ("zarr", ("zarr",)),
 }
 
 

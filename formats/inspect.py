@@ -30,6 +30,9 @@ def _jsonable(value: Any) -> Any:
 
 
 def _compression(dset: Any) -> str:
+    metadata = getattr(dset, "metadata", None)
+    if metadata is not None and hasattr(metadata, "codecs"):  # a zarr v3 array
+        return _zarr_compression(metadata.codecs)
     if dset.compression is None:
         text = "none"
     elif dset.compression == "gzip":
@@ -37,6 +40,60 @@ def _compression(dset: Any) -> str:
     else:
         text = str(dset.compression)
     return text + ("+shuffle" if dset.shuffle else "")
+
+
+def _zarr_compression(codecs: Any) -> str:
+    """``blosc:zlib:4+shuffle``, ``gzip:4`` or ``none``: a zarr array's compressors, short."""
+    parts = []
+    for codec in codecs:
+        name = type(codec).__name__.removesuffix("Codec").lower()
+        if name in ("bytes", "vlenutf8", "vlenbytes"):
+            continue
+        if name == "blosc":
+            text = f"blosc:{codec.cname.value}:{codec.clevel}"
+            parts.append(text + ("+shuffle" if codec.shuffle.value != "noshuffle" else ""))
+        elif hasattr(codec, "level"):
+            parts.append(f"{name}:{codec.level}")
+        else:
+            parts.append(name)
+    return "+".join(parts) or "none"
+
+
+def _members(root: Any, group: str) -> list[Any]:
+    """The members of ``group`` of an open h5py file or zarr group."""
+    g = root[group.strip("/")]
+    return [g[k] for k in g.keys()]
+
+
+def _stored_bytes(dset: Any) -> int:
+    if hasattr(dset, "nbytes_stored"):
+        return int(dset.nbytes_stored())
+    return int(dset.id.get_storage_size())
+
+
+def _store_size(path: Any) -> int:
+    from .storage import is_zarr
+
+    if is_zarr(path):
+        from .zarr_read import list_keys
+
+        return sum(list_keys(path).values())
+    return Path(path).stat().st_size
+
+
+def _open_group(path: Any, group: str) -> Any:
+    """``group`` as stored (undecoded, unvalidated): h5netcdf for HDF5, zarr for Zarr."""
+    import xarray as xr
+
+    from .storage import is_zarr
+
+    if is_zarr(path):
+        from .zarr_read import open_dataset
+
+        return open_dataset(path, group)
+    return xr.open_dataset(
+        path, group=group, engine="h5netcdf", decode_times=False, decode_timedelta=False
+    )
 
 
 def variable_stats(
@@ -100,22 +157,21 @@ def describe_store(
         has ``path``, ``kind``, ``version``, ``description``, ``dims``,
         ``attrs``, ``variables`` and ``problems``.
     """
-    import xarray as xr
-
     from .progress import progress_bar
     from .schemas import check, get_schema
-    from .store import list_datasets, open_h5, resolve_group
+    from .storage import is_url, open_store
+    from .store import list_datasets, resolve_group
 
-    path = Path(path)
+    path = path if is_url(path) else Path(path)
     infos = list_datasets(path)
     if group is not None:
         wanted = resolve_group(path, group)
         infos = [i for i in infos if i.group == wanted]
-    report: dict[str, Any] = {"file": str(path), "size_bytes": path.stat().st_size, "groups": []}
-    with open_h5(path) as f:
+    report: dict[str, Any] = {"file": str(path), "size_bytes": _store_size(path), "groups": []}
+    with open_store(path) as f:
         report["attrs"] = {k: _jsonable(v) for k, v in f.attrs.items() if not k.startswith("_")}
         total_bytes = sum(
-            d.nbytes for i in infos for d in f[i.group].values() if hasattr(d, "dtype")
+            d.nbytes for i in infos for d in _members(f, i.group) if hasattr(d, "dtype")
         )
         bar_ctx = progress_bar(total_bytes, "stats", enabled=progress and stats, unit="B")
         with bar_ctx as bar:
@@ -133,14 +189,8 @@ def describe_store(
                     entry["problems"].append(str(exc))
                 entry["description"] = schema.description if schema else ""
                 try:
-                    ds = xr.open_dataset(
-                        path,
-                        group=info.group,
-                        engine="h5netcdf",
-                        decode_times=False,
-                        decode_timedelta=False,
-                    )
-                except (OSError, ValueError) as exc:
+                    ds = _open_group(path, info.group)
+                except (OSError, ValueError, CgstoreError) as exc:
                     entry["problems"].append(f"{path}:{info.group}: cannot be read ({exc})")
                     report["groups"].append(entry)
                     continue
@@ -150,13 +200,13 @@ def describe_store(
                     entry["dims"] = {str(k): int(v) for k, v in ds.sizes.items()}
                     entry["attrs"] = {k: _jsonable(v) for k, v in ds.attrs.items()}
                     entry["variables"] = []
-                    h5g = f[info.group]
+                    h5g = f[info.group.strip("/")]
                     for name in ds.variables:
                         name = str(name)
                         dset = h5g[name]
                         decl = schema.var(name) if schema else None
                         nbytes = int(dset.size * dset.dtype.itemsize)
-                        stored = int(dset.id.get_storage_size())
+                        stored = _stored_bytes(dset)
                         var: dict[str, Any] = {
                             "name": name,
                             "dims": [str(d) for d in ds.variables[name].dims],
@@ -238,6 +288,12 @@ def validate_store(path: str | os.PathLike) -> dict[str, Any]:
     from .schemas import summarize
 
     problems = [p for g in report["groups"] for p in g["problems"]]
+    from .storage import is_zarr
+
+    if is_zarr(path):  # zarr reads a missing chunk as fill values: look for every one
+        from .zarr_read import missing_chunks
+
+        problems += missing_chunks(path)
     if problems:
         raise SchemaError(summarize(problems))
     return report

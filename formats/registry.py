@@ -164,6 +164,10 @@ def read(path: str | os.PathLike, fmt: str | None = None, **options: Any) -> dic
     spec = get(fmt) if fmt else detect(path)
     if spec.read is None:
         raise FormatError(f"format {spec.name!r} cannot be read, only written")
+    from .storage import is_url
+
+    if is_url(path):  # a store by URL (HDF5 or Zarr through fsspec)
+        return spec.read(path, **options)
     if not Path(path).exists():
         raise FormatError(f"{path}: no such file or directory")
     with reading(path, f"reading it as {spec.name!r}"):
@@ -185,5 +189,7 @@ def write(
         raise FormatError(
             f"format {spec.name!r} cannot be written; writable formats: {', '.join(writable)}"
         )
-    spec.write(Path(path), datasets, overwrite=overwrite, **options)
+    from .storage import is_url
+
+    spec.write(path if is_url(path) else Path(path), datasets, overwrite=overwrite, **options)
     return spec

@@ -120,6 +120,12 @@ def list_datasets(path: str | os.PathLike | Any) -> list[DatasetInfo]:
 
     ``path`` may also be an open :class:`h5py.File` (e.g. on a file-like object).
     """
+    from .storage import is_zarr
+
+    if not hasattr(path, "visititems") and is_zarr(path):
+        from .zarr_read import list_datasets as list_zarr_datasets
+
+        return list_zarr_datasets(path)
     found: list[DatasetInfo] = []
     opened = contextlib.nullcontext(path) if hasattr(path, "visititems") else open_h5(path)
     with opened as f:
@@ -810,6 +816,20 @@ def write_datasets(
     >>> [d.group for d in list_datasets(path)]
     ['/btf/a', '/btf/b']
     """
+    from .storage import is_zarr
+
+    if is_zarr(path):  # a Zarr v3 store: the same contract (see formats/zarr_store.py)
+        from .zarr_store import write_datasets as write_zarr_datasets
+
+        return write_zarr_datasets(
+            path,
+            datasets,
+            if_exists=if_exists,
+            chunks=chunks,
+            compression=compression,
+            progress=progress,
+            half=half,
+        )
     path = Path(path)
     foreign = check_if_exists(path, if_exists)
     if if_exists == "replace_file" or not path.exists() or foreign:

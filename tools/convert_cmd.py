@@ -38,7 +38,7 @@ class _FormatHelp(click.Command):
 
 @click.command("convert", cls=_FormatHelp)
 @click.argument("source", type=click.Path())
-@click.argument("target", type=click.Path(dir_okay=False))
+@click.argument("target", type=click.Path())
 @click.option("--from", "from_format", help="Input format (default: detected from content).")
 @click.option("--to", "to_format", help="Output format (default: from the extension).")
 @click.option("--group", "groups", multiple=True, help="Only this dataset group (repeatable).")

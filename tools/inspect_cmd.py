@@ -6,7 +6,7 @@ import click
 
 
 @click.command("inspect")
-@click.argument("file", type=click.Path(dir_okay=False))
+@click.argument("file", type=click.Path())
 @click.argument("group", required=False)
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 @click.option("--stats", is_flag=True, help="Also compute min/max/mean/NaN count (reads all data).")

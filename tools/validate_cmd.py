@@ -6,7 +6,7 @@ import click
 
 
 @click.command("validate")
-@click.argument("file", type=click.Path(dir_okay=False))
+@click.argument("file", type=click.Path())
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 def command(file: str, as_json: bool) -> None:
     """Check every dataset of FILE against the schema of its kind (exit 1 on a violation)."""
