@@ -251,9 +251,10 @@ def recover_local(target: Path) -> list[Path]:
             if (moved / ZARR_JSON).is_file() and not target.exists():
                 os.rename(moved, target)  # the whole old store, moved aside before a kill
             elif moved.is_dir():
-                for doc in sorted(moved.rglob(ZARR_JSON)):
+                # shallowest first: a group goes back whole, with its arrays
+                for doc in sorted(moved.rglob(ZARR_JSON), key=lambda p: len(p.parts)):
                     rel = doc.parent.relative_to(moved)
-                    if rel.parts and not (target / rel).exists():
+                    if doc.is_file() and rel.parts and not (target / rel).exists():
                         (target / rel).parent.mkdir(parents=True, exist_ok=True)
                         os.rename(doc.parent, target / rel)
             shutil.rmtree(stage, ignore_errors=True)

@@ -53,11 +53,12 @@ def _declared(*groups: str) -> set[str]:
 
 
 def test_every_import_is_declared_and_every_dependency_imported():
-    extras = ("btf", "sph", "gaze", "retrieval", "paraview", "remote")
+    extras = ("btf", "sph", "gaze", "retrieval", "paraview", "zarr", "remote")
     imported = {DISTRIBUTION_OF.get(m, m.lower()) for m in _imports() - INDIRECT}
     declared = _declared(*extras) | {"dask"}
     assert imported - declared == set(), "imported but not declared"
-    unused = declared - imported - {"aiohttp", "distributed"}  # fsspec's HTTP, dask's cluster
+    # fsspec's HTTP and S3 filesystems, dask's cluster
+    unused = declared - imported - {"aiohttp", "s3fs", "distributed"}
     assert unused == set(), "declared but never imported"
     assert "pyvista" not in _declared(*extras), "pyvista is a test reader, never imported"
 
