@@ -80,13 +80,9 @@ def filesystem(url: str, storage_options: Mapping[str, Any] | None = None) -> tu
         raise StoreError(
             f"{url}: opening URLs needs fsspec (pip install 'cgstore[remote]')"
         ) from None
-    options = options_of(url, storage_options)
     protocol = str(url).split("://", 1)[0]
-    if protocol in ("s3", "s3a"):
-        config = {**DEFAULT_S3_CONFIG, **options.get("config_kwargs", {})}
-        options = {"retries": 1, **options, "config_kwargs": config}
     try:
-        return fsspec.core.url_to_fs(str(url), **options)
+        return fsspec.core.url_to_fs(str(url), **fsspec_options(url, storage_options))
     except ImportError as exc:
         raise StoreError(
             f"{url}: the {protocol!r} protocol needs a package that is not installed ({exc}); "
@@ -94,6 +90,15 @@ def filesystem(url: str, storage_options: Mapping[str, Any] | None = None) -> tu
         ) from None
     except (OSError, ValueError, TypeError) as exc:
         raise StoreError(f"{url}: cannot be opened ({one_line(exc)})") from None
+
+
+def fsspec_options(url: str, storage_options: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The options ``url`` carries, updated by ``storage_options``, with bounded S3 timeouts."""
+    options = options_of(url, storage_options)
+    if str(url).split("://", 1)[0] in ("s3", "s3a"):
+        config = {**DEFAULT_S3_CONFIG, **options.get("config_kwargs", {})}
+        options = {**options, "config_kwargs": config}
+    return options
 
 
 def one_line(exc: BaseException) -> str:
@@ -177,12 +182,12 @@ def zarr_store(
 
     read_only = mode == "r"
     if is_url(target):
-        fs, root = filesystem(target, storage_options)
-        if not fs.async_impl:
-            from fsspec.implementations.asyn_wrapper import AsyncFileSystemWrapper
-
-            fs = AsyncFileSystemWrapper(fs)
-        base = FsspecStore(fs, path=root, read_only=read_only)
+        # zarr runs its own event loop: an asynchronous filesystem of its own
+        options = {**fsspec_options(target, storage_options), "asynchronous": True}
+        try:
+            base = FsspecStore.from_url(str(target), storage_options=options, read_only=read_only)
+        except Exception as exc:  # noqa: BLE001 - every transport failure becomes one line
+            raise remote_error(target, exc, "cannot be opened") from None
     else:
         base = LocalStore(local_path(target), read_only=read_only)
     if not read_only:

@@ -87,6 +87,11 @@ class StrictStore(WrapperStore):
 # --------------------------------------------------------------------------- the node tree
 
 
+def listable(target: Any) -> bool:
+    """Whether the store's keys can be listed (not a plain ``http(s)://`` server)."""
+    return not (is_url(target) and str(target).startswith(("http://", "https://")))
+
+
 def list_keys(target: Any, storage_options: Mapping[str, Any] | None = None) -> dict[str, int]:
     """``{key: size in bytes}`` of every object of the store (hidden names left out)."""
     found: dict[str, int] = {}
@@ -140,15 +145,47 @@ def read_json(target: Any, key: str, storage_options: Mapping[str, Any] | None =
 def node_documents(
     target: Any, storage_options: Mapping[str, Any] | None = None
 ) -> dict[str, dict[str, Any]]:
-    """``{node path: zarr.json document}`` of every node (``""`` is the root)."""
+    """``{node path: zarr.json document}`` of every node (``""`` is the root).
+
+    Stores that can be listed (local, object stores) are walked, so the tree
+    is what is there; a store on a plain web server cannot be listed and is
+    read from the consolidated metadata of its root ``zarr.json``.
+    """
+    if not listable(target):
+        root = read_json(target, ZARR_JSON, storage_options)
+        if root is None:
+            return {}
+        inline = (root.get("consolidated_metadata") or {}).get("metadata") or {}
+        return {"": root, **{k.strip("/"): v for k, v in inline.items()}}
+    keys = [
+        k for k in sorted(list_keys(target, storage_options)) if k.rsplit("/", 1)[-1] == ZARR_JSON
+    ]
     docs = {}
-    for key in sorted(list_keys(target, storage_options)):
-        if key == ZARR_JSON or key.endswith("/" + ZARR_JSON):
-            path = key[: -len(ZARR_JSON)].rstrip("/")
-            doc = read_json(target, key, storage_options)
-            if isinstance(doc, dict):
-                docs[path] = doc
+    for key, doc in zip(keys, read_jsons(target, keys, storage_options), strict=True):
+        if isinstance(doc, dict):
+            docs[key[: -len(ZARR_JSON)].rstrip("/")] = doc
     return docs
+
+
+def read_jsons(
+    target: Any, keys: list[str], storage_options: Mapping[str, Any] | None
+) -> list[Any]:
+    """The JSON documents ``keys`` of the store (fetched concurrently from object stores)."""
+    if not is_url(target) or not keys:
+        return [read_json(target, k, storage_options) for k in keys]
+    fs, root = filesystem(target, storage_options)
+    paths = [f"{root.rstrip('/')}/{k}" for k in keys]
+    try:
+        texts = fs.cat(paths, on_error="omit")
+    except Exception as exc:  # noqa: BLE001
+        raise remote_error(target, exc, "cannot read its metadata") from None
+    out = []
+    for key, path in zip(keys, paths, strict=True):
+        try:
+            out.append(json.loads(texts[path]) if path in texts else None)
+        except ValueError as exc:
+            raise FormatError(f"{target}: {key} is not valid JSON ({exc})") from None
+    return out
 
 
 def check_root(target: Any, storage_options: Mapping[str, Any] | None = None) -> dict[str, Any]:
@@ -290,7 +327,13 @@ def open_dataset(
 
 
 def missing_chunks(target: Any, storage_options: Mapping[str, Any] | None = None) -> list[str]:
-    """One problem line per array of the store that lacks chunks (empty: complete)."""
+    """One problem line per array of the store that lacks chunks (empty: complete).
+
+    Stores that cannot be listed (HTTP) are not checked here; reading a
+    missing chunk fails all the same (:class:`StrictStore`).
+    """
+    if not listable(target):
+        return []
     keys = list_keys(target, storage_options)
     problems = []
     for path, doc in node_documents(target, storage_options).items():

@@ -365,13 +365,15 @@ def _root_attrs() -> dict[str, Any]:
 @contextlib.contextmanager
 def _staging(target: Any, storage_options: Mapping[str, Any] | None) -> Iterator[tuple[Any, Any]]:
     """``(zarr store, location)`` of a staging area beside ``target``, removed on failure."""
-    from zarr.storage import FsspecStore
-
     if is_url(target):
+        from .storage import StoreURL, options_of, zarr_store
+
         fs, path = filesystem(target, storage_options)
         parent, _, name = path.rstrip("/").rpartition("/")
         stage = f"{parent}/{_staging_name(name)}"
-        store = FsspecStore(fs if fs.async_impl else _async(fs), path=stage)
+        protocol = str(target).split("://", 1)[0]
+        stage_url = StoreURL(f"{protocol}://{stage}", options_of(target, storage_options))
+        store = zarr_store(stage_url, mode="w")
         try:
             yield store, (fs, stage)
         except BaseException:
@@ -393,12 +395,6 @@ def _staging(target: Any, storage_options: Mapping[str, Any] | None) -> Iterator
     except BaseException:
         shutil.rmtree(stage, ignore_errors=True)
         raise
-
-
-def _async(fs: Any) -> Any:
-    from fsspec.implementations.asyn_wrapper import AsyncFileSystemWrapper
-
-    return AsyncFileSystemWrapper(fs)
 
 
 def _existing(target: Any, storage_options: Mapping[str, Any] | None) -> str:
