@@ -224,10 +224,11 @@ def decode_factors(
     """
     from .schemas._validate import bound_problems
     from .schemas.btf_factors import SCHEMA
-    from .store import open_h5, resolve_group
+    from .storage import open_store
+    from .store import resolve_group
 
     group = resolve_group(path, group)
-    with open_h5(path) as f:
+    with open_store(path) as f:  # HDF5 or Zarr, path or URL
         g_obj = f[group]
         attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in g_obj.attrs.items()}
         if attrs.get("cgstore_kind") != "btf_factors":

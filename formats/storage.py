@@ -24,6 +24,7 @@ from __future__ import annotations
 import contextlib
 import os
 from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -256,6 +257,31 @@ def open_hdf5(source: Any, label: str) -> Iterator[Any]:
         raise StoreError(f"{label}: cannot be opened as HDF5 ({one_line(exc)})") from None
     with f:
         yield f
+
+
+@dataclass(frozen=True)
+class StoreStamp:
+    """What changes when a store is rewritten: modification time [ns] and size [bytes]."""
+
+    st_mtime_ns: int
+    st_size: int
+
+
+def stat_store(target: Any) -> StoreStamp:
+    """A :class:`StoreStamp` of ``target`` (an HDF5 file, or the root ``zarr.json`` that
+    every Zarr write rewrites), e.g. to key caches of blocks read from it."""
+    if is_url(target):
+        fs, root = filesystem(target)
+        key = f"{root.rstrip('/')}/{ZARR_JSON}" if is_zarr(target) else root
+        try:
+            info = fs.info(key)
+        except Exception as exc:  # noqa: BLE001
+            raise remote_error(target, exc, "cannot be reached") from None
+        tag = info.get("ETag") or info.get("LastModified") or info.get("mtime") or ""
+        return StoreStamp(hash(str(tag)), int(info.get("size") or 0))
+    path = local_path(target)
+    st = os.stat(path / ZARR_JSON if (path / ZARR_JSON).is_file() else path)
+    return StoreStamp(st.st_mtime_ns, st.st_size)
 
 
 def dim_names(array: Any) -> list[str]:

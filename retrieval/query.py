@@ -67,12 +67,12 @@ def query_image(
     structure, which otherwise is answered with ``result.structure`` set.
     """
     import h5py
-    from cgstore.formats import store
+    from cgstore.formats import storage
 
     from .describe import Parameters
 
     grp = "/" + group.strip("/")
-    with store.open_h5(store_path) as f:
+    with storage.open_store(store_path) as f:  # HDF5 or Zarr, path or URL
         if grp not in f:
             raise StoreError(f"{store_path}: no index group {grp!r}")
         g = f[grp]

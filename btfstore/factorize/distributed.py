@@ -167,7 +167,7 @@ def _absolute(matrix: Any) -> Any:
     import dataclasses
 
     path = getattr(matrix, "path", None)
-    if path is None or not dataclasses.is_dataclass(matrix) or os.path.isabs(path):
+    if path is None or not dataclasses.is_dataclass(matrix) or os.path.isabs(path) or "://" in path:
         return matrix
     return dataclasses.replace(matrix, path=type(path)(os.path.abspath(path)))
 

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 from cgstore.formats.blocks import iter_blocks, variable_info
 from cgstore.formats.errors import NumericalError, ParameterError, where
+from cgstore.formats.storage import stat_store
 
 from .block_cache import _BLOCK_CACHE
 
@@ -136,7 +137,7 @@ class BTFMatrix:
         return block
 
     def _cache_key(self) -> tuple:
-        st = os.stat(self.path)
+        st = stat_store(self.path)  # HDF5 file, Zarr directory or URL
         mean = None if self.row_mean is None else hash(self.row_mean.tobytes())
         return (
             self.path,

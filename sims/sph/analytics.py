@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from cgstore.formats import blocks, store
+from cgstore.formats import blocks, storage, store
 from cgstore.formats.errors import StoreError, where
 from cgstore.formats.schemas.particles import PHASES
 
@@ -55,7 +55,7 @@ def run_stats(
 
     path = Path(path)
     group = store.resolve_group(path, group)
-    with store.open_h5(path) as f:
+    with storage.open_store(path) as f:  # HDF5 or Zarr
         g = f[group]
         for v in _VARS + ("mass", "time"):
             if v not in g:
