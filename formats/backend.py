@@ -28,6 +28,7 @@ import numpy as np
 from xarray.backends import BackendEntrypoint
 
 from .errors import StoreError
+from .references import is_reference_file
 from .storage import is_zarr
 
 if TYPE_CHECKING:
@@ -226,6 +227,15 @@ class CgstoreBackendEntrypoint(BackendEntrypoint):
     ) -> xr.Dataset:
         from .store import resolve_group
 
+        if is_reference_file(filename_or_obj):
+            return open_reference_group(
+                filename_or_obj,
+                group,
+                drop_variables=drop_variables,
+                validate=validate,
+                decode=decode,
+                storage_options=storage_options,
+            )
         if is_zarr(filename_or_obj, storage_options):
             return open_zarr_group(
                 filename_or_obj,
@@ -262,6 +272,21 @@ class CgstoreBackendEntrypoint(BackendEntrypoint):
 
         from .store import list_datasets
 
+        if is_reference_file(filename_or_obj):
+            from .references import list_datasets as list_refs
+            from .references import root_attrs
+
+            tree: dict[str, Any] = {"/": xr.Dataset(attrs=root_attrs(filename_or_obj))}
+            for info in list_refs(filename_or_obj):
+                tree[info.group] = open_reference_group(
+                    filename_or_obj,
+                    info.group,
+                    drop_variables=drop_variables,
+                    validate=validate,
+                    decode=decode,
+                    storage_options=storage_options,
+                )
+            return tree
         if is_zarr(filename_or_obj, storage_options):
             return zarr_groups_as_dict(
                 filename_or_obj,
@@ -342,3 +367,28 @@ def zarr_groups_as_dict(target: Any, **kwargs: Any) -> dict[str, Any]:
     for info in zarr_read.list_datasets(target, options):
         groups[info.group] = open_zarr_group(target, info.group, storage_options=options, **kwargs)
     return groups
+
+
+def open_reference_group(
+    refs: Any,
+    group: str | None,
+    *,
+    drop_variables: str | Iterable[str] | None = None,
+    validate: bool = True,
+    decode: bool = True,
+    storage_options: dict[str, Any] | None = None,
+) -> xr.Dataset:
+    """``group`` of the HDF5 store a kerchunk reference file points to, lazily, validated."""
+    from . import references
+    from .store import resolve_group
+
+    group = resolve_group(refs, group)
+    kind = next(i.kind for i in references.list_datasets(refs) if i.group == group)
+    ds = references.open_dataset(
+        refs,
+        group,
+        storage_options=storage_options,
+        drop_variables=drop_variables,
+        chunks={} if decode and kind in DECODERS else None,
+    )
+    return finish_open(ds, str(refs), group, validate=validate, decode=decode)

@@ -10,7 +10,8 @@ engine, the schemas and the command line. The science stacks are extras:
 ``[retrieval]``  saliency and descriptors (OpenCV, Pillow), plots
 ``[paraview]``   ParaView/VTK export (vtk)
 ``[zarr]``       stores in Zarr v3 (zarr)
-``[remote]``     stores on HTTP servers and object stores (fsspec, aiohttp, s3fs)
+``[remote]``     stores on HTTP servers and object stores (fsspec, aiohttp, s3fs),
+                 virtual references to HDF5 stores (kerchunk)
 ``[all]``        everything above
 =============  =============================================================
 
@@ -42,6 +43,7 @@ PROVIDERS: dict[str, tuple[str, tuple[str, ...]]] = {
     "fsspec": ("fsspec", ("remote",)),
     "aiohttp": ("aiohttp", ("remote",)),
     "s3fs": ("s3fs", ("remote",)),
+    "kerchunk": ("kerchunk", ("remote",)),
     "zarr": ("zarr", ("zarr",)),
 }
 

@@ -164,6 +164,21 @@ def store_format(target: Any, storage_options: Mapping[str, Any] | None = None) 
     return "zarr" if (path / ZARR_JSON).is_file() else "hdf5"
 
 
+def list_non_hdf5_datasets(target: Any) -> list[Any] | None:
+    """The datasets of a Zarr store or a kerchunk reference file; ``None`` for HDF5."""
+    from .references import is_reference_file
+
+    if is_reference_file(target):
+        from .references import list_datasets
+
+        return list_datasets(target)
+    if is_zarr(target):
+        from .zarr_read import list_datasets
+
+        return list_datasets(target)
+    return None
+
+
 def is_zarr(target: Any, storage_options: Mapping[str, Any] | None = None) -> bool:
     """Whether ``target`` is (or names) a Zarr store (see :func:`store_format`)."""
     return store_format(target, storage_options) == "zarr"

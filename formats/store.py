@@ -120,12 +120,10 @@ def list_datasets(path: str | os.PathLike | Any) -> list[DatasetInfo]:
 
     ``path`` may also be an open :class:`h5py.File` (e.g. on a file-like object).
     """
-    from .storage import is_zarr
+    from .storage import list_non_hdf5_datasets
 
-    if not hasattr(path, "visititems") and is_zarr(path):
-        from .zarr_read import list_datasets as list_zarr_datasets
-
-        return list_zarr_datasets(path)
+    if not hasattr(path, "visititems") and (other := list_non_hdf5_datasets(path)) is not None:
+        return other  # a Zarr store or a reference file
     found: list[DatasetInfo] = []
     opened = contextlib.nullcontext(path) if hasattr(path, "visititems") else open_h5(path)
     with opened as f:

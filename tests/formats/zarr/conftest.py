@@ -24,9 +24,9 @@ def s3():
 
 @pytest.fixture()
 def http_root(tmp_path):
-    """``(folder, base URL)``: ``folder`` served read-only by ``http.server`` (byte ranges)."""
+    """``(folder, base URL, server)``: ``folder`` served by ``http.server`` (byte ranges)."""
     pytest.importorskip("aiohttp")
     folder = tmp_path / "www"
     folder.mkdir()
-    with serve_directory(folder) as url:
-        yield folder, url
+    with serve_directory(folder) as (url, server):
+        yield folder, url, server

@@ -141,6 +141,7 @@ class RangeHandler(http.server.SimpleHTTPRequestHandler):
         else:
             body = data
             self.send_response(200)
+        self.server.bytes_served += len(body)  # type: ignore[attr-defined]
         self.send_header("Content-Length", str(len(body)))
         self.send_header("Accept-Ranges", "bytes")
         self.end_headers()
@@ -148,14 +149,18 @@ class RangeHandler(http.server.SimpleHTTPRequestHandler):
 
 
 @contextlib.contextmanager
-def serve_directory(folder: Path) -> Iterator[str]:
-    """Serve ``folder`` on 127.0.0.1 (a free port) while the block runs; yields the base URL."""
+def serve_directory(folder: Path) -> Iterator[tuple[str, Any]]:
+    """Serve ``folder`` on 127.0.0.1 (a free port) while the block runs.
+
+    Yields ``(base URL, server)``; ``server.bytes_served`` counts the body bytes sent.
+    """
     handler = functools.partial(RangeHandler, directory=str(folder))
     server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    server.bytes_served = 0  # type: ignore[attr-defined]
     thread = threading.Thread(target=server.serve_forever, daemon=True)
     thread.start()
     try:
-        yield f"http://127.0.0.1:{server.server_address[1]}"
+        yield f"http://127.0.0.1:{server.server_address[1]}", server
     finally:
         server.shutdown()
         server.server_close()

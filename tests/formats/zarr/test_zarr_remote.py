@@ -150,7 +150,7 @@ def test_an_unreachable_endpoint_fails_fast_in_one_line(tmp_path):
 
 
 def test_a_zarr_store_on_a_plain_http_server_opens_read_only(http_root, h5_store):
-    folder, base = http_root
+    folder, base, _ = http_root
     convert.convert(h5_store, folder / "db.zarr")
     url = f"{base}/db.zarr"
     assert [i.group for i in store.list_datasets(url)] == [
