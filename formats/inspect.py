@@ -71,6 +71,16 @@ def _stored_bytes(dset: Any) -> int:
     return int(dset.id.get_storage_size())
 
 
+def _check_zarr_arrays(path: Any) -> None:
+    """A Zarr store's arrays all decodable here (an unknown codec named), before listing them."""
+    from .storage import is_zarr
+
+    if is_zarr(path):
+        from .zarr_read import check_arrays, node_documents
+
+        check_arrays(path, node_documents(path))
+
+
 def _store_size(path: Any) -> int:
     from .storage import is_zarr
 
@@ -168,6 +178,7 @@ def describe_store(
         wanted = resolve_group(path, group)
         infos = [i for i in infos if i.group == wanted]
     report: dict[str, Any] = {"file": str(path), "size_bytes": _store_size(path), "groups": []}
+    _check_zarr_arrays(path)
     with open_store(path) as f:
         report["attrs"] = {k: _jsonable(v) for k, v in f.attrs.items() if not k.startswith("_")}
         total_bytes = sum(

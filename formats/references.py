@@ -227,4 +227,5 @@ def open_dataset(
         raise
     except Exception as exc:  # noqa: BLE001
         raise StoreError(f"{where(target, group)}: cannot be read ({one_line(exc)})") from None
+    ds.encoding["source"] = str(target)  # blocks that fail to decode name the store
     return _strings_as_objects(ds)

@@ -252,16 +252,16 @@ def open_root(target: Any, storage_options: Mapping[str, Any] | None = None) -> 
         raise StoreError(f"{target}: cannot be opened as Zarr ({one_line(exc)})") from None
 
 
-def _check_arrays(target: Any, group: str, docs: Mapping[str, Any]) -> None:
-    """Refuse arrays whose codecs or data types this installation cannot decode, by name."""
+def check_arrays(target: Any, docs: Mapping[str, Any], group: str = "/") -> None:
+    """Refuse arrays (of ``group``, or all) whose codecs or data types cannot be decoded here."""
     from zarr.core.metadata.v3 import ArrayV3Metadata
 
-    prefix = group.strip("/") + "/"
+    prefix = group.strip("/") + "/" if group.strip("/") else ""
     for path, doc in docs.items():
         if not path.startswith(prefix) or doc.get("node_type") != "array":
             continue
-        name = path[len(prefix) :]
-        if "/" in name:
+        parent, _, name = path.rpartition("/")
+        if prefix and parent != prefix.rstrip("/"):
             continue
         try:
             ArrayV3Metadata.from_dict(dict(doc))
@@ -270,12 +270,12 @@ def _check_arrays(target: Any, group: str, docs: Mapping[str, Any]) -> None:
             text = one_line(exc)
             if "codec" in text.lower():
                 raise FormatError(
-                    f"{where(target, group, name)}: uses a codec that is not installed "
+                    f"{where(target, parent or '/', name)}: uses a codec that is not installed "
                     f"(codecs {', '.join(map(str, codecs))}: {text}); install the package "
                     "that provides it"
                 ) from None
             raise FormatError(
-                f"{where(target, group, name)}: its {ZARR_JSON} cannot be read ({text})"
+                f"{where(target, parent or '/', name)}: its {ZARR_JSON} cannot be read ({text})"
             ) from None
 
 
@@ -305,7 +305,7 @@ def open_dataset(
     group = "/" + group.strip("/")
     if group.strip("/") not in docs:
         raise StoreError(f"{where(target, group)}: no such group")
-    _check_arrays(target, group, docs)
+    check_arrays(target, docs, group)
     store = zarr_store(target, mode="r", storage_options=storage_options)
     try:
         ds = xr.open_dataset(
@@ -323,6 +323,7 @@ def open_dataset(
         raise
     except Exception as exc:  # noqa: BLE001
         raise StoreError(f"{where(target, group)}: cannot be read ({one_line(exc)})") from None
+    ds.encoding["source"] = str(target)  # blocks that fail to decode name the store
     return _strings_as_objects(ds)
 
 

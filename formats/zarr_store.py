@@ -421,6 +421,8 @@ def _existing(target: Any, storage_options: Mapping[str, Any] | None) -> str:
             except Exception as exc:  # noqa: BLE001
                 raise remote_error(target, exc, "cannot be reached") from None
         return "foreign"
+    if "cgstore_version" not in (doc.get("attributes") or {}):
+        return "foreign"  # a Zarr store, not ours
     check_root(target, storage_options)  # a newer or broken store is never written into
     return "cgstore"
 

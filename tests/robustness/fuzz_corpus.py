@@ -36,6 +36,8 @@ class Seed:
     commands: tuple[tuple[str, ...], ...] = (("convert",),)
     #: the input is the folder that holds ``path`` and its companions (image-folder BTFs)
     folder: bool = False
+    #: the input is this directory tree (a Zarr store); ``path`` is the file in it damaged
+    tree: Path | None = None
 
 
 @dataclass(frozen=True)
@@ -103,6 +105,15 @@ def _sample_seeds(root: Path) -> list[Seed]:
         except Exception:  # a writer that refuses this toy is simply not a seed
             continue
         seeds.append(Seed(name, path, fmt))
+    # a Zarr store: its root zarr.json, an array's zarr.json or a chunk is damaged
+    zarr_root = root / "kinds.zarr"
+    store.write_datasets(
+        zarr_root, {k: datasets[k] for k in ("particles/falling_cube", "gaze/synthetic_walk")}
+    )
+    position = Path("particles/falling_cube/position")
+    for rel in (Path("zarr.json"), position / "zarr.json", position / "c/0/0/0"):
+        name = f"kinds.zarr:{rel}"
+        seeds.append(Seed(name, zarr_root / rel, "zarr", tree=zarr_root))
     # an image-folder BTF (UTIA names, 16-bit PNG): one image is damaged, the rest stay
     images = root / "small_images"
     registry.write(images, {"btf/small": sample_btf(n_dirs=2, size=8, seed=2)}, "btf_images")
@@ -222,6 +233,11 @@ def materialize(case: Case, root: Path) -> Path:
     rng = np.random.default_rng(case.rng_seed)
     data, detail = _mutate(case.seed.path.read_bytes(), case.mutation, rng)
     case.detail.update(detail)
+    if case.seed.tree is not None:  # a copy of the whole tree with one file damaged
+        tree = folder / case.seed.tree.name
+        shutil.copytree(case.seed.tree, tree, dirs_exist_ok=True)
+        (tree / case.seed.path.relative_to(case.seed.tree)).write_bytes(data)
+        return tree
     target = folder / case.seed.path.name
     target.write_bytes(data)
     for comp in case.seed.companions:

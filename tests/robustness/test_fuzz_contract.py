@@ -32,7 +32,9 @@ def test_cases_are_deterministic(seeds, tmp_path):
     from fuzz_corpus import materialize
 
     def damaged(case, root):
-        path = materialize(case, root)  # a folder seed gives its folder
+        path = materialize(case, root)  # a folder seed gives its folder, a tree seed its tree
+        if case.seed.tree is not None:
+            return (path / case.seed.path.relative_to(case.seed.tree)).read_bytes()
         return (path / case.seed.path.name if path.is_dir() else path).read_bytes()
 
     a = make_cases(seeds, 2 * len(seeds), global_seed=3)
