@@ -39,6 +39,10 @@ def _split_chunk_key(key: str) -> tuple[str, str]:
     return "/".join(parts[:-1]), parts[-1]
 
 
+#: Bytes and reads served by every :class:`StrictStore` of this process (for benchmarks).
+READ_STATS = {"bytes": 0, "reads": 0}
+
+
 class StrictStore(WrapperStore):
     """A read-only zarr store on which a missing chunk is an error, not fill values.
 
@@ -70,6 +74,9 @@ class StrictStore(WrapperStore):
             raise remote_error(self.label, exc, f"cannot read {key}") from None
         if value is None and key.rsplit("/", 1)[-1] not in METADATA_NAMES:
             raise self._missing(key)
+        if value is not None:
+            READ_STATS["bytes"] += len(value)
+            READ_STATS["reads"] += 1
         return value
 
     async def get_partial_values(self, prototype: Any, key_ranges: Any) -> list[Any]:
