@@ -123,7 +123,12 @@ def convert(
     if to_format:
         out_fmt = registry.get(to_format)
     elif is_url(target):
-        out_fmt = registry.get("zarr" if store_format(target) == "zarr" else "cgstore")
+        if store_format(target) != "zarr":
+            raise ParameterError(
+                f"{target}: cgstore writes to URLs in Zarr only; name the target *.zarr "
+                "or pass --to zarr"
+            )
+        out_fmt = registry.get("zarr")
     else:
         out_fmt = registry.detect(target, for_writing=True)
     _check_options(write_options or {}, out_fmt, "--write-option", target)

@@ -162,12 +162,17 @@ class DaskRunner:
 Runner = InProcessRunner | DaskRunner
 
 
+def _is_url(path: Any) -> bool:
+    """A store URL (``s3://...``) travels as it is: workers open it themselves."""
+    return isinstance(path, str) and "://" in path
+
+
 def _absolute(matrix: Any) -> Any:
     """``matrix`` with an absolute ``path``: workers run in their own working directory."""
     import dataclasses
 
     path = getattr(matrix, "path", None)
-    if path is None or not dataclasses.is_dataclass(matrix) or os.path.isabs(path) or "://" in path:
+    if path is None or not dataclasses.is_dataclass(matrix) or os.path.isabs(path) or _is_url(path):
         return matrix
     return dataclasses.replace(matrix, path=type(path)(os.path.abspath(path)))
 

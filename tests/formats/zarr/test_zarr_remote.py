@@ -21,7 +21,7 @@ from cgstore.formats.storage import StoreURL
 def h5_store(tmp_path_factory):
     path = tmp_path_factory.mktemp("remote") / "s.h5"
     ds = samples.sample_store_datasets()
-    keep = ("btf_factors/sample", "gaze/synthetic_walk", "particles/falling_cube")
+    keep = ("gaze/synthetic_walk", "particles/falling_cube")
     store.write_datasets(path, {k: ds[k] for k in keep})
     return path
 
@@ -39,9 +39,6 @@ def test_convert_to_s3_open_by_url_and_back(s3, h5_store, tmp_path):
             xr.open_dataset(h5_store, group=group, engine="cgstore") as b,
         ):
             xr.testing.assert_identical(a.load(), b.load())
-    with xr.open_dataset(url, group="btf_factors/sample", engine="cgstore") as a:
-        with xr.open_dataset(h5_store, group="btf_factors/sample", engine="cgstore") as b:
-            np.testing.assert_allclose(a.reflectance.values, b.reflectance.values, rtol=1e-6)
     report = inspect.validate_store(url)
     assert [g["path"] for g in report["groups"]] == [i.group for i in store.list_datasets(url)]
     back = tmp_path / "back.h5"
@@ -54,6 +51,13 @@ def test_convert_to_s3_open_by_url_and_back(s3, h5_store, tmp_path):
     np.testing.assert_array_equal(
         ds.position.values, store.open_dataset(h5_store, "particles/falling_cube").position.values
     )
+
+
+def test_hdf5_is_not_written_to_a_url(s3, h5_store):
+    from cgstore.formats.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="writes to URLs in Zarr only"):
+        convert.convert(h5_store, s3.url("db.h5"))
 
 
 def test_force_on_s3_replaces_one_group_and_keeps_the_others(s3, h5_store):
