@@ -174,13 +174,13 @@ def test_cli_convert_inspect_validate_on_zarr(tmp_path, stores, capsys):
 
     h5, _, _ = stores
     out = tmp_path / "cli.zarr"
-    assert main(["convert", str(h5), str(out), "--json"]) == 0
+    assert main(["convert", str(h5), str(out), "--group", "gaze", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["format"] == "zarr"
-    assert main(["convert", str(h5), str(out)]) == 1
+    assert main(["convert", str(h5), str(out), "--group", "gaze"]) == 1
     assert "already exists; pass --force" in capsys.readouterr().err
     assert main(["convert", str(h5), str(out), "--force", "--group", "gaze"]) == 0
     assert main(["validate", str(out)]) == 0
     assert "/gaze/synthetic_walk: gaze v1 ok" in capsys.readouterr().out
-    assert main(["inspect", str(out), "btf/sample"]) == 0
+    assert main(["inspect", str(out), "gaze/synthetic_walk"]) == 0
     assert "blosc:zlib:4+shuffle" in capsys.readouterr().out
     assert main(["convert", str(out), str(tmp_path / "back.h5")]) == 0
