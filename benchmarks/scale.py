@@ -131,10 +131,27 @@ def _empca(path: Any, scheduler: Any = None) -> Any:
     return empca(matrix, RANK, scheduler=scheduler, cache_bytes=0, seed=0)
 
 
+def _warm() -> None:
+    """In a worker: import what a fit reads with, so imports do not count as bytes read."""
+    import cgstore.btfstore.factorize.empca  # noqa: F401
+    import cgstore.formats.zarr_read  # noqa: F401
+    import h5py  # noqa: F401
+    import s3fs  # noqa: F401
+
+
+def _read_bytes(path: Any, stats: dict[str, float]) -> float:
+    """Bytes read from the store: Zarr's own count for Zarr, ``rchar`` for HDF5 files."""
+    from cgstore.formats.storage import is_zarr
+
+    return stats["zarr_bytes"] if is_zarr(path) else stats["rchar"]
+
+
 def run_empca(label: str, path: Any, client: Any = None) -> dict[str, Any]:
     """One EM-PCA fit, measured (the cluster's workers report their own counters)."""
+    if client is not None:
+        client.run(_warm)
     before = client.run(_worker_stats) if client is not None else None
-    r0, z0 = _rchar(), _zarr_bytes()
+    own = _worker_stats()
     base = rss_mb()
     with measured() as m, PeakRSS() as peak:
         result = _empca(path, client)
@@ -144,7 +161,7 @@ def run_empca(label: str, path: Any, client: Any = None) -> dict[str, Any]:
         "cpu_s": m.cpu_s,
         "passes": int(result.passes),
         "rel_error": float(result.relative_error),
-        "read_mb": (_rchar() - r0 + _zarr_bytes() - z0) / 2**20,
+        "read_mb": (_read_bytes(path, _worker_stats()) - _read_bytes(path, own)) / 2**20,
         "peak_mb": peak.peak - base,
         "load": round(m.load_end[0], 2),
     }
@@ -152,18 +169,12 @@ def run_empca(label: str, path: Any, client: Any = None) -> dict[str, Any]:
         after = client.run(_worker_stats)
         assert len(after) == 2, f"{label}: expected 2 workers, found {len(after)}"
         cpu = {w: after[w]["cpu_s"] - before[w]["cpu_s"] for w in after}
-        read = {
-            w: after[w]["rchar"]
-            - before[w]["rchar"]
-            + after[w]["zarr_bytes"]
-            - before[w]["zarr_bytes"]
-            for w in after
-        }
+        read = {w: _read_bytes(path, after[w]) - _read_bytes(path, before[w]) for w in after}
         assert all(v > 0 for v in cpu.values()), f"{label}: a worker did no work"
         row["cpu_s"] += sum(cpu.values())
         row["read_mb"] += sum(read.values()) / 2**20
         row["peak_mb"] = max(a["maxrss_mb"] for a in after.values())  # per worker, absolute
-        row["per_worker"] = "peak RSS per worker"
+        row["worker_rss_before_mb"] = max(b["maxrss_mb"] for b in before.values())
     return row
 
 
@@ -175,8 +186,7 @@ def run_queries(paths: dict[str, Any], n_images: int) -> list[dict[str, Any]]:
     queries = rng.random((8, 64, 4, 8)).astype(np.float32)
     rows, first = [], None
     for label, path in paths.items():
-        z0 = _zarr_bytes()
-        r0 = _rchar()
+        own = _worker_stats()
         with measured() as m:
             top = search_store(
                 path, "descriptors/bench", "gist", queries, metric="sqeuclidean", k=10
@@ -189,7 +199,7 @@ def run_queries(paths: dict[str, Any], n_images: int) -> list[dict[str, Any]]:
                 "run": f"query {n_images} descriptors, {label}",
                 "wall_s": m.wall_s,
                 "cpu_s": m.cpu_s,
-                "read_mb": (_rchar() - r0 + _zarr_bytes() - z0) / 2**20,
+                "read_mb": (_read_bytes(path, _worker_stats()) - _read_bytes(path, own)) / 2**20,
                 "load": round(m.load_end[0], 2),
             }
         )
@@ -277,7 +287,7 @@ def main(argv: list[str] | None = None) -> int:
     header = (
         f"EM-PCA k={RANK} (streamed, cache_bytes=0) on a {shape} float32 BTF "
         f"({name} size); peak_mb: in-process = sampled peak RSS above the baseline, "
-        "cluster = ru_maxrss per worker (max of the 2)."
+        "cluster = ru_maxrss per worker (max of the 2; worker_rss_before_mb: before the fit)."
     )
     print(header + "\n\n" + table)
     save("scale", {"size": name, "rank": RANK, "shape": list(shape), "rows": rows})
