@@ -444,10 +444,10 @@ def write_model(
 
 def model_groups(path: str | os.PathLike) -> dict[str, list[str]]:
     """``{cluster prefix: [channel groups in channel order]}`` of the bases in a store."""
-    from cgstore.formats import store
+    from cgstore.formats import storage, store
 
     out: dict[str, list[tuple[int, str]]] = {}
-    with store.open_h5(path) as f:
+    with storage.open_store(path) as f:  # HDF5 or Zarr
         for info in store.list_datasets(path):
             if info.kind != "btf_basis":
                 continue

@@ -41,11 +41,11 @@ class StoredMeasurement:
 
     def read(self, y0: int, y1: int) -> np.ndarray:
         """(n_s, channels, y1 - y0, nx) coded float64 images of texel rows ``y0:y1``."""
-        from cgstore.formats.store import open_h5
+        from cgstore.formats.storage import open_store
 
         light = np.asarray(self.light)
         view = np.asarray(self.view)
-        with open_h5(self.path) as f:
+        with open_store(self.path) as f:  # HDF5 or Zarr, path or URL
             dset = f[self.group]["reflectance"]
             nc, nx = dset.shape[2], dset.shape[4]
             out = np.empty((light.size, nc, y1 - y0, nx), np.float64)

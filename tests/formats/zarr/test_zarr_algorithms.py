@@ -85,6 +85,27 @@ def test_sph_statistics_and_index_search_from_zarr_equal_hdf5(stores):
     np.testing.assert_allclose(b.scores, a.scores, rtol=1e-6)
 
 
+def test_sparse_fit_inputs_from_zarr_equal_hdf5(stores, tmp_path):
+    """The sparse fit's measured images and its stored models read from Zarr as from HDF5."""
+    from cgstore.btfstore.sparse.linear_models import model_groups
+    from cgstore.btfstore.sparse.measurements import StoredMeasurement
+
+    h5, zs = stores
+    plan = dict(light=(0, 2, 2, 5), view=(1, 0, 4, 3), color_model=None, shape=(16, 16))
+    a = StoredMeasurement(str(h5), "/btf/sample", **plan).read(4, 12)
+    b = StoredMeasurement(str(zs), "/btf/sample", **plan).read(4, 12)
+    np.testing.assert_array_equal(b, a)
+    f = samples.sample_btf_factors(samples.sample_btf(n_dirs=4, size=8), rank=3)
+    basis = {"btf_basis/demo/Y": samples.sample_btf_basis(f)}
+    store.write_datasets(tmp_path / "m.h5", basis)
+    store.write_datasets(tmp_path / "m.zarr", basis)
+    assert (
+        model_groups(tmp_path / "m.zarr")
+        == model_groups(tmp_path / "m.h5")
+        == {"/btf_basis/demo": ["/btf_basis/demo/Y"]}
+    )
+
+
 def test_empca_on_a_local_cluster_reading_zarr_on_s3_by_url(stores, s3, tmp_path):
     """Two worker processes read the store on the S3 server themselves (URL + options)."""
     from cgstore.btfstore.factorize.compress import compress_btf
