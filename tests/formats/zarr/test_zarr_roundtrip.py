@@ -124,6 +124,9 @@ def test_inspect_and_validate_work_on_zarr(stores):
         assert (va[key]["shape"], va[key]["dims"]) == (vb[key]["shape"], vb[key]["dims"]), key
     refl = vb[("/btf/sample", "reflectance")]
     assert refl["compression"] == "blosc:zlib:4+shuffle" and refl["ratio"] > 1
+    # the same deflate over the same shuffled bytes: the HDF5 store's size, within 2 %
+    stored_h5 = va[("/btf/sample", "reflectance")]["stored_bytes"]
+    assert abs(refl["stored_bytes"] - stored_h5) <= 0.02 * stored_h5
     stats = inspect.describe_store(zs, "particles/falling_cube", stats=True)
     mass = next(v for v in stats["groups"][0]["variables"] if v["name"] == "mass")
     with xr.open_dataset(h5, group="particles/falling_cube", engine="cgstore") as ref:
