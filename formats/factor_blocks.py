@@ -86,12 +86,13 @@ def stored_btf(path: str | os.PathLike, group: str | None = None) -> StoredBTF:
     ('btf_factors', (2, 1, 3, 4, 5))
     """
     from .btf_decode import model_of
-    from .store import open_h5, resolve_group
+    from .storage import open_store
+    from .store import resolve_group
 
     path = os.fspath(path)
     group = resolve_group(path, group)
-    with open_h5(path) as f:
-        g = f[group]
+    with open_store(path) as f:  # HDF5 or Zarr, path or URL
+        g = f[group.strip("/")]
         attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in g.attrs.items()}
         kind = str(attrs.get("cgstore_kind"))
         if kind == "btf":
@@ -177,11 +178,11 @@ def _factor_pairs(
     info: StoredBTF, pair_index: np.ndarray, y0: int, y1: int, channels: Sequence[int] | None
 ) -> np.ndarray:
     """(n, channels, y1 - y0, nx) stored-coding values of direction pairs ``l * n_view + v``."""
-    from .store import open_h5
+    from .storage import open_store
 
     nc = info.shape[2]
-    with open_h5(info.path) as f:
-        g_obj = f[info.group]
+    with open_store(info.path) as f:
+        g_obj = f[info.group.strip("/")]
         cpg = int(np.ravel(g_obj.attrs["channels_per_group"])[0])
         wanted = list(range(nc)) if channels is None else [int(c) for c in channels]
         groups = sorted({c // cpg for c in wanted})
@@ -247,10 +248,10 @@ def read_rows(
                 out = out[:, list(channels)]
         out = out.reshape(nl, nv, -1, y1 - y0, nx)
     else:
-        from .store import open_h5
+        from .storage import open_store
 
-        with open_h5(info.path) as f:
-            raw = _reflectance(f[info.group]["reflectance"], np.s_[:, :, :, y0:y1, :])
+        with open_store(info.path) as f:
+            raw = _reflectance(f[info.group.strip("/")]["reflectance"], np.s_[:, :, :, y0:y1, :])
         out = _recode(raw, info.coding, color_model, 2)
         if channels is not None:
             out = out[:, :, list(channels)]
@@ -292,11 +293,11 @@ def read_pairs(
         values = _factor_pairs(info, light * nv + view, y0, y1, None)
         out = values if direct else _recode(values, info.coding, color_model, 1)
     else:
-        from .store import open_h5
+        from .storage import open_store
 
         raw = np.empty((light.size, nc, y1 - y0, nx), np.float64)
-        with open_h5(info.path) as f:
-            dset = f[info.group]["reflectance"]
+        with open_store(info.path) as f:
+            dset = f[info.group.strip("/")]["reflectance"]
             for li in np.unique(light):
                 idx = np.nonzero(light == li)[0]
                 order = np.argsort(view[idx])

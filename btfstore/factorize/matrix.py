@@ -31,6 +31,7 @@ import numpy as np
 from cgstore.formats.blocks import iter_blocks, variable_info
 from cgstore.formats.errors import NumericalError, ParameterError, where
 from cgstore.formats.layout import DEFAULT_BAND_BYTES, ReadPlan, chunk_span
+from cgstore.formats.storage import stat_store
 
 from .block_cache import _BAND_CACHE, _BLOCK_CACHE
 
@@ -264,7 +265,7 @@ class BTFMatrix:
         return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=3)
 
     def _file_key(self) -> tuple:
-        st = os.stat(self.path)
+        st = stat_store(self.path)  # HDF5 file, Zarr directory or URL
         return (self.path, st.st_mtime_ns, st.st_size, self.group, self.variable)
 
     def _say_negatives(self, model: Any, data: np.ndarray, y0: int, y1: int) -> None:
