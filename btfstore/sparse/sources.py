@@ -205,18 +205,18 @@ def scan_materials(
         that makes it usable), or a material has no class and ``unlabelled``
         is off.
     """
-    from cgstore.formats import store
+    from cgstore.formats import storage, store
 
     entries = []
     for path in paths:
         path = os.fspath(path)
-        if not store.is_hdf5(path):
+        if not (storage.is_zarr(path) or store.is_hdf5(path)):
             raise ParameterError(f"{path}: not a cgstore store{_hint(path)}")
         infos = [i for i in store.list_datasets(path) if i.kind in BTF_KINDS]
         if not infos:
             raise ParameterError(f"{path}: holds no btf or btf_factors dataset to fit{_hint(path)}")
-        with store.open_h5(path) as f:
-            labels = [f[i.group].attrs.get("material_class") for i in infos]
+        with storage.open_store(path) as f:  # HDF5 or Zarr
+            labels = [f[i.group.strip("/")].attrs.get("material_class") for i in infos]
         for info, label in zip(infos, labels, strict=True):
             group = "/" + info.group.strip("/")
             label = label.decode() if isinstance(label, bytes) else label
