@@ -30,13 +30,13 @@ Summary rows go to ``benchmarks/RESULTS.md`` (``summarize.py``).
 
 Measured (2026-12-25, under the benchmark lock, 2 cores shared with other jobs,
 ``--index`` of the quick subset, ``--nhog-only``; VA query with 50 % of the cells
-active): 10k images, packed float32 21.7 ms wall / 21.7 ms CPU, float16 28.0 / 13.6 ms
-(load 8.3-8.7), FAISS Canberra 2.2 s; 100k images, float32 208 / 201 ms, float16
-196 / 126 ms (load 4.6-5.1), FAISS 5.8 s. Against the previous kernels (numba
-``parallel=True``, image-major cells), once in one process at load 8 (not a row of this
-script): single-thread CPU 20-22 -> 16-17 ms (float32) and 20-21 -> 10-12 ms (float16);
-two threads 26-29 -> 20-21 ms CPU (float32) and 25-32 -> 12-15 ms (float16), the old CPU
-including OpenMP's spinning workers.
+active), load 2.3-3.5: 10k images, packed float32 36 ms wall / 22 ms CPU, float16
+14 / 14 ms, FAISS Canberra 0.49 s; 100k images, float32 193 / 183 ms, float16 71 / 98 ms,
+FAISS 4.9 s; at load 8.3-8.7, 10k: float32 22 / 22 ms, float16 28 / 14 ms, FAISS 2.2 s.
+Against the previous kernels (numba ``parallel=True``, image-major cells), once in one
+process at load 8 (not a row of this script): single-thread CPU 20-22 -> 16-17 ms
+(float32) and 20-21 -> 10-12 ms (float16); two threads 26-29 -> 20-21 ms CPU (float32)
+and 25-32 -> 12-15 ms (float16), the old CPU including OpenMP's spinning workers.
 
     python benchmarks/retrieval.py            # full PACS subset, 400 words, 1k/10k/100k
     python benchmarks/retrieval.py --quick    # 3 images per class, 50 words, 1k/10k
