@@ -60,7 +60,8 @@ def _forget_pool() -> None:  # a forked child has the pool object but none of it
     _pool, _pool_size = None, 0
 
 
-os.register_at_fork(after_in_child=_forget_pool)
+if hasattr(os, "register_at_fork"):  # POSIX; Windows has no fork
+    os.register_at_fork(after_in_child=_forget_pool)
 
 
 def run_blocks(kernel: Callable[[int, int], object], n_blocks: int, threads: int) -> None:

@@ -364,3 +364,27 @@ def test_streamed_blocks_split_over_threads_equal_brute_force(metric, monkeypatc
     res = search(q, db, metric=metric, k=8, weights=w, block_images=200, method="numba")
     ref_s, ref_i = brute(q, db, w, metric)
     np.testing.assert_array_equal(res.indices, ref_i[:, :8])
+
+
+def test_block_pool_works_in_a_forked_child():
+    import multiprocessing
+
+    from cgstore.retrieval.blockpool import run_blocks
+
+    run_blocks(lambda a, b: None, 4, 2)  # the parent's pool exists before the fork
+    ctx = multiprocessing.get_context("fork")
+    with ctx.Pool(1) as pool:
+        # a child using the parent's (threadless) pool would wait forever: fail instead
+        assert pool.apply_async(_pool_in_child).get(timeout=60) == list(range(6))
+
+
+def _pool_in_child() -> list[int]:
+    from cgstore.retrieval.blockpool import run_blocks
+
+    out = np.zeros(6, dtype=int)
+
+    def fill(a, b):
+        out[a:b] = np.arange(a, b)
+
+    run_blocks(fill, 6, 2)  # would hang on the parent's dead pool threads without the reset
+    return out.tolist()
