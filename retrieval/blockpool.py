@@ -56,8 +56,8 @@ def _executor(threads: int) -> ThreadPoolExecutor:
 
 
 def _forget_pool() -> None:  # a forked child has the pool object but none of its threads
-    global _pool, _pool_size
-    _pool, _pool_size = None, 0
+    global _lock, _pool, _pool_size
+    _lock, _pool, _pool_size = threading.Lock(), None, 0  # the lock may have been held at fork
 
 
 if hasattr(os, "register_at_fork"):  # POSIX; Windows has no fork
