@@ -56,11 +56,12 @@ def _executor(threads: int) -> ThreadPoolExecutor:
 
 
 def _forget_pool() -> None:  # a forked child has the pool object but none of its threads
-    global _pool, _pool_size
-    _pool, _pool_size = None, 0
+    global _lock, _pool, _pool_size
+    _lock, _pool, _pool_size = threading.Lock(), None, 0  # the lock may have been held at fork
 
 
-os.register_at_fork(after_in_child=_forget_pool)
+if hasattr(os, "register_at_fork"):  # POSIX; Windows has no fork
+    os.register_at_fork(after_in_child=_forget_pool)
 
 
 def run_blocks(kernel: Callable[[int, int], object], n_blocks: int, threads: int) -> None:
