@@ -11,7 +11,7 @@ load average, peak RSS, passes over the data and relative error
 
 - cgstore EM-PCA and merging with the **CLI defaults** (what ``cgstore btf
   compress`` does without options: EM-PCA 2 iterations, float32 block
-  products; merging in Gram form, 20 extra components; both with the V pass
+  products; merging in Gram form, 40 extra components; both with the V pass
   the CLI makes, the other rows fit U only), and EM-PCA with the
   old defaults (``--tol 1e-4 --max-iter 30``, float64 products) for comparison,
 - cgstore EM-PCA (range-finder pass + fixed EM iteration counts, float32 block

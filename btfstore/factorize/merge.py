@@ -115,10 +115,12 @@ def fit_model(B: np.ndarray, k: int, *, centred: bool = False) -> EigenModel:
     return EigenModel(U, S, int(B.shape[1]), float(np.einsum("ij,ij->", B, B)), mean)
 
 
-#: Extra components the intermediate models of :func:`merged_svd` keep: with 20 the merged
-#: model is within 1.004x of the Eckart-Young optimum at k = 128 and 200 on a 22801 x 1024
-#: Dome I BTF (10: 1.0051-1.0055x), at about the same cost (benchmarks/btf_compression.py).
-DEFAULT_OVERSAMPLE = 20
+#: Extra components the intermediate models of :func:`merged_svd` keep. On a 22801 x 1024 Dome I
+#: BTF (benchmarks/btf_compression.py) the merged model is 1.0013x, 1.0019x and 1.0021x the
+#: Eckart-Young optimum at k = 64, 128 and 200 with 40 (20: 1.0029, 1.0039, 1.0040x; 10: up to
+#: 1.0055x; dask svd_compressed QR q=4: 1.0022, 1.0042, 1.0055x); wider leaves (2 q texels) keep
+#: the cost about the same.
+DEFAULT_OVERSAMPLE = 40
 
 #: Smallest kept ``s_k / s_1`` for which :func:`thin_left_svd` trusts the Gram route.
 GRAM_MIN_RATIO = 1e-6

@@ -115,7 +115,11 @@ def test_compress_reports_the_read_plan(stored, tmp_path):
     report = compress_btf(paths["image-major"], None, tmp_path / "f.h5", ranks=3, method="merge")
     plan = report.as_dict()["read_plan"]
     # two passes (fit and V) over 1-row blocks of one-chunk images: the model's choice
-    m = BTFMatrix(paths["image-major"], "btf/m", rows_per_block=4)  # 2 q = 46 texels: 4 rows
+    from cgstore.btfstore.factorize.merge import DEFAULT_OVERSAMPLE
+
+    q = min(3 + DEFAULT_OVERSAMPLE, 5 * 4)  # capped by the 20 rows of a DFMF channel
+    rows = -(-2 * q // 12)  # merge's leaves: 2 q texels in whole rows
+    m = BTFMatrix(paths["image-major"], "btf/m", rows_per_block=rows)
     ref = plan_reads(m.shape5, m.chunks, 4, 3, m.block_ranges(), passes=2)
     assert plan["mode"] == ref.mode and plan["costs"] == pytest.approx(ref.costs)
     assert plan["mode"] in ("bands", "scratch") and plan["costs"]["direct"] > 5 * min(
