@@ -380,7 +380,9 @@ def _plan(
                     {"options": {"tol": 1e-4, "cache_bytes": 0}},
                 )
             )
-        auto_rows = max(1, -(-2 * (k + 10) // nx))
+        from cgstore.btfstore.factorize.merge import DEFAULT_OVERSAMPLE
+
+        auto_rows = max(1, -(-2 * (k + DEFAULT_OVERSAMPLE) // nx))
         plan.append(
             (
                 f"cgstore merge auto ({auto_rows * nx} texels/block)",
