@@ -469,7 +469,8 @@ def main(argv=None) -> int:
         if args.time_to_solution or not args.dam_break_only:
             from sph_time_to_solution import TTS_COLS, time_to_solution_rows
 
-            tts = time_to_solution_rows(12 if args.quick else 20, not args.skip_peers)
+            tts_res = args.resolution[0] if args.resolution else (12 if args.quick else 20)
+            tts = time_to_solution_rows(tts_res, not args.skip_peers)
             payload["time_to_solution"] = tts
             print("\n## Time to solution: adaptive dt, 3-D dam break\n")
             print(markdown_table(tts, TTS_COLS))
