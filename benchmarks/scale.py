@@ -6,7 +6,8 @@ streaming EM-PCA at rank k = 128 (``cache_bytes=0``: every pass reads the
 store, so the storage is what is measured) from
 
 - the HDF5 store, in-process (the anchor);
-- a local Zarr v3 copy (``cgstore convert``, same chunks, no compression), in-process
+- a local Zarr v3 copy (``cgstore convert --chunks`` with the HDF5 store's chunks, no
+  compression), in-process
   (target: within 1.2x of HDF5);
 - the HDF5 store with a 2-worker ``LocalCluster`` (processes): the anchor of
   the cluster rows;
@@ -231,6 +232,7 @@ def main(argv: list[str] | None = None) -> int:
     quick_dirs, side, n_images = SIZES[name]
 
     from cgstore.formats import convert, store
+    from cgstore.formats.blocks import variable_info
     from cgstore.formats.storage import StoreURL
     from distributed import Client, LocalCluster
 
@@ -239,12 +241,14 @@ def main(argv: list[str] | None = None) -> int:
         folder = Path(tmp)
         h5, zs = folder / "btf.h5", folder / "btf.zarr"
         make_data(h5, quick=quick_dirs, size=side)
+        info = variable_info(h5, GROUP, "reflectance")  # the copies keep the column chunks
+        same = dict(zip(info["dims"], info["chunks"], strict=True))
         with measured() as m:
-            convert.convert(h5, zs, compression="none")
+            convert.convert(h5, zs, compression="none", chunks=same)
         rows.append({"run": "convert HDF5 -> local Zarr", "wall_s": m.wall_s, "cpu_s": m.cpu_s})
         url = StoreURL("s3://bench/btf.zarr", options)
         with measured() as m:
-            convert.convert(h5, url, compression="none")
+            convert.convert(h5, url, compression="none", chunks=same)
         rows.append({"run": "convert HDF5 -> Zarr on S3", "wall_s": m.wall_s, "cpu_s": m.cpu_s})
         rows.append(run_empca("EM-PCA, HDF5, in-process (anchor)", h5))
         rows.append(run_empca("EM-PCA, local Zarr, in-process", zs))
