@@ -20,8 +20,10 @@ relative error ``||B - U U^T B||_F / ||B||_F`` (all runs must agree with the
 anchor to 1e-6), bytes read (HDF5: ``rchar`` of the reading processes; Zarr:
 bytes served by cgstore's Zarr store, compressed), and peak RSS per process
 (in-process: the benchmark's own sampled peak above its baseline; cluster:
-``ru_maxrss`` of each worker). Then an exact top-10 query (``search_store``,
-8 queries) over a GIST descriptor index from HDF5, local Zarr and Zarr on S3.
+``ru_maxrss`` of each worker, a lifetime peak: the two cluster runs share the
+workers, so the second one's peak includes the first's). Then an exact top-10
+query (``search_store``, 8 queries) over a GIST descriptor index from HDF5, local
+Zarr and Zarr on S3.
 
 Sizes: ``--quick`` (seconds): UBO2003 81 x 81 directions, 16 x 16 texels
 (6561 x 256) and 2000 descriptors; default (a few minutes): 81 x 81, 32 x 32
@@ -285,6 +287,7 @@ def main(argv: list[str] | None = None) -> int:
         "rel_error",
         "read_mb",
         "peak_mb",
+        "worker_rss_before_mb",
         "load",
     ]
     table = markdown_table(rows, columns)
