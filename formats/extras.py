@@ -8,7 +8,7 @@ engine, the schemas and the command line. The science stacks are extras:
 ``[sph]``      SPH ice melting: voxelized meshes (meshio), plots
 ``[gaze]``     motion capture and eye readers (ezc3d, c3d, bvhio), plots
 ``[retrieval]``  saliency and descriptors (OpenCV, Pillow), plots
-``[paraview]``   ParaView/VTK export (vtk)
+``[paraview]``   ParaView/VTK export (vtk; pyvista for pyvista_vtkhdf_steps)
 ``[zarr]``       stores in Zarr v3 (zarr)
 ``[remote]``     stores on HTTP servers and object stores (fsspec, aiohttp, s3fs),
                  virtual references to HDF5 stores (kerchunk)
@@ -40,6 +40,7 @@ PROVIDERS: dict[str, tuple[str, tuple[str, ...]]] = {
     "bvhio": ("bvhio", ("gaze",)),
     "vtk": ("vtk", ("paraview",)),
     "vtkmodules": ("vtk", ("paraview",)),
+    "pyvista": ("pyvista", ("paraview",)),
     "fsspec": ("fsspec", ("remote",)),
     "aiohttp": ("aiohttp", ("remote",)),
     "s3fs": ("s3fs", ("remote",)),

@@ -57,10 +57,10 @@ def test_every_import_is_declared_and_every_dependency_imported():
     imported = {DISTRIBUTION_OF.get(m, m.lower()) for m in _imports() - INDIRECT}
     declared = _declared(*extras) | {"dask"}
     assert imported - declared == set(), "imported but not declared"
-    # fsspec's HTTP and S3 filesystems, dask's cluster
-    unused = declared - imported - {"aiohttp", "s3fs", "distributed"}
+    # fsspec's HTTP and S3 filesystems (aiobotocore: a bound that keeps pip's resolver fast),
+    # dask's cluster
+    unused = declared - imported - {"aiohttp", "s3fs", "aiobotocore", "distributed"}
     assert unused == set(), "declared but never imported"
-    assert "pyvista" not in _declared(*extras), "pyvista is a test reader, never imported"
 
 
 def test_extras_and_install_hints_agree():
