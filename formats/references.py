@@ -182,10 +182,9 @@ def open_dataset(
 ) -> xr.Dataset:
     """``group`` of the referenced store as a lazy Dataset (chunks fetched when read)."""
     import fsspec
-    import xarray as xr
     from zarr.storage import FsspecStore
 
-    from .zarr_read import StrictStore, _strings_as_objects
+    from .zarr_read import StrictStore, open_xarray
 
     refs = _load(target)
     table = refs["refs"]
@@ -210,22 +209,13 @@ def open_dataset(
     except Exception as exc:  # noqa: BLE001
         raise remote_error(target, exc, "cannot be opened") from None
     store = StrictStore(FsspecStore(fs, read_only=True, path=""), label=str(target))
-    try:
-        ds = xr.open_dataset(
-            store,
-            group=group.strip("/"),
-            engine="zarr",
-            zarr_format=2,
-            consolidated=True,
-            drop_variables=drop_variables,
-            decode_times=False,
-            decode_timedelta=False,
-            mask_and_scale=False,
-            chunks=chunks,
-        )
-    except (StoreError, FormatError):
-        raise
-    except Exception as exc:  # noqa: BLE001
-        raise StoreError(f"{where(target, group)}: cannot be read ({one_line(exc)})") from None
-    ds.encoding["source"] = str(target)  # blocks that fail to decode name the store
-    return _strings_as_objects(ds)
+    return open_xarray(
+        store,
+        target,
+        group,
+        zarr_format=2,
+        consolidated=True,
+        drop_variables=drop_variables,
+        mask_and_scale=False,
+        chunks=chunks,
+    )

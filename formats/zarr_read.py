@@ -304,7 +304,6 @@ def open_dataset(
     chunks: Any = None,
 ) -> xr.Dataset:
     """``group`` of a cgstore Zarr store as a lazy xarray Dataset (not yet validated)."""
-    import xarray as xr
 
     from .storage import zarr_store
 
@@ -314,17 +313,34 @@ def open_dataset(
         raise StoreError(f"{where(target, group)}: no such group")
     check_arrays(target, docs, group)
     store = zarr_store(target, mode="r", storage_options=storage_options)
+    return open_xarray(
+        store,
+        target,
+        group,
+        zarr_format=3,
+        consolidated=False,
+        drop_variables=drop_variables,
+        chunks=chunks,
+    )
+
+
+def open_xarray(
+    store: Any, target: Any, group: str, *, zarr_format: int, consolidated: bool, **kwargs: Any
+) -> xr.Dataset:
+    """``group`` of a zarr ``store`` opened by xarray, raw (no time or mask decoding), strings
+    as objects; any failure is one :class:`StoreError` line naming ``target`` and ``group``."""
+    import xarray as xr
+
     try:
         ds = xr.open_dataset(
             store,
             group=group.strip("/"),
             engine="zarr",
-            consolidated=False,
-            zarr_format=3,
-            drop_variables=drop_variables,
+            zarr_format=zarr_format,
+            consolidated=consolidated,
             decode_times=False,
             decode_timedelta=False,
-            chunks=chunks,
+            **kwargs,
         )
     except (StoreError, FormatError):
         raise
